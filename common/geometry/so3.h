@@ -1,0 +1,97 @@
+// SO(3): 3D rotations stored as unit quaternions. Scalar (Eigen) form; the batched libtorch form with the
+// same conventions lives in lie_tensor.h.
+//
+// Conventions (shared by So3, Se3, Sim3 and the tensor functions):
+//   - Exp/Log map between the group and its tangent vector (rotation vector omega for SO(3)).
+//   - Composition a * b applies b first, then a; transforms are named target_from_source.
+//   - Perturbations: "left" means T <- Exp(delta) * T, "right" means T <- T * Exp(delta).
+#pragma once
+
+#include <cmath>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+namespace hislam {
+
+template <typename Scalar>
+class So3 {
+ public:
+  using Vector3 = Eigen::Matrix<Scalar, 3, 1>;
+  using Matrix3 = Eigen::Matrix<Scalar, 3, 3>;
+  using Quaternion = Eigen::Quaternion<Scalar>;
+  using Tangent = Vector3;
+  static constexpr int kDoF = 3;
+
+  So3() : quaternion_(Quaternion::Identity()) {}
+  // The quaternion is normalised; it must not be zero.
+  explicit So3(const Quaternion& quaternion) : quaternion_(quaternion.normalized()) {}
+  // The matrix must be a rotation (orthonormal, det +1) up to rounding.
+  static So3 FromMatrix(const Matrix3& rotation) { return So3(Quaternion(rotation)); }
+
+  static So3 Exp(const Tangent& omega) {
+    const Scalar theta_sq = omega.squaredNorm();
+    const Scalar theta = std::sqrt(theta_sq);
+    Scalar real, imag_factor;
+    if (theta < SmallAngle()) {
+      // Taylor series of cos(theta/2) and sin(theta/2)/theta.
+      real = Scalar(1) - theta_sq / Scalar(8);
+      imag_factor = Scalar(0.5) - theta_sq / Scalar(48);
+    } else {
+      real = std::cos(Scalar(0.5) * theta);
+      imag_factor = std::sin(Scalar(0.5) * theta) / theta;
+    }
+    return So3(Quaternion(real, imag_factor * omega.x(), imag_factor * omega.y(), imag_factor * omega.z()));
+  }
+
+  // Rotation vector with angle in [0, pi].
+  Tangent Log() const {
+    Quaternion q = quaternion_;
+    if (q.w() < Scalar(0)) q.coeffs() = -q.coeffs();  // the same rotation, angle <= pi
+    const Vector3 imag = q.vec();
+    const Scalar imag_norm = imag.norm();
+    Scalar factor;
+    if (imag_norm < SmallAngle()) {
+      // 2 atan(n / w) / n ~ 2 / w (1 - n^2 / (3 w^2))
+      const Scalar w_sq = q.w() * q.w();
+      factor = Scalar(2) / q.w() * (Scalar(1) - imag_norm * imag_norm / (Scalar(3) * w_sq));
+    } else {
+      factor = Scalar(2) * std::atan2(imag_norm, q.w()) / imag_norm;
+    }
+    return factor * imag;
+  }
+
+  static Matrix3 Hat(const Vector3& v) {
+    Matrix3 m;
+    m << Scalar(0), -v.z(), v.y(), v.z(), Scalar(0), -v.x(), -v.y(), v.x(), Scalar(0);
+    return m;
+  }
+  static Vector3 Vee(const Matrix3& m) { return Vector3(m(2, 1), m(0, 2), m(1, 0)); }
+
+  So3 Inverse() const { return So3(quaternion_.conjugate(), NoNormalize{}); }
+  So3 operator*(const So3& other) const { return So3(quaternion_ * other.quaternion_); }
+  Vector3 operator*(const Vector3& point) const { return quaternion_ * point; }
+  // Adjoint: Exp(Adj() * omega) = R Exp(omega) R^-1.
+  Matrix3 Adjoint() const { return Matrix(); }
+
+  Matrix3 Matrix() const { return quaternion_.toRotationMatrix(); }
+  const Quaternion& quaternion() const { return quaternion_; }
+
+  template <typename Other>
+  So3<Other> Cast() const {
+    return So3<Other>(quaternion_.template cast<Other>());
+  }
+
+  // Angle threshold below which Taylor expansions are used.
+  static constexpr Scalar SmallAngle() { return sizeof(Scalar) == 4 ? Scalar(1e-4) : Scalar(1e-8); }
+
+ private:
+  struct NoNormalize {};
+  So3(const Quaternion& q, NoNormalize) : quaternion_(q) {}
+  Quaternion quaternion_;
+};
+
+using So3d = So3<double>;
+using So3f = So3<float>;
+
+}  // namespace hislam

@@ -1,0 +1,1 @@
+# Filled by the wire-types component.
