@@ -76,34 +76,73 @@ class Se3 {
     return Se3<Other>(rotation_.template Cast<Other>(), translation_.template cast<Other>());
   }
 
-  // Left Jacobian of SO(3), V(omega) = sum_k Hat(omega)^k / (k+1)!; maps v to the translation of Exp([v; omega]).
-  static Matrix3 LeftJacobianSo3(const Vector3& omega) {
-    const Scalar theta_sq = omega.squaredNorm();
-    const Scalar theta = std::sqrt(theta_sq);
-    const Matrix3 w = So3<Scalar>::Hat(omega);
-    Scalar a, b;  // V = I + a W + b W^2
-    if (theta < So3<Scalar>::SmallAngle()) {
-      a = Scalar(0.5) - theta_sq / Scalar(24);
-      b = Scalar(1) / Scalar(6) - theta_sq / Scalar(120);
-    } else {
-      a = (Scalar(1) - std::cos(theta)) / theta_sq;
-      b = (theta - std::sin(theta)) / (theta_sq * theta);
-    }
-    return Matrix3::Identity() + a * w + b * w * w;
+  // 4x4 algebra element of xi = [v; omega]: [[Hat(omega), v], [0, 0]], and its inverse.
+  static Matrix4 Hat(const Tangent& xi) {
+    Matrix4 m = Matrix4::Zero();
+    m.template topLeftCorner<3, 3>() = So3<Scalar>::Hat(xi.template tail<3>());
+    m.template topRightCorner<3, 1>() = xi.template head<3>();
+    return m;
+  }
+  static Tangent Vee(const Matrix4& m) {
+    Tangent xi;
+    xi.template head<3>() = m.template topRightCorner<3, 1>();
+    xi.template tail<3>() = So3<Scalar>::Vee(m.template topLeftCorner<3, 3>());
+    return xi;
   }
 
-  static Matrix3 InverseLeftJacobianSo3(const Vector3& omega) {
-    const Scalar theta_sq = omega.squaredNorm();
-    const Scalar theta = std::sqrt(theta_sq);
-    const Matrix3 w = So3<Scalar>::Hat(omega);
-    Scalar b;  // V^-1 = I - W / 2 + b W^2
-    if (theta < So3<Scalar>::SmallAngle()) {
-      b = Scalar(1) / Scalar(12) + theta_sq / Scalar(720);
-    } else {
-      b = (Scalar(1) - theta * std::sin(theta) / (Scalar(2) * (Scalar(1) - std::cos(theta)))) / theta_sq;
-    }
-    return Matrix3::Identity() - Scalar(0.5) * w + b * w * w;
+  // Adjoint of the Lie algebra, ad(a) b = Vee(Hat(a) Hat(b) - Hat(b) Hat(a)) = [[Hat(w), Hat(v)], [0, Hat(w)]].
+  // Ad(Exp(xi)) = exp(ad(xi)).
+  static AdjointMatrix AlgebraAdjoint(const Tangent& xi) {
+    AdjointMatrix ad = AdjointMatrix::Zero();
+    const Matrix3 w = So3<Scalar>::Hat(xi.template tail<3>());
+    ad.template topLeftCorner<3, 3>() = w;
+    ad.template topRightCorner<3, 3>() = So3<Scalar>::Hat(xi.template head<3>());
+    ad.template bottomRightCorner<3, 3>() = w;
+    return ad;
   }
+
+  // Jacobians of Exp with the same meaning as So3's (Exp(xi + d) ~ Exp(Jl d) Exp(xi) = Exp(xi) Exp(Jr d), and the
+  // inverses for Log). Closed form Jl = [[J, Q], [0, J]] with J the SO(3) left Jacobian and Q(v, omega) from
+  // Barfoot, "State Estimation for Robotics", eq. 7.86 (his xi = [rho; phi] is our [v; omega]); Jr(xi) = Jl(-xi),
+  // Jl^-1 = [[J^-1, -J^-1 Q J^-1], [0, J^-1]]. The pose-graph BA uses InverseRightJacobian of the relative-pose
+  // residual. The inverses are singular at rotation angle 2 pi.
+  static AdjointMatrix LeftJacobian(const Tangent& xi) {
+    const Vector3 omega = xi.template tail<3>();
+    const Matrix3 j = So3<Scalar>::LeftJacobian(omega);
+    AdjointMatrix jacobian = AdjointMatrix::Zero();
+    jacobian.template topLeftCorner<3, 3>() = j;
+    jacobian.template topRightCorner<3, 3>() = QMatrix(xi.template head<3>(), omega);
+    jacobian.template bottomRightCorner<3, 3>() = j;
+    return jacobian;
+  }
+  static AdjointMatrix RightJacobian(const Tangent& xi) { return LeftJacobian(-xi); }
+  static AdjointMatrix InverseLeftJacobian(const Tangent& xi) {
+    const Vector3 omega = xi.template tail<3>();
+    const Matrix3 j_inv = So3<Scalar>::InverseLeftJacobian(omega);
+    AdjointMatrix jacobian = AdjointMatrix::Zero();
+    jacobian.template topLeftCorner<3, 3>() = j_inv;
+    jacobian.template topRightCorner<3, 3>() = -j_inv * QMatrix(xi.template head<3>(), omega) * j_inv;
+    jacobian.template bottomRightCorner<3, 3>() = j_inv;
+    return jacobian;
+  }
+  static AdjointMatrix InverseRightJacobian(const Tangent& xi) { return InverseLeftJacobian(-xi); }
+
+  // The off-diagonal block of the SE(3) left Jacobian (Barfoot eq. 7.86), with cancellation-free coefficients.
+  static Matrix3 QMatrix(const Vector3& v, const Vector3& omega) {
+    const Scalar theta = omega.norm();
+    const Matrix3 p = So3<Scalar>::Hat(omega);
+    const Matrix3 r = So3<Scalar>::Hat(v);
+    const Matrix3 pr = p * r;
+    const Matrix3 rp = r * p;
+    const Matrix3 prp = pr * p;
+    return Scalar(0.5) * r + lie_coefficients::Sin3(theta) * (pr + rp + prp) +
+           lie_coefficients::Q2(theta) * (p * pr + rp * p - Scalar(3) * prp) +
+           lie_coefficients::Q3(theta) * (prp * p + p * prp);
+  }
+
+  // SO(3) left Jacobian and its inverse; kept for callers that use these names (So3 has the full set).
+  static Matrix3 LeftJacobianSo3(const Vector3& omega) { return So3<Scalar>::LeftJacobian(omega); }
+  static Matrix3 InverseLeftJacobianSo3(const Vector3& omega) { return So3<Scalar>::InverseLeftJacobian(omega); }
 
  private:
   So3<Scalar> rotation_;

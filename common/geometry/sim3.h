@@ -2,6 +2,8 @@
 // (as in lietorch), used by the loop-closure pose-graph BA to correct scale drift.
 #pragma once
 
+#include <limits>
+
 #include "common/geometry/se3.h"
 
 namespace hislam {
@@ -39,7 +41,7 @@ class Sim3 {
     const Vector3 omega = rotation_.Log();
     const Scalar sigma = std::log(scale_);
     Tangent xi;
-    xi.template head<3>() = TranslationJacobian(omega, sigma).partialPivLu().solve(translation_);
+    xi.template head<3>() = InverseTranslationJacobian(omega, sigma) * translation_;
     xi.template segment<3>(3) = omega;
     xi(6) = sigma;
     return xi;
@@ -87,40 +89,78 @@ class Sim3 {
     return Sim3<Other>(rotation_.template Cast<Other>(), translation_.template cast<Other>(), Other(scale_));
   }
 
-  // W(omega, sigma) = integral_0^1 exp(sigma t) Exp(omega t) dt = a I + b Hat(omega) + c Hat(omega)^2, the map
-  // from v to the translation of Exp([v; omega; sigma]).
-  static Matrix3 TranslationJacobian(const Vector3& omega, Scalar sigma) {
-    const Scalar theta_sq = omega.squaredNorm();
-    const Scalar theta = std::sqrt(theta_sq);
-    const Scalar small = So3<Scalar>::SmallAngle();
-    const Scalar es = std::exp(sigma);
-    Scalar a, b, c;
-    if (std::abs(sigma) < small) {
-      a = Scalar(1) + Scalar(0.5) * sigma;
-    } else {
-      a = (es - Scalar(1)) / sigma;
-    }
-    if (theta < small) {
-      // integral e^{s t} t dt and integral e^{s t} t^2 / 2 dt
-      if (std::abs(sigma) < small) {
-        b = Scalar(0.5) + sigma / Scalar(3);
-        c = Scalar(1) / Scalar(6) + sigma / Scalar(8);
-      } else {
-        b = (es * (sigma - Scalar(1)) + Scalar(1)) / (sigma * sigma);
-        c = (es * (sigma * sigma - Scalar(2) * sigma + Scalar(2)) - Scalar(2)) / (Scalar(2) * sigma * sigma * sigma);
-      }
-    } else if (std::abs(sigma) < small) {
-      b = (Scalar(1) - std::cos(theta)) / theta_sq;
-      c = (theta - std::sin(theta)) / (theta_sq * theta);
-    } else {
-      const Scalar denom = sigma * sigma + theta_sq;
-      const Scalar sin_t = std::sin(theta), cos_t = std::cos(theta);
-      b = (es * (sigma * sin_t - theta * cos_t) + theta) / (denom * theta);
-      c = (a - (es * (sigma * cos_t + theta * sin_t) - sigma) / denom) / theta_sq;
-    }
-    const Matrix3 w = So3<Scalar>::Hat(omega);
-    return a * Matrix3::Identity() + b * w + c * w * w;
+  // 4x4 algebra element of xi = [v; omega; sigma]: [[Hat(omega) + sigma I, v], [0, 0]], and its inverse.
+  static Matrix4 Hat(const Tangent& xi) {
+    Matrix4 m = Matrix4::Zero();
+    m.template topLeftCorner<3, 3>() =
+        So3<Scalar>::Hat(xi.template segment<3>(3)) + xi(6) * Matrix3::Identity();
+    m.template topRightCorner<3, 1>() = xi.template head<3>();
+    return m;
   }
+  static Tangent Vee(const Matrix4& m) {
+    Tangent xi;
+    const Matrix3 a = m.template topLeftCorner<3, 3>();
+    xi.template head<3>() = m.template topRightCorner<3, 1>();
+    xi.template segment<3>(3) = So3<Scalar>::Vee(Scalar(0.5) * (a - a.transpose()));
+    xi(6) = a.trace() / Scalar(3);
+    return xi;
+  }
+
+  // Adjoint of the Lie algebra, ad(a) b = Vee([Hat(a), Hat(b)]):
+  //   [[Hat(w) + sigma I, Hat(v), -v], [0, Hat(w), 0], [0, 0, 0]].   Ad(Exp(xi)) = exp(ad(xi)).
+  static AdjointMatrix AlgebraAdjoint(const Tangent& xi) {
+    const Vector3 v = xi.template head<3>();
+    const Matrix3 w = So3<Scalar>::Hat(xi.template segment<3>(3));
+    AdjointMatrix ad = AdjointMatrix::Zero();
+    ad.template block<3, 3>(0, 0) = w + xi(6) * Matrix3::Identity();
+    ad.template block<3, 3>(0, 3) = So3<Scalar>::Hat(v);
+    ad.template block<3, 1>(0, 6) = -v;
+    ad.template block<3, 3>(3, 3) = w;
+    return ad;
+  }
+
+  // Jacobians of Exp with the same meaning as So3's / Se3's. Jl = sum_k ad(xi)^k / (k+1)!, summed until the terms
+  // fall below machine precision (at most kMaxSeriesTerms terms, enough for rotation angle <= pi and |sigma| <= 3 to
+  // full precision; pose-graph residuals are far smaller). The inverses are LU inverses of that 7x7 matrix;
+  // Jr(xi) = Jl(-xi).
+  static AdjointMatrix LeftJacobian(const Tangent& xi) {
+    const AdjointMatrix ad = AlgebraAdjoint(xi);
+    // The terms shrink by about rho / k once k > rho (the translation part of ad is nilpotent and adds at most
+    // a factor k), so stop only past that point.
+    const Scalar rho = xi.template segment<3>(3).norm() + std::abs(xi(6));
+    AdjointMatrix sum = AdjointMatrix::Identity();
+    AdjointMatrix term = AdjointMatrix::Identity();
+    for (int k = 1; k <= kMaxSeriesTerms; ++k) {
+      term = term * ad / Scalar(k + 1);
+      sum += term;
+      if (Scalar(k + 1) > Scalar(2) * rho &&
+          term.template lpNorm<Eigen::Infinity>() <=
+              std::numeric_limits<Scalar>::epsilon() * Scalar(0.01) * sum.template lpNorm<Eigen::Infinity>()) {
+        break;
+      }
+    }
+    return sum;
+  }
+  static AdjointMatrix RightJacobian(const Tangent& xi) { return LeftJacobian(-xi); }
+  static AdjointMatrix InverseLeftJacobian(const Tangent& xi) { return LeftJacobian(xi).partialPivLu().inverse(); }
+  static AdjointMatrix InverseRightJacobian(const Tangent& xi) { return InverseLeftJacobian(-xi); }
+
+  // W(omega, sigma) = integral_0^1 exp(sigma t) Exp(omega t) dt = a I + b Hat(omega) + c Hat(omega)^2, the map
+  // from v to the translation of Exp([v; omega; sigma]). Coefficients in lie_coefficients.h (accurate at every
+  // angle and scale, including sigma = 0 and theta = 0).
+  static Matrix3 TranslationJacobian(const Vector3& omega, Scalar sigma) {
+    const auto k = lie_coefficients::ComputeSim3Coefficients(omega.norm(), sigma);
+    const Matrix3 w = So3<Scalar>::Hat(omega);
+    return k.a * Matrix3::Identity() + k.b * w + k.c * w * w;
+  }
+  // W^-1 in closed form (same span {I, W, W^2}); used by Log. Invertible for rotation angle < 2 pi.
+  static Matrix3 InverseTranslationJacobian(const Vector3& omega, Scalar sigma) {
+    const auto k = lie_coefficients::ComputeSim3Coefficients(omega.norm(), sigma);
+    const Matrix3 w = So3<Scalar>::Hat(omega);
+    return k.alpha * Matrix3::Identity() + k.beta * w + k.gamma * w * w;
+  }
+
+  static constexpr int kMaxSeriesTerms = 80;
 
  private:
   So3<Scalar> rotation_;

@@ -12,6 +12,8 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "common/geometry/lie_coefficients.h"
+
 namespace hislam {
 
 template <typename Scalar>
@@ -30,17 +32,9 @@ class So3 {
   static So3 FromMatrix(const Matrix3& rotation) { return So3(Quaternion(rotation)); }
 
   static So3 Exp(const Tangent& omega) {
-    const Scalar theta_sq = omega.squaredNorm();
-    const Scalar theta = std::sqrt(theta_sq);
-    Scalar real, imag_factor;
-    if (theta < SmallAngle()) {
-      // Taylor series of cos(theta/2) and sin(theta/2)/theta.
-      real = Scalar(1) - theta_sq / Scalar(8);
-      imag_factor = Scalar(0.5) - theta_sq / Scalar(48);
-    } else {
-      real = std::cos(Scalar(0.5) * theta);
-      imag_factor = std::sin(Scalar(0.5) * theta) / theta;
-    }
+    const Scalar theta = omega.norm();
+    const Scalar real = std::cos(Scalar(0.5) * theta);
+    const Scalar imag_factor = lie_coefficients::HalfSinc(theta);  // sin(theta/2) / theta, series near 0
     return So3(Quaternion(real, imag_factor * omega.x(), imag_factor * omega.y(), imag_factor * omega.z()));
   }
 
@@ -73,6 +67,27 @@ class So3 {
   Vector3 operator*(const Vector3& point) const { return quaternion_ * point; }
   // Adjoint: Exp(Adj() * omega) = R Exp(omega) R^-1.
   Matrix3 Adjoint() const { return Matrix(); }
+  // Adjoint of the Lie algebra: ad(a) b = [a, b] = a x b.
+  static Matrix3 AlgebraAdjoint(const Tangent& omega) { return Hat(omega); }
+
+  // Jacobians of Exp (Barfoot, "State Estimation for Robotics", Sec. 7.1.3), for small delta:
+  //   Exp(omega + delta) ~ Exp(LeftJacobian(omega) delta) Exp(omega) = Exp(omega) Exp(RightJacobian(omega) delta),
+  //   Log(Exp(delta) R) ~ Log(R) + InverseLeftJacobian(Log(R)) delta,
+  //   Log(R Exp(delta)) ~ Log(R) + InverseRightJacobian(Log(R)) delta.
+  // Jl = I + (1 - cos t)/t^2 W + (t - sin t)/t^3 W^2 with W = Hat(omega); Jr(omega) = Jl(-omega). The inverses are
+  // singular at t = 2 pi (Log returns t <= pi).
+  static Matrix3 LeftJacobian(const Tangent& omega) {
+    const Scalar theta = omega.norm();
+    const Matrix3 w = Hat(omega);
+    return Matrix3::Identity() + lie_coefficients::Cos1(theta) * w + lie_coefficients::Sin3(theta) * w * w;
+  }
+  static Matrix3 RightJacobian(const Tangent& omega) { return LeftJacobian(-omega); }
+  static Matrix3 InverseLeftJacobian(const Tangent& omega) {
+    const Scalar theta = omega.norm();
+    const Matrix3 w = Hat(omega);
+    return Matrix3::Identity() - Scalar(0.5) * w + lie_coefficients::InvJ(theta) * w * w;
+  }
+  static Matrix3 InverseRightJacobian(const Tangent& omega) { return InverseLeftJacobian(-omega); }
 
   Matrix3 Matrix() const { return quaternion_.toRotationMatrix(); }
   const Quaternion& quaternion() const { return quaternion_; }
@@ -82,7 +97,8 @@ class So3 {
     return So3<Other>(quaternion_.template cast<Other>());
   }
 
-  // Angle threshold below which Taylor expansions are used.
+  // Angle threshold below which Log uses its Taylor expansion (2 atan2(n, w) / n is exact above it). The Jacobian
+  // coefficients use the thresholds in lie_coefficients.h.
   static constexpr Scalar SmallAngle() { return sizeof(Scalar) == 4 ? Scalar(1e-4) : Scalar(1e-8); }
 
  private:

@@ -1,0 +1,3 @@
+add_executable(hislam_dataset main.cc)
+target_include_directories(hislam_dataset PRIVATE ${HISLAM_CLI11_INCLUDE})
+target_link_libraries(hislam_dataset PRIVATE hislam_datasets hislam_camera hislam_io hislam_core)
