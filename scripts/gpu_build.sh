@@ -21,8 +21,11 @@ while [ $# -gt 0 ]; do
   esac
 done
 
-if [ -f "$bundle" ] && [ ! -f /usr/include/eigen3/Eigen/Core ]; then
+if [ -f "$bundle" ]; then
   tar xzf "$bundle" -C /
+elif [ ! -f /usr/lib/x86_64-linux-gnu/cmake/absl/abslConfig.cmake ]; then
+  echo "no $bundle and no Debian development files: run ../shared/tools/gpu-bundle.sh .gpu-bundle first" >&2
+  exit 1
 fi
 torch_prefix=$(python3 -c 'import torch; print(torch.utils.cmake_prefix_path)')
 cxx11_abi=$(python3 -c 'import torch; print(int(torch._C._GLIBCXX_USE_CXX11_ABI))')
@@ -37,5 +40,5 @@ cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DHISLAM_WITH_CUDA=ON -DHISLAM_WITH_OPENCV=OFF
 cmake --build "$build_dir" --parallel "$(nproc)"
 if [ "$run_tests" = 1 ]; then
-  ctest --test-dir "$build_dir" --output-on-failure --parallel 4
+  ctest --test-dir "$build_dir" --output-on-failure --parallel "${HISLAM_TEST_JOBS:-8}"
 fi

@@ -3,7 +3,7 @@ hislam_add_library(NAME hislam_geometry
   SRCS umeyama.cc
   DEPS hislam_core Eigen3::Eigen absl::status absl::statusor absl::strings absl::str_format)
 
-# Batched Lie groups on torch tensors. Shared, so that libtorch's include directories stay with its users only;
+# Batched Lie groups on torch tensors. Shared, so that libtorch's include directories stay with its users;
 # torch is PUBLIC because the API takes and returns tensors.
 hislam_add_library(NAME hislam_geometry_tensor SHARED
   SRCS lie_tensor.cc

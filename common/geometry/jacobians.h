@@ -1,4 +1,5 @@
-// Jacobians of the point action y = T * x used by bundle adjustment (dense BA, PGBA), for SO(3), SE(3), Sim(3).
+// Jacobians of the point action y = T * x used by bundle adjustment (dense BA, PGBA), for SO(3), SE(3),
+// Sim(3).
 //
 // Two perturbations (see so3.h):
 //   left:  d(Exp(delta) * T * x) / d(delta) at delta = 0 -- the perturbation lives in T's target frame (world
@@ -16,19 +17,21 @@
 
 namespace hislam {
 
-// ---- SO(3): 3x3 --------------------------------------------------------------------------------------------------
+// ---- SO(3): 3x3 -------------------------------------------------------------------------------------------
 // Exp(w) y ~ y + w x y = y - Hat(y) w.
 template <typename Scalar>
 Eigen::Matrix<Scalar, 3, 3> So3ActionJacobianLeftAtPoint(const Eigen::Matrix<Scalar, 3, 1>& point_in_target) {
   return -So3<Scalar>::Hat(point_in_target);
 }
 template <typename Scalar>
-Eigen::Matrix<Scalar, 3, 3> ActionJacobianLeft(const So3<Scalar>& rotation, const Eigen::Matrix<Scalar, 3, 1>& x) {
+Eigen::Matrix<Scalar, 3, 3> ActionJacobianLeft(const So3<Scalar>& rotation,
+                                               const Eigen::Matrix<Scalar, 3, 1>& x) {
   return So3ActionJacobianLeftAtPoint<Scalar>(rotation * x);
 }
 // R Exp(w) x ~ R (x - Hat(x) w).
 template <typename Scalar>
-Eigen::Matrix<Scalar, 3, 3> ActionJacobianRight(const So3<Scalar>& rotation, const Eigen::Matrix<Scalar, 3, 1>& x) {
+Eigen::Matrix<Scalar, 3, 3> ActionJacobianRight(const So3<Scalar>& rotation,
+                                                const Eigen::Matrix<Scalar, 3, 1>& x) {
   return -rotation.Matrix() * So3<Scalar>::Hat(x);
 }
 // d(R x)/dx = R.
@@ -37,7 +40,7 @@ Eigen::Matrix<Scalar, 3, 3> PointJacobian(const So3<Scalar>& rotation) {
   return rotation.Matrix();
 }
 
-// ---- SE(3): 3x6 --------------------------------------------------------------------------------------------------
+// ---- SE(3): 3x6 -------------------------------------------------------------------------------------------
 // Exp([v; w]) y ~ y + v + w x y: [I, -Hat(y)].
 template <typename Scalar>
 Eigen::Matrix<Scalar, 3, 6> Se3ActionJacobianLeftAtPoint(const Eigen::Matrix<Scalar, 3, 1>& point_in_target) {
@@ -47,12 +50,14 @@ Eigen::Matrix<Scalar, 3, 6> Se3ActionJacobianLeftAtPoint(const Eigen::Matrix<Sca
   return jacobian;
 }
 template <typename Scalar>
-Eigen::Matrix<Scalar, 3, 6> ActionJacobianLeft(const Se3<Scalar>& pose, const Eigen::Matrix<Scalar, 3, 1>& x) {
+Eigen::Matrix<Scalar, 3, 6> ActionJacobianLeft(const Se3<Scalar>& pose,
+                                               const Eigen::Matrix<Scalar, 3, 1>& x) {
   return Se3ActionJacobianLeftAtPoint<Scalar>(pose * x);
 }
 // T Exp([v; w]) x ~ R (x + v + w x x) + t: R [I, -Hat(x)].
 template <typename Scalar>
-Eigen::Matrix<Scalar, 3, 6> ActionJacobianRight(const Se3<Scalar>& pose, const Eigen::Matrix<Scalar, 3, 1>& x) {
+Eigen::Matrix<Scalar, 3, 6> ActionJacobianRight(const Se3<Scalar>& pose,
+                                                const Eigen::Matrix<Scalar, 3, 1>& x) {
   const Eigen::Matrix<Scalar, 3, 3> r = pose.rotation().Matrix();
   Eigen::Matrix<Scalar, 3, 6> jacobian;
   jacobian.template leftCols<3>() = r;
@@ -65,10 +70,11 @@ Eigen::Matrix<Scalar, 3, 3> PointJacobian(const Se3<Scalar>& pose) {
   return pose.rotation().Matrix();
 }
 
-// ---- Sim(3): 3x7 -------------------------------------------------------------------------------------------------
+// ---- Sim(3): 3x7 ------------------------------------------------------------------------------------------
 // Exp([v; w; sigma]) y ~ y + v + w x y + sigma y: [I, -Hat(y), y].
 template <typename Scalar>
-Eigen::Matrix<Scalar, 3, 7> Sim3ActionJacobianLeftAtPoint(const Eigen::Matrix<Scalar, 3, 1>& point_in_target) {
+Eigen::Matrix<Scalar, 3, 7> Sim3ActionJacobianLeftAtPoint(
+    const Eigen::Matrix<Scalar, 3, 1>& point_in_target) {
   Eigen::Matrix<Scalar, 3, 7> jacobian;
   jacobian.template leftCols<3>().setIdentity();
   jacobian.template block<3, 3>(0, 3) = -So3<Scalar>::Hat(point_in_target);
@@ -76,12 +82,14 @@ Eigen::Matrix<Scalar, 3, 7> Sim3ActionJacobianLeftAtPoint(const Eigen::Matrix<Sc
   return jacobian;
 }
 template <typename Scalar>
-Eigen::Matrix<Scalar, 3, 7> ActionJacobianLeft(const Sim3<Scalar>& pose, const Eigen::Matrix<Scalar, 3, 1>& x) {
+Eigen::Matrix<Scalar, 3, 7> ActionJacobianLeft(const Sim3<Scalar>& pose,
+                                               const Eigen::Matrix<Scalar, 3, 1>& x) {
   return Sim3ActionJacobianLeftAtPoint<Scalar>(pose * x);
 }
 // T Exp([v; w; sigma]) x ~ s R (x + v + w x x + sigma x) + t: s R [I, -Hat(x), x].
 template <typename Scalar>
-Eigen::Matrix<Scalar, 3, 7> ActionJacobianRight(const Sim3<Scalar>& pose, const Eigen::Matrix<Scalar, 3, 1>& x) {
+Eigen::Matrix<Scalar, 3, 7> ActionJacobianRight(const Sim3<Scalar>& pose,
+                                                const Eigen::Matrix<Scalar, 3, 1>& x) {
   const Eigen::Matrix<Scalar, 3, 3> sr = pose.scale() * pose.rotation().Matrix();
   Eigen::Matrix<Scalar, 3, 7> jacobian;
   jacobian.template leftCols<3>() = sr;

@@ -1,11 +1,12 @@
 // Scalar coefficient functions of the SO(3) / SE(3) / Sim(3) exponential maps and their Jacobians, evaluated
 // accurately for float and double at every angle, including theta = 0.
 //
-// Why this file exists: the closed forms (1 - cos t) / t^2, (t - sin t) / t^3, ... cancel catastrophically for
-// small t (in float, (1 - cos t) / t^2 is already 10% wrong at t = 1e-3). Each function below switches to its
-// Taylor series (five terms, Horner in t^2) below a per-type threshold where the series' truncation error is far
-// below machine precision, and uses a cancellation-free closed form above it. The same series coefficients are
-// used by the batched libtorch code (lie_tensor.cc), so both implementations agree branch for branch.
+// Why this file exists: the closed forms (1 - cos t) / t^2, (t - sin t) / t^3, ... cancel catastrophically
+// for small t (in float, (1 - cos t) / t^2 is already 10% wrong at t = 1e-3). Each function below switches to
+// its Taylor series (five terms, Horner in t^2) below a per-type threshold where the series' truncation error
+// is far below machine precision, and uses a cancellation-free closed form above it. The same series
+// coefficients are used by the batched libtorch code (lie_tensor.cc), so both implementations agree branch
+// for branch.
 //
 // Names (theta = rotation angle):
 //   HalfSinc(t)  = sin(t/2) / t                      (imaginary factor of the quaternion Exp)
@@ -40,16 +41,17 @@ inline constexpr double kQ2Series[kNumSeriesTerms] = {1.0 / 24, -1.0 / 720, 1.0 
 inline constexpr double kQ3Series[kNumSeriesTerms] = {1.0 / 120, -1.0 / 2520, 1.0 / 120960, -1.0 / 9979200,
                                                       1.0 / 1245404160};
 
-// Angle below which the series above are used. At the threshold the first omitted term (t^10) is < 1e-9 of the
-// leading one for float (t = 1) and < 1e-19 for double (t = 0.1), while the closed forms' cancellation error there is
-// a few ulps of the products they enter.
+// Angle below which the series above are used. At the threshold the first omitted term (t^10) is < 1e-9 of
+// the leading one for float (t = 1) and < 1e-19 for double (t = 0.1), while the closed forms' cancellation
+// error there is a few ulps of the products they enter.
 template <typename Scalar>
 constexpr Scalar SeriesThreshold() {
   return sizeof(Scalar) == 4 ? Scalar(1.0) : Scalar(0.1);
 }
 
-// Sim(3): below this norm of (sigma, theta) the translation Jacobian uses its second-order double series; above it
-// the cancellation-free closed form (see Sim3Coefficients) is accurate to a few ulps of its products.
+// Sim(3): below this norm of (sigma, theta) the translation Jacobian uses its second-order double series;
+// above it the cancellation-free closed form (see Sim3Coefficients) is accurate to a few ulps of its
+// products.
 template <typename Scalar>
 constexpr Scalar Sim3SeriesThreshold() {
   return sizeof(Scalar) == 4 ? Scalar(1e-2) : Scalar(1e-5);
@@ -121,8 +123,8 @@ Scalar ExpM1OverX(Scalar sigma) {
   return std::expm1(sigma) / sigma;
 }
 
-// Coefficients of the Sim(3) translation Jacobian W = a I + b Hat(omega) + c Hat(omega)^2, where
-// W = integral_0^1 exp(sigma t) Exp(omega t) dt maps v to the translation of Exp([v; omega; sigma]), and of its
+// Coefficients of the Sim(3) translation Jacobian W = a I + b Hat(omega) + c Hat(omega)^2, where W =
+// integral_0^1 exp(sigma t) Exp(omega t) dt maps v to the translation of Exp([v; omega; sigma]), and of its
 // inverse W^-1 = alpha I + beta Hat(omega) + gamma Hat(omega)^2 (closed form because Hat^3 = -theta^2 Hat).
 template <typename Scalar>
 struct Sim3Coefficients {
@@ -132,8 +134,8 @@ struct Sim3Coefficients {
 
 // With r^2 = sigma^2 + theta^2, the integrals written so that nothing is divided by theta alone:
 //   b = (sigma e^s Sinc - expm1(s) cos t + t^2 Cos1) / r^2,   c = (sigma e^s Cos1 + a - e^s Sinc) / r^2.
-// Their rounding error is O(eps / r) relative, i.e. O(eps) in b Hat and c Hat^2, which is why the series is needed
-// only for r -> 0 (where r^2 would underflow).
+// Their rounding error is O(eps / r) relative, i.e. O(eps) in b Hat and c Hat^2, which is why the series is
+// needed only for r -> 0 (where r^2 would underflow).
 template <typename Scalar>
 Sim3Coefficients<Scalar> ComputeSim3Coefficients(Scalar theta, Scalar sigma) {
   Sim3Coefficients<Scalar> k;

@@ -13,7 +13,7 @@ namespace {
 using torch::Tensor;
 namespace lc = lie_coefficients;
 
-// ---- Argument checks (programmer errors) -------------------------------------------------------------------------
+// ---- Argument checks (programmer errors) ------------------------------------------------------------------
 
 void CheckFloating(const Tensor& t, const char* function) {
   TORCH_CHECK(t.scalar_type() == torch::kFloat || t.scalar_type() == torch::kDouble, function,
@@ -44,7 +44,7 @@ double ExpM1OverXThreshold(const Tensor& t) {
 }
 double LogSmallAngle(const Tensor& t) { return IsDouble(t) ? So3d::SmallAngle() : So3f::SmallAngle(); }
 
-// ---- Small building blocks (all broadcasting) ----------------------------------------------------------------------
+// ---- Small building blocks (all broadcasting) -------------------------------------------------------------
 
 Tensor Component(const Tensor& t, int64_t i) { return t.select(-1, i); }
 
@@ -66,9 +66,7 @@ Tensor QuatMul(const Tensor& p, const Tensor& q) {
                       -1);
 }
 
-Tensor QuatConjugate(const Tensor& q) {
-  return torch::cat({-q.narrow(-1, 0, 3), q.narrow(-1, 3, 1)}, -1);
-}
+Tensor QuatConjugate(const Tensor& q) { return torch::cat({-q.narrow(-1, 0, 3), q.narrow(-1, 3, 1)}, -1); }
 
 Tensor Normalized(const Tensor& q) { return q / q.norm(2, -1, /*keepdim=*/true); }
 
@@ -91,9 +89,9 @@ Tensor Horner(const double (&c)[lc::kNumSeriesTerms], const Tensor& x) {
   return result;
 }
 
-// Coefficients of one rotation angle theta ([..., 1]), mirroring lie_coefficients.h branch for branch: below the
-// series threshold the Taylor series, above it the closed form evaluated at a theta that is never small (so the
-// unused branch of torch::where never divides by zero).
+// Coefficients of one rotation angle theta ([..., 1]), mirroring lie_coefficients.h branch for branch: below
+// the series threshold the Taylor series, above it the closed form evaluated at a theta that is never small
+// (so the unused branch of torch::where never divides by zero).
 struct AngleTerms {
   explicit AngleTerms(const Tensor& omega) {
     theta_sq = Dot(omega, omega);
@@ -148,7 +146,8 @@ struct Sim3Terms {
     const Tensor es = sigma.exp();
     const Tensor sinc = angle.Sinc();
     const Tensor cos1 = angle.Cos1();
-    const Tensor b_closed = (sigma * es * sinc - torch::expm1(sigma) * angle.theta.cos() + theta_sq * cos1) / safe_r_sq;
+    const Tensor b_closed =
+        (sigma * es * sinc - torch::expm1(sigma) * angle.theta.cos() + theta_sq * cos1) / safe_r_sq;
     const Tensor c_closed = (sigma * es * cos1 + a - es * sinc) / safe_r_sq;
     const Tensor b_series = 0.5 + sigma / 3 + sigma_sq / 8 - theta_sq / 24;
     const Tensor c_series = 1.0 / 6 + sigma / 8 + sigma_sq / 20 - theta_sq / 120;
@@ -172,9 +171,9 @@ Tensor Sim3ActJacobianImpl(const Tensor& y) {
   std::vector<int64_t> shape(y.sizes().begin(), y.sizes().end() - 1);
   shape.push_back(3);
   shape.push_back(7);
-  return torch::stack({o, z, z, z, y2, -y1, y0,  //
-                       z, o, z, -y2, z, y0, y1,  //
-                       z, z, o, y1, -y0, z, y2},
+  return torch::stack({o, z, z, z,   y2,  -y1, y0,  //
+                       z, o, z, -y2, z,   y0,  y1,  //
+                       z, z, o, y1,  -y0, z,   y2},
                       -1)
       .reshape(shape);
 }
@@ -189,7 +188,7 @@ Tensor IdentityQuaternion(at::IntArrayRef batch_shape, const torch::TensorOption
 
 }  // namespace
 
-// ---- SO(3) ---------------------------------------------------------------------------------------------------------
+// ---- SO(3) ------------------------------------------------------------------------------------------------
 
 Tensor So3Exp(const Tensor& omega) {
   CheckLastDim(omega, 3, "So3Exp");
@@ -251,14 +250,18 @@ Tensor So3FromMatrix(const Tensor& r) {
   const Tensor r00 = e(0, 0), r11 = e(1, 1), r22 = e(2, 2);
   // Four candidates, each 4 q_k q (k = w, x, y, z); the one with the largest q_k^2 is the best conditioned
   // (Shepperd's method), chosen per element without a host round trip.
-  const Tensor cw = torch::stack({e(2, 1) - e(1, 2), e(0, 2) - e(2, 0), e(1, 0) - e(0, 1), 1 + r00 + r11 + r22}, -1);
-  const Tensor cx = torch::stack({1 + r00 - r11 - r22, e(0, 1) + e(1, 0), e(0, 2) + e(2, 0), e(2, 1) - e(1, 2)}, -1);
-  const Tensor cy = torch::stack({e(0, 1) + e(1, 0), 1 - r00 + r11 - r22, e(1, 2) + e(2, 1), e(0, 2) - e(2, 0)}, -1);
-  const Tensor cz = torch::stack({e(0, 2) + e(2, 0), e(1, 2) + e(2, 1), 1 - r00 - r11 + r22, e(1, 0) - e(0, 1)}, -1);
+  const Tensor cw =
+      torch::stack({e(2, 1) - e(1, 2), e(0, 2) - e(2, 0), e(1, 0) - e(0, 1), 1 + r00 + r11 + r22}, -1);
+  const Tensor cx =
+      torch::stack({1 + r00 - r11 - r22, e(0, 1) + e(1, 0), e(0, 2) + e(2, 0), e(2, 1) - e(1, 2)}, -1);
+  const Tensor cy =
+      torch::stack({e(0, 1) + e(1, 0), 1 - r00 + r11 - r22, e(1, 2) + e(2, 1), e(0, 2) - e(2, 0)}, -1);
+  const Tensor cz =
+      torch::stack({e(0, 2) + e(2, 0), e(1, 2) + e(2, 1), 1 - r00 - r11 + r22, e(1, 0) - e(0, 1)}, -1);
   const Tensor candidates = torch::stack({cw, cx, cy, cz}, -2);  // [..., 4, 4]
-  const Tensor leading = torch::stack({1 + r00 + r11 + r22, 1 + r00 - r11 - r22, 1 - r00 + r11 - r22,
-                                       1 - r00 - r11 + r22},
-                                      -1);  // 4 [w^2, x^2, y^2, z^2]
+  const Tensor leading =
+      torch::stack({1 + r00 + r11 + r22, 1 + r00 - r11 - r22, 1 - r00 + r11 - r22, 1 - r00 - r11 + r22},
+                   -1);  // 4 [w^2, x^2, y^2, z^2]
   std::vector<int64_t> index_shape(candidates.sizes().begin(), candidates.sizes().end());
   index_shape[index_shape.size() - 2] = 1;
   const Tensor index = leading.argmax(-1, /*keepdim=*/true).unsqueeze(-1).expand(index_shape);
@@ -275,7 +278,7 @@ Tensor Hat(const Tensor& omega) {
   return torch::stack({o, -z, y, z, o, -x, -y, x, o}, -1).reshape(shape);
 }
 
-// ---- SE(3) ---------------------------------------------------------------------------------------------------------
+// ---- SE(3) ------------------------------------------------------------------------------------------------
 
 Tensor Se3Identity(at::IntArrayRef batch_shape, const torch::TensorOptions& options) {
   std::vector<int64_t> shape(batch_shape.begin(), batch_shape.end());
@@ -363,7 +366,8 @@ Tensor Se3ActJacobian(const Tensor& pose, const Tensor& points) {
 
 Tensor Se3ToMatrix(const Tensor& pose) {
   CheckLastDim(pose, 7, "Se3ToMatrix");
-  const Tensor top = torch::cat({So3ToMatrix(Rotation(pose)), Translation(pose).unsqueeze(-1)}, -1);  // [..., 3, 4]
+  // [..., 3, 4] = [R, t]
+  const Tensor top = torch::cat({So3ToMatrix(Rotation(pose)), Translation(pose).unsqueeze(-1)}, -1);
   Tensor bottom = torch::zeros_like(top.narrow(-2, 0, 1));
   bottom.select(-1, 3).fill_(1);
   return torch::cat({top, bottom}, -2);
@@ -377,7 +381,7 @@ Tensor Se3FromMatrix(const Tensor& m) {
   return torch::cat({m.narrow(-2, 0, 3).select(-1, 3), q}, -1);
 }
 
-// ---- Sim(3) --------------------------------------------------------------------------------------------------------
+// ---- Sim(3) -----------------------------------------------------------------------------------------------
 
 Tensor Sim3Identity(at::IntArrayRef batch_shape, const torch::TensorOptions& options) {
   std::vector<int64_t> shape(batch_shape.begin(), batch_shape.end());
@@ -459,8 +463,8 @@ Tensor Sim3AdjointTransposeTimes(const Tensor& pose, const Tensor& a) {
   const Tensor a_v = a.narrow(-1, 0, 3);
   const Tensor a_w = a.narrow(-1, 3, 3);
   const Tensor a_s = a.narrow(-1, 6, 1);
-  return torch::cat({Scale(pose) * QuatRotate(q_inv, a_v), QuatRotate(q_inv, a_w - Cross(t, a_v)), a_s - Dot(t, a_v)},
-                    -1);
+  return torch::cat(
+      {Scale(pose) * QuatRotate(q_inv, a_v), QuatRotate(q_inv, a_w - Cross(t, a_v)), a_s - Dot(t, a_v)}, -1);
 }
 
 Tensor Sim3Act(const Tensor& pose, const Tensor& points) {
@@ -500,7 +504,7 @@ Tensor Sim3FromMatrix(const Tensor& m) {
   return torch::cat({m.narrow(-2, 0, 3).select(-1, 3), q, s}, -1);
 }
 
-// ---- Conversions ---------------------------------------------------------------------------------------------------
+// ---- Conversions ------------------------------------------------------------------------------------------
 
 Tensor Se3ToSim3(const Tensor& pose) {
   CheckLastDim(pose, 7, "Se3ToSim3");
@@ -521,26 +525,29 @@ void AppendSe3(const Se3d& pose, std::vector<double>* data) {
 }
 
 Tensor FromData(std::vector<double> data, std::vector<int64_t> shape, const torch::TensorOptions& options) {
-  return torch::from_blob(data.data(), shape, torch::TensorOptions().dtype(torch::kFloat64)).clone().to(options);
+  return torch::from_blob(data.data(), shape, torch::TensorOptions().dtype(torch::kFloat64))
+      .clone()
+      .to(options);
 }
 
 // Validated copy of a [..., size] tensor as row-major doubles on the CPU.
 absl::StatusOr<std::vector<double>> ToHostDoubles(const Tensor& tensor, int64_t size, const char* function) {
   if (!tensor.defined() || tensor.dim() < 1 || tensor.size(-1) != size) {
-    return absl::InvalidArgumentError(absl::StrCat(function, ": expected a tensor of shape [..., ", size, "], got ",
-                                                   tensor.defined() ? c10::str(tensor.sizes()) : "undefined"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(function, ": expected a tensor of shape [..., ", size, "], got ",
+                     tensor.defined() ? c10::str(tensor.sizes()) : "undefined"));
   }
   if (!tensor.is_floating_point()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(function, ": expected a floating-point tensor, got ", c10::toString(tensor.scalar_type())));
+    return absl::InvalidArgumentError(absl::StrCat(function, ": expected a floating-point tensor, got ",
+                                                   c10::toString(tensor.scalar_type())));
   }
   try {
     const Tensor host = tensor.detach().to(torch::kCPU, torch::kFloat64).contiguous();
     std::vector<double> data(host.data_ptr<double>(), host.data_ptr<double>() + host.numel());
     for (size_t i = 0; i < data.size(); ++i) {
       if (!std::isfinite(data[i])) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(function, ": non-finite value in element ", i / size, " (component ", i % size, ")"));
+        return absl::InvalidArgumentError(absl::StrCat(function, ": non-finite value in element ", i / size,
+                                                       " (component ", i % size, ")"));
       }
     }
     return data;
@@ -552,7 +559,8 @@ absl::StatusOr<std::vector<double>> ToHostDoubles(const Tensor& tensor, int64_t 
 absl::StatusOr<Se3d> Se3FromData(const double* d, size_t element, const char* function) {
   const Eigen::Quaterniond q(d[6], d[3], d[4], d[5]);
   if (!(q.norm() > 1e-12)) {
-    return absl::InvalidArgumentError(absl::StrCat(function, ": element ", element, " has a zero quaternion"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(function, ": element ", element, " has a zero quaternion"));
   }
   return Se3d(So3d(q), Eigen::Vector3d(d[0], d[1], d[2]));
 }

@@ -90,8 +90,8 @@ class Se3 {
     return xi;
   }
 
-  // Adjoint of the Lie algebra, ad(a) b = Vee(Hat(a) Hat(b) - Hat(b) Hat(a)) = [[Hat(w), Hat(v)], [0, Hat(w)]].
-  // Ad(Exp(xi)) = exp(ad(xi)).
+  // Adjoint of the Lie algebra, ad(a) b = Vee(Hat(a) Hat(b) - Hat(b) Hat(a)):
+  //   ad([v; w]) = [[Hat(w), Hat(v)], [0, Hat(w)]],   Ad(Exp(xi)) = exp(ad(xi)).
   static AdjointMatrix AlgebraAdjoint(const Tangent& xi) {
     AdjointMatrix ad = AdjointMatrix::Zero();
     const Matrix3 w = So3<Scalar>::Hat(xi.template tail<3>());
@@ -101,11 +101,11 @@ class Se3 {
     return ad;
   }
 
-  // Jacobians of Exp with the same meaning as So3's (Exp(xi + d) ~ Exp(Jl d) Exp(xi) = Exp(xi) Exp(Jr d), and the
-  // inverses for Log). Closed form Jl = [[J, Q], [0, J]] with J the SO(3) left Jacobian and Q(v, omega) from
-  // Barfoot, "State Estimation for Robotics", eq. 7.86 (his xi = [rho; phi] is our [v; omega]); Jr(xi) = Jl(-xi),
-  // Jl^-1 = [[J^-1, -J^-1 Q J^-1], [0, J^-1]]. The pose-graph BA uses InverseRightJacobian of the relative-pose
-  // residual. The inverses are singular at rotation angle 2 pi.
+  // Jacobians of Exp with the same meaning as So3's (Exp(xi + d) ~ Exp(Jl d) Exp(xi) = Exp(xi) Exp(Jr d), and
+  // the inverses for Log). Closed form Jl = [[J, Q], [0, J]] with J the SO(3) left Jacobian and Q(v, omega)
+  // from Barfoot, "State Estimation for Robotics", eq. 7.86 (his xi = [rho; phi] is our [v; omega]); Jr(xi) =
+  // Jl(-xi), Jl^-1 = [[J^-1, -J^-1 Q J^-1], [0, J^-1]]. The pose-graph BA uses InverseRightJacobian of the
+  // relative-pose residual. The inverses are singular at rotation angle 2 pi.
   static AdjointMatrix LeftJacobian(const Tangent& xi) {
     const Vector3 omega = xi.template tail<3>();
     const Matrix3 j = So3<Scalar>::LeftJacobian(omega);
@@ -127,7 +127,8 @@ class Se3 {
   }
   static AdjointMatrix InverseRightJacobian(const Tangent& xi) { return InverseLeftJacobian(-xi); }
 
-  // The off-diagonal block of the SE(3) left Jacobian (Barfoot eq. 7.86), with cancellation-free coefficients.
+  // The off-diagonal block of the SE(3) left Jacobian (Barfoot eq. 7.86), with cancellation-free
+  // coefficients.
   static Matrix3 QMatrix(const Vector3& v, const Vector3& omega) {
     const Scalar theta = omega.norm();
     const Matrix3 p = So3<Scalar>::Hat(omega);
@@ -142,7 +143,9 @@ class Se3 {
 
   // SO(3) left Jacobian and its inverse; kept for callers that use these names (So3 has the full set).
   static Matrix3 LeftJacobianSo3(const Vector3& omega) { return So3<Scalar>::LeftJacobian(omega); }
-  static Matrix3 InverseLeftJacobianSo3(const Vector3& omega) { return So3<Scalar>::InverseLeftJacobian(omega); }
+  static Matrix3 InverseLeftJacobianSo3(const Vector3& omega) {
+    return So3<Scalar>::InverseLeftJacobian(omega);
+  }
 
  private:
   So3<Scalar> rotation_;

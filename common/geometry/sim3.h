@@ -119,14 +119,14 @@ class Sim3 {
     return ad;
   }
 
-  // Jacobians of Exp with the same meaning as So3's / Se3's. Jl = sum_k ad(xi)^k / (k+1)!, summed until the terms
-  // fall below machine precision (at most kMaxSeriesTerms terms, enough for rotation angle <= pi and |sigma| <= 3 to
-  // full precision; pose-graph residuals are far smaller). The inverses are LU inverses of that 7x7 matrix;
-  // Jr(xi) = Jl(-xi).
+  // Jacobians of Exp with the same meaning as So3's / Se3's. Jl = sum_k ad(xi)^k / (k+1)!, summed until the
+  // terms fall below machine precision (at most kMaxSeriesTerms terms, enough for rotation angle <= pi and
+  // |sigma| <= 3 to full precision; pose-graph residuals are far smaller). The inverses are LU inverses of
+  // that 7x7 matrix; Jr(xi) = Jl(-xi).
   static AdjointMatrix LeftJacobian(const Tangent& xi) {
     const AdjointMatrix ad = AlgebraAdjoint(xi);
-    // The terms shrink by about rho / k once k > rho (the translation part of ad is nilpotent and adds at most
-    // a factor k), so stop only past that point.
+    // The terms shrink by about rho / k once k > rho (the translation part of ad is nilpotent and adds at
+    // most a factor k), so stop only past that point.
     const Scalar rho = xi.template segment<3>(3).norm() + std::abs(xi(6));
     AdjointMatrix sum = AdjointMatrix::Identity();
     AdjointMatrix term = AdjointMatrix::Identity();
@@ -134,20 +134,22 @@ class Sim3 {
       term = term * ad / Scalar(k + 1);
       sum += term;
       if (Scalar(k + 1) > Scalar(2) * rho &&
-          term.template lpNorm<Eigen::Infinity>() <=
-              std::numeric_limits<Scalar>::epsilon() * Scalar(0.01) * sum.template lpNorm<Eigen::Infinity>()) {
+          term.template lpNorm<Eigen::Infinity>() <= std::numeric_limits<Scalar>::epsilon() * Scalar(0.01) *
+                                                         sum.template lpNorm<Eigen::Infinity>()) {
         break;
       }
     }
     return sum;
   }
   static AdjointMatrix RightJacobian(const Tangent& xi) { return LeftJacobian(-xi); }
-  static AdjointMatrix InverseLeftJacobian(const Tangent& xi) { return LeftJacobian(xi).partialPivLu().inverse(); }
+  static AdjointMatrix InverseLeftJacobian(const Tangent& xi) {
+    return LeftJacobian(xi).partialPivLu().inverse();
+  }
   static AdjointMatrix InverseRightJacobian(const Tangent& xi) { return InverseLeftJacobian(-xi); }
 
-  // W(omega, sigma) = integral_0^1 exp(sigma t) Exp(omega t) dt = a I + b Hat(omega) + c Hat(omega)^2, the map
-  // from v to the translation of Exp([v; omega; sigma]). Coefficients in lie_coefficients.h (accurate at every
-  // angle and scale, including sigma = 0 and theta = 0).
+  // W(omega, sigma) = integral_0^1 exp(sigma t) Exp(omega t) dt = a I + b Hat(omega) + c Hat(omega)^2, the
+  // map from v to the translation of Exp([v; omega; sigma]). Coefficients in lie_coefficients.h (accurate at
+  // every angle and scale, including sigma = 0 and theta = 0).
   static Matrix3 TranslationJacobian(const Vector3& omega, Scalar sigma) {
     const auto k = lie_coefficients::ComputeSim3Coefficients(omega.norm(), sigma);
     const Matrix3 w = So3<Scalar>::Hat(omega);

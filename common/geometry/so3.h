@@ -7,10 +7,9 @@
 //   - Perturbations: "left" means T <- Exp(delta) * T, "right" means T <- T * Exp(delta).
 #pragma once
 
-#include <cmath>
-
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <cmath>
 
 #include "common/geometry/lie_coefficients.h"
 
@@ -71,11 +70,12 @@ class So3 {
   static Matrix3 AlgebraAdjoint(const Tangent& omega) { return Hat(omega); }
 
   // Jacobians of Exp (Barfoot, "State Estimation for Robotics", Sec. 7.1.3), for small delta:
-  //   Exp(omega + delta) ~ Exp(LeftJacobian(omega) delta) Exp(omega) = Exp(omega) Exp(RightJacobian(omega) delta),
+  //   Exp(omega + delta) ~ Exp(LeftJacobian(omega) delta) Exp(omega)
+  //                      = Exp(omega) Exp(RightJacobian(omega) delta),
   //   Log(Exp(delta) R) ~ Log(R) + InverseLeftJacobian(Log(R)) delta,
   //   Log(R Exp(delta)) ~ Log(R) + InverseRightJacobian(Log(R)) delta.
-  // Jl = I + (1 - cos t)/t^2 W + (t - sin t)/t^3 W^2 with W = Hat(omega); Jr(omega) = Jl(-omega). The inverses are
-  // singular at t = 2 pi (Log returns t <= pi).
+  // Jl = I + (1 - cos t)/t^2 W + (t - sin t)/t^3 W^2 with W = Hat(omega); Jr(omega) = Jl(-omega). The
+  // inverses are singular at t = 2 pi (Log returns t <= pi).
   static Matrix3 LeftJacobian(const Tangent& omega) {
     const Scalar theta = omega.norm();
     const Matrix3 w = Hat(omega);
@@ -97,8 +97,8 @@ class So3 {
     return So3<Other>(quaternion_.template cast<Other>());
   }
 
-  // Angle threshold below which Log uses its Taylor expansion (2 atan2(n, w) / n is exact above it). The Jacobian
-  // coefficients use the thresholds in lie_coefficients.h.
+  // Angle threshold below which Log uses its Taylor expansion (2 atan2(n, w) / n is exact above it). The
+  // Jacobian coefficients use the thresholds in lie_coefficients.h.
   static constexpr Scalar SmallAngle() { return sizeof(Scalar) == 4 ? Scalar(1e-4) : Scalar(1e-8); }
 
  private:

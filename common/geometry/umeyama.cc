@@ -41,7 +41,7 @@ absl::StatusOr<Sim3d> UmeyamaAlignment(const std::vector<Eigen::Vector3d>& sourc
   mean_source *= inverse_n;
   mean_target *= inverse_n;
 
-  double variance_source = 0.0;  // sigma_x^2
+  double variance_source = 0.0;                          // sigma_x^2
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();  // Sigma_xy = 1/n sum (y - mu_y)(x - mu_x)^T
   for (size_t i = 0; i < source.size(); ++i) {
     const Eigen::Vector3d x = source[i] - mean_source;
@@ -55,10 +55,11 @@ absl::StatusOr<Sim3d> UmeyamaAlignment(const std::vector<Eigen::Vector3d>& sourc
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(covariance, Eigen::ComputeFullU | Eigen::ComputeFullV);
   const Eigen::Vector3d singular_values = svd.singularValues();  // descending
   if (!(singular_values(1) > kRankTolerance * singular_values(0))) {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "UmeyamaAlignment: degenerate point sets (cross-covariance singular values %g %g %g: points identical or "
-        "collinear), the rotation is not unique",
-        singular_values(0), singular_values(1), singular_values(2)));
+    return absl::InvalidArgumentError(
+        absl::StrFormat("UmeyamaAlignment: degenerate point sets (cross-covariance singular values %g %g %g: "
+                        "points identical or "
+                        "collinear), the rotation is not unique",
+                        singular_values(0), singular_values(1), singular_values(2)));
   }
 
   // S = diag(1, 1, -1) when U V^T would be a reflection.

@@ -54,7 +54,7 @@ TEST_P(ProjectionTensorTest, PixelGridHoldsColumnAndRow) {
   const absl::StatusOr<torch::Tensor> grid = PixelGrid(3, 5, device(), dtype());
   ASSERT_TRUE(grid.ok()) << grid.status();
   EXPECT_EQ(grid->sizes(), torch::IntArrayRef({3, 5, 2}));
-  EXPECT_EQ(grid->device(), device());
+  EXPECT_EQ(grid->device().type(), device().type());
   EXPECT_EQ(grid->scalar_type(), dtype());
   const torch::Tensor cpu = grid->to(torch::kCPU, torch::kFloat64);
   for (int v = 0; v < 3; ++v) {
@@ -79,7 +79,7 @@ TEST_P(ProjectionTensorTest, BackProjectThenProjectRoundTrips) {
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(back->homogeneous.sizes(), torch::IntArrayRef({2, height, width, 4}));
   EXPECT_EQ(back->points.sizes(), torch::IntArrayRef({2, height, width, 3}));
-  EXPECT_EQ(back->points.device(), device());
+  EXPECT_EQ(back->points.device().type(), device().type());
   EXPECT_EQ(back->points.scalar_type(), dtype());
   // Homogeneous (x, y, 1, d) and the 3D point (x, y, 1) / d describe the same point.
   EXPECT_TRUE(torch::allclose(back->homogeneous.select(-1, 3), inverse_depth));
@@ -218,7 +218,7 @@ TEST_P(ProjectionTensorTest, ScaleIntrinsicsMatchesTheScalarConvention) {
   const absl::StatusOr<torch::Tensor> eighth = ScaleIntrinsics(TwoIntrinsics(), 1.0 / 8.0, 1.0 / 8.0);
   ASSERT_TRUE(eighth.ok()) << eighth.status();
   EXPECT_EQ(eighth->sizes(), torch::IntArrayRef({2, 4}));
-  EXPECT_EQ(eighth->device(), device());
+  EXPECT_EQ(eighth->device().type(), device().type());
   EXPECT_EQ(eighth->scalar_type(), dtype());
   const PinholeIntrinsics expected = ScaleIntrinsics(k, 1.0 / 8.0, 1.0 / 8.0);
   const torch::Tensor got = eighth->cpu().to(torch::kFloat64)[0];

@@ -1,3 +1,4 @@
+#include "tests/test_util/scratch_dir.h"
 #include "common/eval/depth_metrics.h"
 
 #include <gtest/gtest.h>
@@ -13,7 +14,7 @@ namespace {
 
 std::filesystem::path FreshDir(const std::string& name) {
   const std::filesystem::path dir =
-      std::filesystem::path(::testing::TempDir()) / "hislam_eval_depth_test" / name;
+      hislam::testing::ScratchDir("hislam_eval_depth_test") / name;
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;
@@ -131,6 +132,7 @@ TEST(DepthMetricsTest, MeasuresAnOffsetOnRealIclNuimDepth) {
   // Five real rendered depth maps (1000 units/m); the estimate is each made 12 mm deeper where valid.
   const std::filesystem::path source =
       std::filesystem::path(HISLAM_SHARED_DATA_DIR) / "icl_aug_livingroom1_clean_211" / "depth";
+  if (!std::filesystem::exists(source)) GTEST_SKIP() << "shared test data not found at " << source;
   const std::filesystem::path est_dir = FreshDir("icl_est"), gt_dir = FreshDir("icl_gt");
   for (const char* name : {"00000.png", "00050.png", "00100.png", "00150.png", "00210.png"}) {
     const absl::StatusOr<Gray16Image> gt = ReadGray16Png((source / name).string());

@@ -10,6 +10,7 @@
 #include <sstream>
 #include <string>
 
+#include "tests/test_util/scratch_dir.h"
 #include "common/eval/trajectory_metrics.h"
 #include "common/io/image_codec.h"
 #include "common/io/ply_io.h"
@@ -19,7 +20,7 @@ namespace hislam {
 namespace {
 
 std::filesystem::path TestDir() {
-  const std::filesystem::path dir = std::filesystem::path(::testing::TempDir()) / "hislam_eval_cli_test";
+  const std::filesystem::path dir = hislam::testing::ScratchDir("hislam_eval_cli_test");
   std::filesystem::create_directories(dir);
   return dir;
 }

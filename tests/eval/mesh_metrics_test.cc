@@ -1,3 +1,4 @@
+#include "tests/test_util/scratch_dir.h"
 #include "common/eval/mesh_metrics.h"
 
 #include <gtest/gtest.h>
@@ -71,7 +72,7 @@ TriangleMesh Sphere(double radius, int stacks, int slices) {
 }
 
 std::string TempPath(const std::string& name) {
-  const std::filesystem::path dir = std::filesystem::path(::testing::TempDir()) / "hislam_eval_mesh_test";
+  const std::filesystem::path dir = hislam::testing::ScratchDir("hislam_eval_mesh_test");
   std::filesystem::create_directories(dir);
   return (dir / name).string();
 }

@@ -1,5 +1,7 @@
 #include "common/eval/trajectory_metrics.h"
 
+#include <filesystem>
+
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
@@ -277,6 +279,7 @@ TEST(TrajectoryMetricsTest, EvaluatesRealTumGroundTruthAgainstItsFrameSubset) {
   // 0.067 s before the first mocap sample, so evo's association (max 0.01 s) keeps 16 pairs. The remaining
   // time offsets are < 5 ms, i.e. a few millimetres of motion at most.
   const std::string dir = std::string(HISLAM_SHARED_DATA_DIR) + "/tum_fr3_long_office_17/";
+  if (!std::filesystem::exists(dir)) GTEST_SKIP() << "shared test data not found at " << dir;
   const absl::StatusOr<TrajectoryEvaluation> r =
       EvaluateTumFiles(dir + "groundtruth.txt", dir + "groundtruth_at_frames.txt");
   ASSERT_TRUE(r.ok()) << r.status();

@@ -1,10 +1,11 @@
-// Point-action Jacobians (common/geometry/jacobians.h) against central differences, over SO(3), SE(3), Sim(3).
+// Point-action Jacobians (common/geometry/jacobians.h) against central differences, over SO(3), SE(3),
+// Sim(3).
 #include "common/geometry/jacobians.h"
+
+#include <gtest/gtest.h>
 
 #include <random>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "tests/geometry/lie_test_util.h"
 
@@ -91,7 +92,8 @@ TYPED_TEST(ActionJacobianTest, PointJacobianMatchesNumeric) {
   for (const TangentD& xi : this->Tangents()) {
     const D pose = D::Exp(xi);
     const Eigen::Vector3d x = this->RandomPoint();
-    const auto numeric = NumericJacobian<3>([&](const Eigen::Vector3d& p) -> Eigen::Vector3d { return pose * p; }, x);
+    const auto numeric =
+        NumericJacobian<3>([&](const Eigen::Vector3d& p) -> Eigen::Vector3d { return pose * p; }, x);
     EXPECT_LT(MaxAbsDiff(PointJacobian(ExpOf<TypeParam>(xi)), numeric), this->Tol()) << xi.transpose();
   }
 }
@@ -102,16 +104,19 @@ TYPED_TEST(ActionJacobianTest, RightJacobianIsLeftJacobianTimesAdjoint) {
   for (const TangentD& xi : this->Tangents()) {
     const TypeParam pose = ExpOf<TypeParam>(xi);
     const Eigen::Matrix<Scalar, 3, 1> x = this->RandomPoint().template cast<Scalar>();
-    EXPECT_LT(MaxAbsDiff(ActionJacobianRight(pose, x), ActionJacobianLeft(pose, x) * pose.Adjoint()), this->Tol());
+    EXPECT_LT(MaxAbsDiff(ActionJacobianRight(pose, x), ActionJacobianLeft(pose, x) * pose.Adjoint()),
+              this->Tol());
   }
 }
 
 TEST(ActionJacobianTest, AtPointVariantsUseTheTransformedPoint) {
-  const Sim3d pose = Sim3d::Exp((Eigen::Matrix<double, 7, 1>() << 0.5, -1, 2, 0.3, 0.1, -0.4, 0.2).finished());
+  const Sim3d pose =
+      Sim3d::Exp((Eigen::Matrix<double, 7, 1>() << 0.5, -1, 2, 0.3, 0.1, -0.4, 0.2).finished());
   const Eigen::Vector3d x(1.0, 2.0, -0.5);
   EXPECT_EQ(Sim3ActionJacobianLeftAtPoint<double>(pose * x), ActionJacobianLeft(pose, x));
   EXPECT_EQ(Se3ActionJacobianLeftAtPoint<double>(pose.ToSe3() * x), ActionJacobianLeft(pose.ToSe3(), x));
-  EXPECT_EQ(So3ActionJacobianLeftAtPoint<double>(pose.rotation() * x), ActionJacobianLeft(pose.rotation(), x));
+  EXPECT_EQ(So3ActionJacobianLeftAtPoint<double>(pose.rotation() * x),
+            ActionJacobianLeft(pose.rotation(), x));
   // The first six columns of the Sim(3) Jacobian at a point are the SE(3) one.
   EXPECT_EQ(Sim3ActionJacobianLeftAtPoint<double>(x).leftCols<6>(), Se3ActionJacobianLeftAtPoint<double>(x));
 }

@@ -1,12 +1,11 @@
 // Generic property tests run over every Lie group (SO(3), SE(3), Sim(3)) in float and double.
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
 #include <string>
-#include <vector>
-
-#include <gtest/gtest.h>
-
 #include <unsupported/Eigen/MatrixFunctions>
+#include <vector>
 
 #include "common/geometry/se3.h"
 #include "common/geometry/sim3.h"
@@ -41,8 +40,8 @@ class LieGroupTest : public ::testing::Test {
   // Angles that exercise every branch: exact zero, far below / at / above the series thresholds of both types
   // (1 for float, 0.1 for double), and close to pi.
   static std::vector<double> SpecialAngles() {
-    return {0.0, 1e-12, 1e-9, 1e-6, 1e-4, 1e-3, 1e-2, 0.0999, 0.1, 0.1001, 0.3, 0.999, 1.0, 1.001, 2.0,
-            kPi - 1e-2, kPi - 1e-6};
+    return {0.0,    1e-12, 1e-9,  1e-6, 1e-4,  1e-3, 1e-2,       0.0999,    0.1,
+            0.1001, 0.3,   0.999, 1.0,  1.001, 2.0,  kPi - 1e-2, kPi - 1e-6};
   }
   static std::vector<double> SpecialSigmas() {
     if (GroupInfo<G>::kScaleIndex < 0) return {0.0};
@@ -187,7 +186,8 @@ TYPED_TEST(LieGroupTest, AlgebraAdjointIsTheLieBracketAndGeneratesAdjoint) {
   for (int i = 0; i < 10; ++i) {
     const auto a = RandomTangent<TypeParam>(&this->rng_).template cast<Scalar>().eval();
     const auto b = RandomTangent<TypeParam>(&this->rng_).template cast<Scalar>().eval();
-    const auto bracket = (TypeParam::Hat(a) * TypeParam::Hat(b) - TypeParam::Hat(b) * TypeParam::Hat(a)).eval();
+    const auto bracket =
+        (TypeParam::Hat(a) * TypeParam::Hat(b) - TypeParam::Hat(b) * TypeParam::Hat(a)).eval();
     EXPECT_LT(MaxAbsDiff(TypeParam::Hat(TypeParam::AlgebraAdjoint(a) * b), bracket), 20 * this->Tol());
 
     // Ad(Exp(xi)) = exp(ad(xi)).
@@ -207,7 +207,7 @@ TYPED_TEST(LieGroupTest, CastToOtherScalarKeepsTheElement) {
   EXPECT_LT(MaxAbsDiff(TypeParam::FromMatrix(g.Matrix()).Matrix(), g.Matrix()), 10 * this->Tol());
 }
 
-// ---- Jacobians -----------------------------------------------------------------------------------------------------
+// ---- Jacobians --------------------------------------------------------------------------------------------
 
 // Numeric Jacobians (central differences in double) of the defining relations:
 //   Jl: Log(Exp(xi + d) Exp(xi)^-1),  Jr: Log(Exp(xi)^-1 Exp(xi + d)),
@@ -239,7 +239,8 @@ TYPED_TEST(LieGroupTest, JacobiansMatchNumericDifferentiation) {
     const NumericLieJacobians<TypeParam> numeric(xi);
     EXPECT_LT(MaxAbsDiff(TypeParam::LeftJacobian(xi_s), numeric.left), tolerance) << xi.transpose();
     EXPECT_LT(MaxAbsDiff(TypeParam::RightJacobian(xi_s), numeric.right), tolerance) << xi.transpose();
-    EXPECT_LT(MaxAbsDiff(TypeParam::InverseLeftJacobian(xi_s), numeric.inverse_left), tolerance) << xi.transpose();
+    EXPECT_LT(MaxAbsDiff(TypeParam::InverseLeftJacobian(xi_s), numeric.inverse_left), tolerance)
+        << xi.transpose();
     EXPECT_LT(MaxAbsDiff(TypeParam::InverseRightJacobian(xi_s), numeric.inverse_right), tolerance)
         << xi.transpose();
   }
@@ -260,7 +261,8 @@ TYPED_TEST(LieGroupTest, JacobiansMatchSeriesReferenceAtEveryAngle) {
       const double tolerance = 4 * this->Tol() * scale;
       EXPECT_LT(MaxAbsDiff(TypeParam::LeftJacobian(xi_s), jl), tolerance) << theta << " " << sigma;
       EXPECT_LT(MaxAbsDiff(TypeParam::RightJacobian(xi_s), jr), tolerance) << theta << " " << sigma;
-      EXPECT_LT(MaxAbsDiff(TypeParam::InverseLeftJacobian(xi_s), jl_inv), tolerance * scale) << theta << " " << sigma;
+      EXPECT_LT(MaxAbsDiff(TypeParam::InverseLeftJacobian(xi_s), jl_inv), tolerance * scale)
+          << theta << " " << sigma;
       EXPECT_LT(MaxAbsDiff(TypeParam::InverseRightJacobian(xi_s), jr_inv), tolerance * scale)
           << theta << " " << sigma;
     }
@@ -272,17 +274,20 @@ TYPED_TEST(LieGroupTest, JacobianTimesInverseIsIdentity) {
   using Matrix = Eigen::Matrix<Scalar, TestFixture::kDoF, TestFixture::kDoF>;
   for (int i = 0; i < kNumSamples; ++i) {
     const auto xi = RandomTangent<TypeParam>(&this->rng_).template cast<Scalar>().eval();
-    EXPECT_LT(MaxAbsDiff(TypeParam::LeftJacobian(xi) * TypeParam::InverseLeftJacobian(xi), Matrix::Identity()),
-              50 * this->Tol());
-    EXPECT_LT(MaxAbsDiff(TypeParam::RightJacobian(xi) * TypeParam::InverseRightJacobian(xi), Matrix::Identity()),
-              50 * this->Tol());
+    EXPECT_LT(
+        MaxAbsDiff(TypeParam::LeftJacobian(xi) * TypeParam::InverseLeftJacobian(xi), Matrix::Identity()),
+        50 * this->Tol());
+    EXPECT_LT(
+        MaxAbsDiff(TypeParam::RightJacobian(xi) * TypeParam::InverseRightJacobian(xi), Matrix::Identity()),
+        50 * this->Tol());
     // Jr = Jl Ad(Exp(-xi))... equivalently Jl = Ad(Exp(xi)) Jr.
-    EXPECT_LT(MaxAbsDiff(TypeParam::Exp(xi).Adjoint() * TypeParam::RightJacobian(xi), TypeParam::LeftJacobian(xi)),
-              50 * this->Tol());
+    EXPECT_LT(
+        MaxAbsDiff(TypeParam::Exp(xi).Adjoint() * TypeParam::RightJacobian(xi), TypeParam::LeftJacobian(xi)),
+        50 * this->Tol());
   }
 }
 
-// ---- Float against double ------------------------------------------------------------------------------------------
+// ---- Float against double ---------------------------------------------------------------------------------
 
 TYPED_TEST(LieGroupTest, FloatAgreesWithDouble) {
   using Float = typename GroupInfo<TypeParam>::template As<float>;
@@ -299,15 +304,17 @@ TYPED_TEST(LieGroupTest, FloatAgreesWithDouble) {
     EXPECT_LT(MaxAbsDiff(f.Matrix(), d.Matrix()), kFloatTolerance) << xi.transpose();
     EXPECT_LT(MaxAbsDiff(d.template Cast<float>().Log(), d.Log()), xi.norm() > 3.0 ? 1e-3 : 1e-4)
         << xi.transpose();
-    EXPECT_LT(MaxAbsDiff(Float::LeftJacobian(xi.template cast<float>()), Double::LeftJacobian(xi)), kFloatTolerance)
+    EXPECT_LT(MaxAbsDiff(Float::LeftJacobian(xi.template cast<float>()), Double::LeftJacobian(xi)),
+              kFloatTolerance)
         << xi.transpose();
-    EXPECT_LT(MaxAbsDiff(Float::InverseRightJacobian(xi.template cast<float>()), Double::InverseRightJacobian(xi)),
-              50 * kFloatTolerance)
+    EXPECT_LT(
+        MaxAbsDiff(Float::InverseRightJacobian(xi.template cast<float>()), Double::InverseRightJacobian(xi)),
+        50 * kFloatTolerance)
         << xi.transpose();
   }
 }
 
-// ---- Sim(3) translation Jacobian -----------------------------------------------------------------------------------
+// ---- Sim(3) translation Jacobian --------------------------------------------------------------------------
 
 template <typename S>
 class Sim3TranslationJacobianTest : public ::testing::Test {};
@@ -318,8 +325,8 @@ TYPED_TEST(Sim3TranslationJacobianTest, MatchesIntegralAndInverseAtEveryScaleAnd
   using S = TypeParam;
   const double tolerance = Tolerance<S>();
   // Around the thresholds: r = |(sigma, theta)| of 1e-2 (float) / 1e-5 (double); |sigma| of 1e-2 / 1e-4.
-  const std::vector<double> values = {0.0, 1e-12, 1e-7, 9.9e-6, 1e-5, 1.01e-5, 9.9e-5, 1e-4, 1.01e-4, 1e-3,
-                                      9.9e-3, 1e-2, 1.01e-2, 0.1, 0.5, 1.0, 2.5};
+  const std::vector<double> values = {0.0,  1e-12,  1e-7, 9.9e-6,  1e-5, 1.01e-5, 9.9e-5, 1e-4, 1.01e-4,
+                                      1e-3, 9.9e-3, 1e-2, 1.01e-2, 0.1,  0.5,     1.0,    2.5};
   const Eigen::Vector3d axis = Eigen::Vector3d(0.2, -0.7, 0.4).normalized();
   for (double theta : values) {
     for (double sigma : values) {
@@ -327,8 +334,9 @@ TYPED_TEST(Sim3TranslationJacobianTest, MatchesIntegralAndInverseAtEveryScaleAnd
         const Eigen::Vector3d omega = theta * axis;
         // Reference: translation column of exp([[Hat(omega) + sigma I, e_k], [0, 0]]) in long double.
         Eigen::Matrix<long double, 4, 4> hat = Eigen::Matrix<long double, 4, 4>::Zero();
-        hat.topLeftCorner<3, 3>() = So3<long double>::Hat(omega.cast<long double>()) +
-                                    static_cast<long double>(sign * sigma) * Eigen::Matrix<long double, 3, 3>::Identity();
+        hat.topLeftCorner<3, 3>() =
+            So3<long double>::Hat(omega.cast<long double>()) +
+            static_cast<long double>(sign * sigma) * Eigen::Matrix<long double, 3, 3>::Identity();
         Eigen::Matrix<long double, 3, 3> reference;
         for (int k = 0; k < 3; ++k) {
           Eigen::Matrix<long double, 4, 4> m = hat;
@@ -345,19 +353,20 @@ TYPED_TEST(Sim3TranslationJacobianTest, MatchesIntegralAndInverseAtEveryScaleAnd
   }
 }
 
-// ---- SE(3) closed form against the series ------------------------------------------------------------------------
+// ---- SE(3) closed form against the series -----------------------------------------------------------------
 
 TEST(Se3JacobianTest, ClosedFormEqualsSim3SeriesRestrictedToRigidMotions) {
-  // se(3) is the sigma = 0 subalgebra of sim(3): the upper-left 6x6 block of the Sim(3) series Jacobian is the
-  // SE(3) Jacobian, which checks Barfoot's closed-form Q block independently of the numeric tests.
+  // se(3) is the sigma = 0 subalgebra of sim(3): the upper-left 6x6 block of the Sim(3) series Jacobian is
+  // the SE(3) Jacobian, which checks Barfoot's closed-form Q block independently of the numeric tests.
   std::mt19937 rng(7);
   for (int i = 0; i < kNumSamples; ++i) {
     Eigen::Matrix<double, 7, 1> xi7 = RandomTangent<Sim3d>(&rng);
     xi7(6) = 0.0;
     const Eigen::Matrix<double, 6, 1> xi6 = xi7.head<6>();
     EXPECT_LT(MaxAbsDiff(Se3d::LeftJacobian(xi6), Sim3d::LeftJacobian(xi7).topLeftCorner<6, 6>()), 1e-12);
-    EXPECT_LT(MaxAbsDiff(Se3d::InverseLeftJacobian(xi6), Sim3d::InverseLeftJacobian(xi7).topLeftCorner<6, 6>()),
-              1e-11);
+    EXPECT_LT(
+        MaxAbsDiff(Se3d::InverseLeftJacobian(xi6), Sim3d::InverseLeftJacobian(xi7).topLeftCorner<6, 6>()),
+        1e-11);
   }
 }
 

@@ -1,13 +1,13 @@
-// Batched tensor Lie groups (common/geometry/lie_tensor.h) against the Eigen classes, for float32 / float64 on the
-// CPU and on CUDA when available.
+// Batched tensor Lie groups (common/geometry/lie_tensor.h) against the Eigen classes, for float32 / float64
+// on the CPU and on CUDA when available.
 #include "common/geometry/lie_tensor.h"
+
+#include <gtest/gtest.h>
+#include <torch/cuda.h>
 
 #include <random>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
-#include <torch/cuda.h>
 
 #include "common/geometry/jacobians.h"
 #include "tests/geometry/lie_test_util.h"
@@ -63,7 +63,9 @@ class LieTensorTest : public ::testing::TestWithParam<TensorCase> {
     at::manual_seed(17);  // the torch::randn inputs are reproducible
   }
   torch::TensorOptions Options() const {
-    return torch::TensorOptions().dtype(GetParam().dtype).device(GetParam().cuda ? torch::kCUDA : torch::kCPU);
+    return torch::TensorOptions()
+        .dtype(GetParam().dtype)
+        .device(GetParam().cuda ? torch::kCUDA : torch::kCPU);
   }
   bool IsFloat() const { return GetParam().dtype == torch::kFloat32; }
   // For results of order one; float32 inputs are rounded to ~6e-8 before the maths starts.
@@ -73,8 +75,8 @@ class LieTensorTest : public ::testing::TestWithParam<TensorCase> {
   template <typename G>
   std::vector<Eigen::Matrix<double, G::kDoF, 1>> Tangents(int num_random = 64, double max_angle = 3.0) {
     std::vector<Eigen::Matrix<double, G::kDoF, 1>> tangents;
-    for (double theta : {0.0, 1e-12, 1e-9, 1e-6, 1e-4, 1e-3, 1e-2, 0.0999, 0.1001, 0.5, 0.999, 1.001, 2.0,
-                         kPi - 1e-3}) {
+    for (double theta :
+         {0.0, 1e-12, 1e-9, 1e-6, 1e-4, 1e-3, 1e-2, 0.0999, 0.1001, 0.5, 0.999, 1.001, 2.0, kPi - 1e-3}) {
       for (double sigma : {0.0, 1e-9, -1e-6, 1e-4, -1e-3, 1e-2, 0.7}) {
         tangents.push_back(TangentWithAngle<G>(theta, sigma));
       }
@@ -94,15 +96,18 @@ class LieTensorTest : public ::testing::TestWithParam<TensorCase> {
 };
 
 std::string CaseName(const ::testing::TestParamInfo<TensorCase>& info) {
-  return std::string(info.param.cuda ? "Cuda" : "Cpu") + (info.param.dtype == torch::kFloat32 ? "Float" : "Double");
+  return std::string(info.param.cuda ? "Cuda" : "Cpu") +
+         (info.param.dtype == torch::kFloat32 ? "Float" : "Double");
 }
 
 INSTANTIATE_TEST_SUITE_P(DevicesAndDtypes, LieTensorTest,
-                         ::testing::Values(TensorCase{torch::kFloat32, false}, TensorCase{torch::kFloat64, false},
-                                           TensorCase{torch::kFloat32, true}, TensorCase{torch::kFloat64, true}),
+                         ::testing::Values(TensorCase{torch::kFloat32, false},
+                                           TensorCase{torch::kFloat64, false},
+                                           TensorCase{torch::kFloat32, true},
+                                           TensorCase{torch::kFloat64, true}),
                          CaseName);
 
-// ---- Exp / Log -----------------------------------------------------------------------------------------------------
+// ---- Exp / Log --------------------------------------------------------------------------------------------
 
 TEST_P(LieTensorTest, So3ExpAndLogMatchEigen) {
   std::vector<Eigen::Vector3d> tangents;
@@ -112,7 +117,7 @@ TEST_P(LieTensorTest, So3ExpAndLogMatchEigen) {
     matrices.push_back(So3d::Exp(xi).Matrix());
   }
   const torch::Tensor q = lie::So3Exp(Tangent(Stack(tangents)));
-  EXPECT_EQ(q.device(), Options().device());
+  EXPECT_EQ(q.device().type(), Options().device().type());
   EXPECT_EQ(q.scalar_type(), GetParam().dtype);
   EXPECT_LT(MaxDiff(lie::So3ToMatrix(q), Stack(matrices)), Tol());
   EXPECT_LT(MaxDiff(lie::So3Log(q), Stack(tangents)), IsFloat() ? 2e-4 : 1e-9);
@@ -137,8 +142,9 @@ TEST_P(LieTensorTest, Se3LogMatchesEigen) {
   const torch::Tensor log = lie::Se3Log(lie::Se3ToTensor(elements, Options()));
   // Near pi the float32 rounding of the quaternion moves the angle by ~eps / sin(theta / 2) / w.
   EXPECT_LT(MaxDiff(log, Stack(logs)), IsFloat() ? 5e-4 : 1e-9);
-  EXPECT_LT(MaxDiff(lie::Se3ToMatrix(lie::Se3Exp(log)), lie::Se3ToMatrix(lie::Se3ToTensor(elements, Options()))),
-            8 * Tol());
+  EXPECT_LT(
+      MaxDiff(lie::Se3ToMatrix(lie::Se3Exp(log)), lie::Se3ToMatrix(lie::Se3ToTensor(elements, Options()))),
+      8 * Tol());
 }
 
 TEST_P(LieTensorTest, Sim3ExpMatchesEigen) {
@@ -174,7 +180,7 @@ TEST_P(LieTensorTest, FloatResultsAgreeWithDouble) {
   EXPECT_LT(MaxDiff(lie::Sim3Log(poses.to(torch::kFloat32)), lie::Sim3Log(poses)), 5e-4);
 }
 
-// ---- Compose / Inverse / Act with broadcasting ---------------------------------------------------------------------
+// ---- Compose / Inverse / Act with broadcasting ------------------------------------------------------------
 
 TEST_P(LieTensorTest, Se3ComposeAndInverseMatchEigenWithBroadcasting) {
   const auto a = Elements<Se3d>(6);
@@ -213,7 +219,8 @@ TEST_P(LieTensorTest, Sim3ComposeAndInverseMatchEigenWithBroadcasting) {
   std::vector<Eigen::Matrix4d> inverses;
   for (const Sim3d& x : a) inverses.push_back(x.Inverse().Matrix());
   EXPECT_LT(MaxDiff(lie::Sim3ToMatrix(lie::Sim3Inverse(ta)).view({n, 4, 4}), Stack(inverses)), 40 * Tol());
-  EXPECT_LT(MaxDiff(lie::Sim3Compose(ta, lie::Sim3Inverse(ta)), lie::Sim3Identity({n, 1}, Options())), 20 * Tol());
+  EXPECT_LT(MaxDiff(lie::Sim3Compose(ta, lie::Sim3Inverse(ta)), lie::Sim3Identity({n, 1}, Options())),
+            20 * Tol());
 }
 
 TEST_P(LieTensorTest, So3ComposeInverseAndActMatchEigen) {
@@ -257,7 +264,7 @@ TEST_P(LieTensorTest, ActBroadcastsPosesOverPoints) {
   EXPECT_LT(MaxDiff(y_sim3.reshape({n * hw, 3}), Stack(expected_sim3)), 40 * Tol());
 }
 
-// ---- Adjoint -------------------------------------------------------------------------------------------------------
+// ---- Adjoint ----------------------------------------------------------------------------------------------
 
 TEST_P(LieTensorTest, Se3AdjointMatchesEigen) {
   const auto poses = Elements<Se3d>(16);
@@ -302,11 +309,12 @@ TEST_P(LieTensorTest, AdjointTransposeBroadcasts) {
       torch::matmul(lie::Sim3Adjoint(poses).transpose(-1, -2), a.unsqueeze(-1)).squeeze(-1);
   EXPECT_LT(MaxDiff(result, expected), 100 * Tol());
   const torch::Tensor xi = torch::randn({3, 4, 7}, Options());
-  EXPECT_LT(MaxDiff(lie::Sim3AdjointTimes(poses, xi), torch::matmul(lie::Sim3Adjoint(poses), xi.unsqueeze(-1)).squeeze(-1)),
+  EXPECT_LT(MaxDiff(lie::Sim3AdjointTimes(poses, xi),
+                    torch::matmul(lie::Sim3Adjoint(poses), xi.unsqueeze(-1)).squeeze(-1)),
             100 * Tol());
 }
 
-// ---- Action Jacobians ----------------------------------------------------------------------------------------------
+// ---- Action Jacobians -------------------------------------------------------------------------------------
 
 TEST_P(LieTensorTest, ActJacobiansMatchNumericAndEigen) {
   // Numeric Jacobian of Act(Exp(delta) * T, x) w.r.t. delta, in float64 on the same device.
@@ -361,7 +369,7 @@ TEST_P(LieTensorTest, ActJacobianBroadcastsAndMatchesAtPoint) {
   EXPECT_EQ(MaxDiff(lie::Sim3ActJacobian(sim3, points).narrow(-1, 0, 6), jacobian), 0.0);
 }
 
-// ---- Matrices and conversions --------------------------------------------------------------------------------------
+// ---- Matrices and conversions -----------------------------------------------------------------------------
 
 TEST_P(LieTensorTest, MatrixRoundTripsCoverEveryQuaternionBranch) {
   // Rotations by pi about the axes (w = 0, one of x, y, z dominant) and near-identity ones.
@@ -406,7 +414,7 @@ TEST_P(LieTensorTest, EigenConversionsRoundTrip) {
   const auto sim3 = Elements<Sim3d>(5);
   const torch::Tensor t_se3 = lie::Se3ToTensor(se3, Options());
   const torch::Tensor t_sim3 = lie::Sim3ToTensor(sim3, Options());
-  EXPECT_EQ(t_se3.device(), Options().device());
+  EXPECT_EQ(t_se3.device().type(), Options().device().type());
   const auto back_se3 = lie::Se3FromTensor(t_se3);
   const auto back_sim3 = lie::Sim3FromTensor(t_sim3.view({-1, 1, 8}));
   ASSERT_TRUE(back_se3.ok()) << back_se3.status();
@@ -439,7 +447,7 @@ TEST_P(LieTensorTest, RejectsWrongShapesAndDtypes) {
   EXPECT_THROW(lie::Se3Exp(torch::zeros({2, 6}, Options().dtype(torch::kInt32))), c10::Error);
 }
 
-// ---- Tensor -> Eigen validation (device-independent) ---------------------------------------------------------------
+// ---- Tensor -> Eigen validation (device-independent) ------------------------------------------------------
 
 TEST(LieTensorConversionTest, FromTensorRejectsBadInput) {
   EXPECT_FALSE(lie::Se3FromTensor(torch::zeros({3, 6})).ok());

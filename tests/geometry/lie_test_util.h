@@ -1,10 +1,9 @@
 // Helpers shared by the geometry tests: group traits for typed tests, random elements, numeric Jacobians.
 #pragma once
 
+#include <Eigen/Core>
 #include <cmath>
 #include <random>
-
-#include <Eigen/Core>
 
 #include "common/geometry/se3.h"
 #include "common/geometry/sim3.h"
@@ -73,7 +72,8 @@ template <typename G>
 Eigen::Matrix<double, G::kDoF, 1> TangentWithAngle(double theta, double sigma = 0.0) {
   Eigen::Matrix<double, G::kDoF, 1> xi;
   for (int i = 0; i < G::kDoF; ++i) xi(i) = 0.3 + 0.2 * i;
-  xi.template segment<3>(GroupInfo<G>::kRotationOffset) = theta * Eigen::Vector3d(1.0, -2.0, 0.5).normalized();
+  xi.template segment<3>(GroupInfo<G>::kRotationOffset) =
+      theta * Eigen::Vector3d(1.0, -2.0, 0.5).normalized();
   if (GroupInfo<G>::kScaleIndex >= 0) xi(GroupInfo<G>::kScaleIndex) = sigma;
   return xi;
 }
@@ -85,7 +85,8 @@ G ExpOf(const Eigen::Matrix<double, G::kDoF, 1>& xi) {
 
 // Central-difference Jacobian of f: R^N -> R^M at x, in double.
 template <int M, int N, typename F>
-Eigen::Matrix<double, M, N> NumericJacobian(const F& f, const Eigen::Matrix<double, N, 1>& x, double step = 1e-6) {
+Eigen::Matrix<double, M, N> NumericJacobian(const F& f, const Eigen::Matrix<double, N, 1>& x,
+                                            double step = 1e-6) {
   Eigen::Matrix<double, M, N> jacobian;
   for (int i = 0; i < N; ++i) {
     Eigen::Matrix<double, N, 1> plus = x, minus = x;

@@ -1,11 +1,11 @@
 #include "common/geometry/umeyama.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <limits>
 #include <random>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "tests/geometry/lie_test_util.h"
 
@@ -21,7 +21,8 @@ std::vector<Eigen::Vector3d> RandomPoints(int n, std::mt19937* rng, double exten
   return points;
 }
 
-std::vector<Eigen::Vector3d> Transform(const Sim3d& target_from_source, const std::vector<Eigen::Vector3d>& points) {
+std::vector<Eigen::Vector3d> Transform(const Sim3d& target_from_source,
+                                       const std::vector<Eigen::Vector3d>& points) {
   std::vector<Eigen::Vector3d> result;
   for (const Eigen::Vector3d& p : points) result.push_back(target_from_source * p);
   return result;
@@ -30,12 +31,13 @@ std::vector<Eigen::Vector3d> Transform(const Sim3d& target_from_source, const st
 double Cost(const Sim3d& target_from_source, const std::vector<Eigen::Vector3d>& source,
             const std::vector<Eigen::Vector3d>& target) {
   double cost = 0.0;
-  for (size_t i = 0; i < source.size(); ++i) cost += (target[i] - target_from_source * source[i]).squaredNorm();
+  for (size_t i = 0; i < source.size(); ++i)
+    cost += (target[i] - target_from_source * source[i]).squaredNorm();
   return cost;
 }
 
-// The alignment is the least-squares optimum: no small perturbation (scale fixed to 1 without with_scale) lowers
-// the cost, and the cost's gradient along every direction vanishes.
+// The alignment is the least-squares optimum: no small perturbation (scale fixed to 1 without with_scale)
+// lowers the cost, and the cost's gradient along every direction vanishes.
 void ExpectLeastSquaresOptimum(const Sim3d& result, const std::vector<Eigen::Vector3d>& source,
                                const std::vector<Eigen::Vector3d>& target, bool with_scale) {
   const double cost = Cost(result, source, target);
@@ -50,9 +52,9 @@ void ExpectLeastSquaresOptimum(const Sim3d& result, const std::vector<Eigen::Vec
     // Central-difference directional derivative relative to the curvature scale of the cost.
     Eigen::Matrix<double, 7, 1> delta = Eigen::Matrix<double, 7, 1>::Zero();
     delta(k) = 1e-6;
-    const double derivative =
-        (Cost(Sim3d::Exp(delta) * result, source, target) - Cost(Sim3d::Exp(-delta) * result, source, target)) /
-        2e-6;
+    const double derivative = (Cost(Sim3d::Exp(delta) * result, source, target) -
+                               Cost(Sim3d::Exp(-delta) * result, source, target)) /
+                              2e-6;
     EXPECT_NEAR(derivative, 0.0, 1e-6 * (1.0 + cost)) << "direction " << k;
   }
 }
@@ -108,12 +110,13 @@ TEST(UmeyamaAlignmentTest, ReturnsTheLeastSquaresOptimumForNoisyPoints) {
 }
 
 TEST(UmeyamaAlignmentTest, ReturnsAProperRotationForMirroredPoints) {
-  // A mirror image is best matched by a reflection, which is not allowed: U V^T has det -1 here and the S fix must
-  // flip the smallest singular direction.
+  // A mirror image is best matched by a reflection, which is not allowed: U V^T has det -1 here and the S fix
+  // must flip the smallest singular direction.
   std::mt19937 rng(5);
   std::vector<Eigen::Vector3d> source;
   std::uniform_real_distribution<double> uniform(-1.0, 1.0);
-  for (int i = 0; i < 50; ++i) source.emplace_back(3.0 * uniform(rng), 2.0 * uniform(rng), 0.5 * uniform(rng));
+  for (int i = 0; i < 50; ++i)
+    source.emplace_back(3.0 * uniform(rng), 2.0 * uniform(rng), 0.5 * uniform(rng));
   std::vector<Eigen::Vector3d> target;
   for (const Eigen::Vector3d& p : source) target.emplace_back(p.x(), p.y(), -p.z());
   for (bool with_scale : {true, false}) {
@@ -121,8 +124,8 @@ TEST(UmeyamaAlignmentTest, ReturnsAProperRotationForMirroredPoints) {
     ASSERT_TRUE(result.ok()) << result.status();
     EXPECT_NEAR(result->rotation().Matrix().determinant(), 1.0, 1e-12);
     ExpectLeastSquaresOptimum(*result, source, target, with_scale);
-    // The best proper rotation keeps the wide x and y axes and gives up the thin z axis: close to the identity,
-    // with a mean squared error near 4 E[z^2] = 1/3 (flipping y instead would cost about 16/3).
+    // The best proper rotation keeps the wide x and y axes and gives up the thin z axis: close to the
+    // identity, with a mean squared error near 4 E[z^2] = 1/3 (flipping y instead would cost about 16/3).
     EXPECT_LT(MaxAbsDiff(result->rotation().Matrix(), Eigen::Matrix3d::Identity()), 0.2);
     EXPECT_LT(Cost(*result, source, target) / source.size(), 0.5);
   }
@@ -174,7 +177,8 @@ TEST(UmeyamaAlignmentTest, FailsOnDegeneratePoints) {
   EXPECT_FALSE(UmeyamaAlignment(spread, identical, true).ok());
   EXPECT_FALSE(UmeyamaAlignment(identical, spread, false).ok());
   std::vector<Eigen::Vector3d> collinear;
-  for (int i = 0; i < 10; ++i) collinear.push_back(Eigen::Vector3d(1.0, -2.0, 0.5) * (0.3 * i) + Eigen::Vector3d(1, 1, 1));
+  for (int i = 0; i < 10; ++i)
+    collinear.push_back(Eigen::Vector3d(1.0, -2.0, 0.5) * (0.3 * i) + Eigen::Vector3d(1, 1, 1));
   const auto result = UmeyamaAlignment(collinear, collinear, true);
   EXPECT_EQ(result.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(result.status().message().find("degenerate"), std::string::npos);

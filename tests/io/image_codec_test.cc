@@ -1,3 +1,4 @@
+#include "tests/test_util/scratch_dir.h"
 #include "common/io/image_codec.h"
 
 #include <gtest/gtest.h>
@@ -20,7 +21,7 @@ namespace hislam {
 namespace {
 
 std::string TempPath(const std::string& name) {
-  const std::string dir = ::testing::TempDir() + "hislam_io_image_test";
+  const std::string dir = hislam::testing::ScratchDir("hislam_io_image_test").string();
   std::filesystem::create_directories(dir);
   return dir + "/" + name;
 }

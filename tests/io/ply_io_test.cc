@@ -1,3 +1,4 @@
+#include "tests/test_util/scratch_dir.h"
 #include "common/io/ply_io.h"
 
 #include <gtest/gtest.h>
@@ -17,7 +18,7 @@ namespace hislam {
 namespace {
 
 std::string TempPath(const std::string& name) {
-  const std::string dir = ::testing::TempDir() + "hislam_io_ply_test";
+  const std::string dir = hislam::testing::ScratchDir("hislam_io_ply_test").string();
   std::filesystem::create_directories(dir);
   return dir + "/" + name;
 }

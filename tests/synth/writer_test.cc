@@ -1,3 +1,4 @@
+#include "tests/test_util/scratch_dir.h"
 #include "common/synth/writer.h"
 
 #include <gtest/gtest.h>
@@ -16,7 +17,7 @@ namespace hislam {
 namespace {
 
 std::string TempDir(const std::string& name) {
-  const std::string dir = ::testing::TempDir() + "hislam_synth_writer_" + name;
+  const std::string dir = (hislam::testing::ScratchDir("hislam_synth_writer") / name).string();
   std::filesystem::remove_all(dir);
   return dir;
 }

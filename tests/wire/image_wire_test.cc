@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 #include <cstdlib>
 #include <limits>
 #include <string>
@@ -73,6 +74,7 @@ TEST(ImageWireTest, JpegRoundTripsWithinTolerance) {
 
 TEST(ImageWireTest, DecodesADatasetJpegFileSentAsIs) {
   const std::string path = kIclDir + "/image/00000.jpg";
+  if (!std::filesystem::exists(path)) GTEST_SKIP() << "shared test data not found at " << path;
   const absl::StatusOr<std::vector<uint8_t>> bytes = ReadFileBytes(path);
   ASSERT_TRUE(bytes.ok()) << bytes.status();
   const absl::StatusOr<RgbImage> expected = ReadRgb(path);
@@ -175,6 +177,7 @@ TEST(DepthWireTest, QuantisedFormatsRoundTripToTheUnit) {
 
 TEST(DepthWireTest, DecodesADatasetDepthPngSentAsIs) {
   const std::string path = kIclDir + "/depth/00000.png";
+  if (!std::filesystem::exists(path)) GTEST_SKIP() << "shared test data not found at " << path;
   const absl::StatusOr<std::vector<uint8_t>> bytes = ReadFileBytes(path);
   ASSERT_TRUE(bytes.ok()) << bytes.status();
   const absl::StatusOr<DepthImage> expected = ReadDepthPng(path, 1000.0);
