@@ -78,6 +78,12 @@ absl::StatusOr<TrajectoryEvaluation> EvaluateTrajectory(const Trajectory& refere
   result.ate_errors_m.resize(n);
   for (size_t k = 0; k < n; ++k) {
     result.ate_errors_m[k] = (ref_poses[k].translation() - est_poses[k].translation()).norm();
+    // Inputs are finite (the readers check), so a non-finite error means a numerical failure; report it
+    // instead of computing statistics (sorting NaNs for the median is undefined behaviour).
+    if (!std::isfinite(result.ate_errors_m[k])) {
+      return absl::InternalError(absl::StrCat("trajectory error of matched pose ", k,
+                                              " is not finite after alignment"));
+    }
   }
   result.ate_m = ComputeErrorStatistics(result.ate_errors_m);
 
