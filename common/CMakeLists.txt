@@ -9,4 +9,5 @@ add_subdirectory(io)
 add_subdirectory(datasets)
 add_subdirectory(synth)
 add_subdirectory(eval)
+add_subdirectory(tracking)
 

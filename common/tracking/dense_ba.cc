@@ -1,0 +1,539 @@
+#include "common/tracking/dense_ba.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "common/core/status_macros.h"
+#include "common/geometry/lie_tensor.h"
+
+namespace hislam {
+namespace {
+
+constexpr int64_t kDof = 6;             // pose tangent [v; omega]
+constexpr int64_t kEdgeDof = 2 * kDof;  // poses i and j of one edge
+
+absl::Status Invalid(const std::string& message) {
+  return absl::InvalidArgumentError(absl::StrCat("DenseBundleAdjust: ", message));
+}
+
+std::string ShapeString(const torch::Tensor& t) {
+  if (!t.defined()) return "undefined";
+  std::string s = "[";
+  for (int64_t d = 0; d < t.dim(); ++d) absl::StrAppend(&s, d ? ", " : "", t.size(d));
+  return s + "]";
+}
+
+bool HasShape(const torch::Tensor& t, const std::vector<int64_t>& shape) {
+  if (!t.defined() || t.dim() != static_cast<int64_t>(shape.size())) return false;
+  for (size_t d = 0; d < shape.size(); ++d) {
+    if (t.size(static_cast<int64_t>(d)) != shape[d]) return false;
+  }
+  return true;
+}
+
+// Host-side description of the graph, computed once per call (the only other host syncs are the reduced
+// solve and the scalar cost).
+struct Graph {
+  int64_t num_poses = 0, num_edges = 0, height = 0, width = 0;
+  std::vector<int64_t> ii, jj;
+  std::vector<int64_t> sources;    // keyframes whose depths are optimised (unique ii, ascending)
+  std::vector<int64_t> edge_slot;  // edge -> index into sources
+  std::vector<int64_t> pose_slot;  // pose -> free pose index, or -1 when fixed
+  std::vector<int64_t> free_poses;
+  // Ordered pairs (e, f) of edges with the same source, e == f included: the Schur complement couples
+  // the poses of every two edges that observe the same depths.
+  std::vector<int64_t> pair_e, pair_f;
+};
+
+absl::Status ValidateInputs(const DenseBaProblem& problem, const DenseBaState& state, Graph* graph) {
+  if (!state.poses.defined() || !state.disps.defined()) return Invalid("state poses/disps undefined");
+  if (state.poses.dim() != 2 || state.poses.size(1) != 7) {
+    return Invalid(absl::StrCat("poses must be [N, 7], got ", ShapeString(state.poses)));
+  }
+  const torch::ScalarType dtype = state.poses.scalar_type();
+  if (dtype != torch::kFloat32 && dtype != torch::kFloat64)
+    return Invalid("poses must be float32 or float64");
+  const torch::Device device = state.poses.device();
+  const int64_t n = state.poses.size(0);
+  if (n < 2) return Invalid("need at least 2 poses");
+  if (state.disps.dim() != 3 || state.disps.size(0) != n) {
+    return Invalid(absl::StrCat("disps must be [N, h, w] with N = ", n, ", got ", ShapeString(state.disps)));
+  }
+  const int64_t h = state.disps.size(1), w = state.disps.size(2);
+  if (h <= 0 || w <= 0) return Invalid("empty disparity maps");
+  if (!problem.ii.defined() || !problem.jj.defined() || problem.ii.dim() != 1 ||
+      !HasShape(problem.jj, {problem.ii.size(0)})) {
+    return Invalid(absl::StrCat("ii and jj must be [E], got ", ShapeString(problem.ii), " and ",
+                                ShapeString(problem.jj)));
+  }
+  const int64_t e = problem.ii.size(0);
+  if (e == 0) return Invalid("empty edge list");
+  if (problem.ii.scalar_type() != torch::kInt64 || problem.jj.scalar_type() != torch::kInt64) {
+    return Invalid("ii and jj must be int64");
+  }
+  if (!problem.intrinsics.defined() || problem.intrinsics.numel() != 4 || problem.intrinsics.dim() != 1) {
+    return Invalid(absl::StrCat("intrinsics must be [4], got ", ShapeString(problem.intrinsics)));
+  }
+  if (!HasShape(problem.targets, {e, h, w, 2})) {
+    return Invalid(
+        absl::StrFormat("targets must be [%d, %d, %d, 2], got %s", e, h, w, ShapeString(problem.targets)));
+  }
+  if (!HasShape(problem.weights, {e, h, w, 2})) {
+    return Invalid(
+        absl::StrFormat("weights must be [%d, %d, %d, 2], got %s", e, h, w, ShapeString(problem.weights)));
+  }
+  if (problem.eta.defined() && !HasShape(problem.eta, {n, h, w})) {
+    return Invalid(absl::StrFormat("eta must be [%d, %d, %d], got %s", n, h, w, ShapeString(problem.eta)));
+  }
+  std::vector<const torch::Tensor*> floats = {&state.disps, &problem.intrinsics, &problem.targets,
+                                              &problem.weights};
+  if (problem.eta.defined()) floats.push_back(&problem.eta);
+  for (const torch::Tensor* t : floats) {
+    if (t->scalar_type() != dtype) return Invalid("all floating tensors must share the poses' dtype");
+    if (t->device() != device) return Invalid("all tensors must be on the poses' device");
+  }
+  if (problem.ii.device() != device || problem.jj.device() != device) {
+    return Invalid("ii/jj must be on the poses' device");
+  }
+  // One host round trip for all the validity checks of the data.
+  const torch::Tensor checks =
+      torch::stack({torch::isfinite(problem.intrinsics).all(), (problem.intrinsics.slice(0, 0, 2) > 0).all(),
+                    torch::isfinite(problem.targets).all(), torch::isfinite(problem.weights).all(),
+                    (problem.weights >= 0).all(), torch::isfinite(state.poses).all(),
+                    torch::isfinite(state.disps).all(),
+                    problem.eta.defined()
+                        ? (torch::isfinite(problem.eta) & (problem.eta >= 0)).all()
+                        : torch::ones({}, torch::TensorOptions().dtype(torch::kBool).device(device))})
+          .cpu();
+  const bool* ok = checks.data_ptr<bool>();
+  if (!ok[0] || !ok[1]) return Invalid("intrinsics must be finite with fx, fy > 0");
+  if (!ok[2]) return Invalid("targets contain non-finite values");
+  if (!ok[3] || !ok[4]) return Invalid("weights must be finite and >= 0");
+  if (!ok[5]) return Invalid("poses contain non-finite values");
+  if (!ok[6]) return Invalid("disps contain non-finite values");
+  if (!ok[7]) return Invalid("eta must be finite and >= 0");
+
+  const torch::Tensor ii_host = problem.ii.to(torch::kCPU).contiguous();
+  const torch::Tensor jj_host = problem.jj.to(torch::kCPU).contiguous();
+  graph->ii.assign(ii_host.data_ptr<int64_t>(), ii_host.data_ptr<int64_t>() + e);
+  graph->jj.assign(jj_host.data_ptr<int64_t>(), jj_host.data_ptr<int64_t>() + e);
+  for (int64_t k = 0; k < e; ++k) {
+    if (graph->ii[k] < 0 || graph->ii[k] >= n || graph->jj[k] < 0 || graph->jj[k] >= n) {
+      return Invalid(
+          absl::StrFormat("edge %d (%d -> %d) out of range [0, %d)", k, graph->ii[k], graph->jj[k], n));
+    }
+    if (graph->ii[k] == graph->jj[k]) return Invalid(absl::StrFormat("edge %d is a self edge", k));
+  }
+  graph->num_poses = n;
+  graph->num_edges = e;
+  graph->height = h;
+  graph->width = w;
+  return absl::OkStatus();
+}
+
+void BuildGraph(const std::vector<int64_t>& free_poses, Graph* graph) {
+  graph->pose_slot.assign(graph->num_poses, -1);
+  graph->free_poses = free_poses;
+  for (size_t s = 0; s < free_poses.size(); ++s) graph->pose_slot[free_poses[s]] = static_cast<int64_t>(s);
+  std::map<int64_t, std::vector<int64_t>> edges_of_source;
+  for (int64_t k = 0; k < graph->num_edges; ++k) edges_of_source[graph->ii[k]].push_back(k);
+  graph->sources.clear();
+  graph->edge_slot.assign(graph->num_edges, 0);
+  graph->pair_e.clear();
+  graph->pair_f.clear();
+  for (const auto& [source, edges] : edges_of_source) {
+    const int64_t slot = static_cast<int64_t>(graph->sources.size());
+    graph->sources.push_back(source);
+    for (int64_t e : edges) {
+      graph->edge_slot[e] = slot;
+      for (int64_t f : edges) {
+        graph->pair_e.push_back(e);
+        graph->pair_f.push_back(f);
+      }
+    }
+  }
+}
+
+torch::Tensor IndexTensor(const std::vector<int64_t>& values, torch::Device device) {
+  return torch::tensor(values, torch::TensorOptions().dtype(torch::kInt64)).to(device);
+}
+
+// The reprojection and its Jacobians (no validation). Points with invalid depth get zero residual, weight
+// and Jacobian, so no NaN or inf reaches the reductions.
+DenseBaLinearization Linearize(const DenseBaProblem& problem, const DenseBaOptions& options,
+                               const torch::Tensor& poses, const torch::Tensor& disps, bool with_jacobians) {
+  const int64_t e = problem.ii.size(0), h = disps.size(1), w = disps.size(2), p = h * w;
+  const auto opts = disps.options();
+  const torch::Tensor fx = problem.intrinsics[0], fy = problem.intrinsics[1];
+  const torch::Tensor cx = problem.intrinsics[2], cy = problem.intrinsics[3];
+  const torch::Tensor xs = (torch::arange(w, opts) - cx) / fx;  // normalised ray of each column
+  const torch::Tensor ys = (torch::arange(h, opts) - cy) / fy;
+  const torch::Tensor ray =
+      torch::stack(
+          {xs.view({1, w}).expand({h, w}), ys.view({h, 1}).expand({h, w}), torch::ones({h, w}, opts)}, -1)
+          .view({1, p, 3});
+
+  const torch::Tensor pose_i = poses.index_select(0, problem.ii);
+  const torch::Tensor pose_j = poses.index_select(0, problem.jj);
+  const torch::Tensor t_ji = lie::Se3Compose(pose_j, lie::Se3Inverse(pose_i));  // [E, 7]
+  const torch::Tensor trans = t_ji.slice(1, 0, 3).view({e, 1, 3});
+  const torch::Tensor d = disps.index_select(0, problem.ii).view({e, p});
+  // Homogeneous point (x, y, 1, d) moved by T_ji: spatial part R (x, y, 1) + t d, fourth coordinate d.
+  const torch::Tensor xh = lie::So3Act(t_ji.slice(1, 3, 7).view({e, 1, 4}), ray) + trans * d.unsqueeze(-1);
+  const torch::Tensor x = xh.select(-1, 0), y = xh.select(-1, 1), z = xh.select(-1, 2);
+
+  torch::Tensor valid = (z > options.min_homogeneous_depth) & (d > 0);
+  if (options.min_depth > 0) {
+    // depth in i = 1 / d, depth in j = z / d.
+    valid = valid & (d * options.min_depth <= 1.0) & (z >= d * options.min_depth);
+  }
+  const torch::Tensor inv_z = 1.0 / torch::where(valid, z, torch::ones_like(z));
+  const torch::Tensor pixels = torch::stack({fx * x * inv_z + cx, fy * y * inv_z + cy}, -1);
+  const torch::Tensor valid2 = valid.unsqueeze(-1);
+
+  DenseBaLinearization lin;
+  lin.valid = valid;
+  lin.residuals =
+      torch::where(valid2, problem.targets.reshape({e, p, 2}) - pixels, torch::zeros_like(pixels));
+  lin.weights = problem.weights.reshape({e, p, 2}) * options.weight_scale * valid2.to(opts.dtype());
+  if (!with_jacobians) return lin;
+
+  // d(pixel)/d(spatial point) [E, P, 2, 3]; zero where invalid.
+  const torch::Tensor vz = inv_z * valid.to(opts.dtype());
+  const torch::Tensor zero = torch::zeros_like(vz);
+  const torch::Tensor row_u = torch::stack({fx * vz, zero, -fx * x * vz * inv_z}, -1);
+  const torch::Tensor row_v = torch::stack({zero, fy * vz, -fy * y * vz * inv_z}, -1);
+  const torch::Tensor j_proj = torch::stack({row_u, row_v}, -2);
+  // Left perturbation Exp([v; omega]) of T_j moves the homogeneous point by (d v + omega x X): d(X)/d(v) =
+  // d I, d(X)/d(omega) = -Hat(X).
+  const torch::Tensor j_rot = -torch::matmul(j_proj, lie::Hat(xh));         // [E, P, 2, 3]
+  lin.jacobian_j = torch::cat({j_proj * d.view({e, p, 1, 1}), j_rot}, -1);  // [E, P, 2, 6]
+  // T_i <- Exp(delta) T_i gives T_ji <- T_ji Exp(-delta) = Exp(-Ad(T_ji) delta) T_ji.
+  const torch::Tensor adjoint = lie::Se3Adjoint(t_ji).view({e, 1, 6, 6});
+  lin.jacobian_i = -torch::matmul(lin.jacobian_j, adjoint);
+  // d(X)/d(d) = t.
+  lin.jacobian_disp = torch::matmul(j_proj, trans.view({e, 1, 3, 1})).squeeze(-1);  // [E, P, 2]
+  return lin;
+}
+
+double Cost(const DenseBaLinearization& lin) {
+  return 0.5 * (lin.weights * lin.residuals.square()).sum().to(torch::kCPU, torch::kFloat64).item<double>();
+}
+
+// Damps and factorises the reduced system on the host. Returns the Cholesky factor or an error.
+absl::Status Factorize(const torch::Tensor& system, const DenseBaOptions& options, torch::Tensor* factor,
+                       int* retries) {
+  const torch::Tensor diagonal = system.diagonal().clone();
+  double ep = options.pose_damping_ep;
+  // A relative floor so that a singular system (all weights zero) with ep = 0 still factorises on retry.
+  const double floor = 1e-9 * std::max(1.0, diagonal.abs().max().item<double>());
+  for (int attempt = 0; attempt <= options.max_damping_retries; ++attempt) {
+    torch::Tensor damped = system.clone();
+    damped.diagonal().add_(diagonal * options.pose_damping_lm + ep);
+    auto [l, info] = torch::linalg_cholesky_ex(damped);
+    if (info.item<int64_t>() == 0 && torch::isfinite(l).all().item<bool>()) {
+      *factor = l;
+      return absl::OkStatus();
+    }
+    ++*retries;
+    ep = std::max(ep * 10.0, floor * std::pow(10.0, attempt));
+  }
+  return absl::InternalError("DenseBundleAdjust: reduced pose system not positive definite after damping");
+}
+
+// Reduced pose system from per-edge blocks (host, float64). blocks [E, 12, 12], gradients [E, 12];
+// optional Schur terms [pairs, 12, 12] subtracted at (pair_e, pair_f).
+void Assemble(const Graph& graph, const torch::Tensor& blocks, const torch::Tensor& gradients,
+              const torch::Tensor& schur, torch::Tensor* system, torch::Tensor* rhs) {
+  const int64_t f = static_cast<int64_t>(graph.free_poses.size());
+  *system = torch::zeros({kDof * f, kDof * f}, torch::kFloat64);
+  *rhs = torch::zeros({kDof * f}, torch::kFloat64);
+  auto s = system->accessor<double, 2>();
+  auto r = rhs->accessor<double, 1>();
+  const torch::Tensor b = blocks.to(torch::kCPU, torch::kFloat64).contiguous();
+  const torch::Tensor g = gradients.to(torch::kCPU, torch::kFloat64).contiguous();
+  auto ba = b.accessor<double, 3>();
+  auto ga = g.accessor<double, 2>();
+  auto slot = [&](int64_t edge, int side) {
+    return graph.pose_slot[side == 0 ? graph.ii[edge] : graph.jj[edge]];
+  };
+  auto add_block = [&](int64_t row_slot, int64_t col_slot, int64_t row0, int64_t col0, double sign,
+                       const at::TensorAccessor<double, 2>& m) {
+    for (int64_t a = 0; a < kDof; ++a) {
+      for (int64_t c = 0; c < kDof; ++c) {
+        s[row_slot * kDof + a][col_slot * kDof + c] += sign * m[row0 + a][col0 + c];
+      }
+    }
+  };
+  for (int64_t e = 0; e < graph.num_edges; ++e) {
+    for (int a = 0; a < 2; ++a) {
+      const int64_t sa = slot(e, a);
+      if (sa < 0) continue;
+      for (int64_t k = 0; k < kDof; ++k) r[sa * kDof + k] += ga[e][a * kDof + k];
+      for (int c = 0; c < 2; ++c) {
+        const int64_t sc = slot(e, c);
+        if (sc >= 0) add_block(sa, sc, a * kDof, c * kDof, 1.0, ba[e]);
+      }
+    }
+  }
+  if (!schur.defined()) return;
+  const torch::Tensor q = schur.to(torch::kCPU, torch::kFloat64).contiguous();
+  auto qa = q.accessor<double, 3>();
+  for (size_t pair = 0; pair < graph.pair_e.size(); ++pair) {
+    for (int a = 0; a < 2; ++a) {
+      const int64_t sa = slot(graph.pair_e[pair], a);
+      if (sa < 0) continue;
+      for (int c = 0; c < 2; ++c) {
+        const int64_t sc = slot(graph.pair_f[pair], c);
+        if (sc >= 0) add_block(sa, sc, a * kDof, c * kDof, -1.0, qa[pair]);
+      }
+    }
+  }
+}
+
+// Applies T <- Exp(dx) T to the free poses; dx [F * 6] float64 on the host.
+void UpdatePoses(const Graph& graph, const torch::Tensor& dx, torch::Tensor* poses) {
+  const torch::Tensor free = IndexTensor(graph.free_poses, poses->device());
+  const torch::Tensor delta = dx.view({-1, kDof}).to(poses->device(), poses->scalar_type());
+  const torch::Tensor old_poses = poses->index_select(0, free);
+  // A zero step (e.g. no valid residual) leaves a pose bit-identical instead of renormalising it.
+  const torch::Tensor moved = (delta != 0).any(-1, /*keepdim=*/true);
+  poses->index_copy_(0, free, torch::where(moved, lie::Se3Compose(lie::Se3Exp(delta), old_poses), old_poses));
+}
+
+// Per-edge pose update [E, 12] (zeros for fixed poses) on the device.
+torch::Tensor EdgeDelta(const Graph& graph, const torch::Tensor& dx, const torch::Tensor& ii,
+                        const torch::Tensor& jj, const torch::TensorOptions& opts) {
+  torch::Tensor full = torch::zeros({graph.num_poses, kDof}, opts);
+  full.index_copy_(0, IndexTensor(graph.free_poses, opts.device()),
+                   dx.view({-1, kDof}).to(opts.device(), opts.dtype()));
+  return torch::cat({full.index_select(0, ii), full.index_select(0, jj)}, -1);
+}
+
+absl::Status CheckOptions(const DenseBaOptions& options, DenseBaState* state) {
+  RETURN_IF_ERROR(options.Validate());
+  if (state == nullptr) return Invalid("state is null");
+  return absl::OkStatus();
+}
+
+absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& options, DenseBaState* state,
+                        DenseBaSummary* summary) {
+  RETURN_IF_ERROR(CheckOptions(options, state));
+  Graph graph;
+  RETURN_IF_ERROR(ValidateInputs(problem, *state, &graph));
+  const int64_t n = graph.num_poses, e = graph.num_edges, h = graph.height, w = graph.width, p = h * w;
+  const int64_t begin = std::max<int64_t>({problem.pose_begin, options.num_fixed_poses, 0});
+  const int64_t end = problem.pose_end < 0 ? n : std::min<int64_t>(problem.pose_end, n);
+  std::vector<int64_t> free_poses;
+  for (int64_t k = begin; k < end; ++k) free_poses.push_back(k);
+  BuildGraph(free_poses, &graph);
+
+  const torch::NoGradGuard no_grad;
+  const auto opts = state->disps.options();
+  const torch::Device device = opts.device();
+  const int64_t num_sources = static_cast<int64_t>(graph.sources.size());
+  const torch::Tensor sources = IndexTensor(graph.sources, device);
+  const torch::Tensor edge_slot = IndexTensor(graph.edge_slot, device);
+  const torch::Tensor pair_e = IndexTensor(graph.pair_e, device);
+  const torch::Tensor pair_f = IndexTensor(graph.pair_f, device);
+  const torch::Tensor pair_slot = edge_slot.index_select(0, pair_e);
+  torch::Tensor damping = torch::full({num_sources, p}, options.depth_damping, opts);
+  if (problem.eta.defined())
+    damping = damping + problem.eta.index_select(0, sources).reshape({num_sources, p});
+
+  DenseBaSummary local;
+  local.num_free_poses = static_cast<int>(free_poses.size());
+  local.num_optimised_depth_maps = static_cast<int>(num_sources);
+  for (int iter = 0; iter < options.iterations; ++iter) {
+    const DenseBaLinearization lin = Linearize(problem, options, state->poses, state->disps, true);
+    if (iter == 0) local.initial_cost = Cost(lin);
+    const torch::Tensor jac = torch::cat({lin.jacobian_i, lin.jacobian_j}, -1);  // [E, P, 2, 12]
+    const torch::Tensor wjac = jac * lin.weights.unsqueeze(-1);
+    const torch::Tensor blocks =
+        torch::matmul(wjac.reshape({e, 2 * p, kEdgeDof}).transpose(1, 2), jac.reshape({e, 2 * p, kEdgeDof}));
+    const torch::Tensor grad = (wjac * lin.residuals.unsqueeze(-1)).sum({1, 2});  // [E, 12]
+    const torch::Tensor cross = (wjac * lin.jacobian_disp.unsqueeze(-1)).sum(2);  // E: [E, P, 12]
+    const torch::Tensor wjz = lin.weights * lin.jacobian_disp;
+    const torch::Tensor c_edge = (wjz * lin.jacobian_disp).sum(-1);  // [E, P]
+    const torch::Tensor w_edge = (wjz * lin.residuals).sum(-1);      // [E, P]
+    const torch::Tensor c = torch::zeros({num_sources, p}, opts).index_add_(0, edge_slot, c_edge) + damping;
+    const torch::Tensor wz = torch::zeros({num_sources, p}, opts).index_add_(0, edge_slot, w_edge);
+    const torch::Tensor c_inv = 1.0 / c;
+    // Schur complement terms E_e C^-1 E_f^T for every pair of edges sharing a source, and E C^-1 w.
+    const torch::Tensor cross_e = cross.index_select(0, pair_e);
+    const torch::Tensor cross_f =
+        cross.index_select(0, pair_f) * c_inv.index_select(0, pair_slot).unsqueeze(-1);
+    const torch::Tensor schur = torch::matmul(cross_e.transpose(1, 2), cross_f);  // [pairs, 12, 12]
+    const torch::Tensor grad_corr = (cross * (c_inv * wz).index_select(0, edge_slot).unsqueeze(-1)).sum(1);
+
+    torch::Tensor dz = c_inv * wz;
+    if (!free_poses.empty()) {
+      torch::Tensor system, rhs, factor;
+      Assemble(graph, blocks, grad - grad_corr, schur, &system, &rhs);
+      RETURN_IF_ERROR(Factorize(system, options, &factor, &local.damping_retries));
+      const torch::Tensor dx = torch::cholesky_solve(rhs.view({-1, 1}), factor).view({-1});
+      if (!torch::isfinite(dx).all().item<bool>()) {
+        return absl::InternalError("DenseBundleAdjust: non-finite pose update");
+      }
+      local.last_step_norm = dx.norm().item<double>();
+      const torch::Tensor dx_edge = EdgeDelta(graph, dx, problem.ii, problem.jj, opts);  // [E, 12]
+      const torch::Tensor e_dx = (cross * dx_edge.unsqueeze(1)).sum(-1);                 // [E, P]
+      dz = c_inv * (wz - torch::zeros({num_sources, p}, opts).index_add_(0, edge_slot, e_dx));
+      if (options.compute_depth_variance && iter + 1 == options.iterations) {
+        // Var(d_p) = 1/C + C^-1 E_p^T S^-1 E_p C^-1: the blocks of S^-1 for every edge pair, on the device.
+        const torch::Tensor s_inv = torch::cholesky_inverse(factor);
+        const int64_t pairs = static_cast<int64_t>(graph.pair_e.size());
+        torch::Tensor inv_blocks = torch::zeros({pairs, kEdgeDof, kEdgeDof}, torch::kFloat64);
+        for (int64_t q = 0; q < pairs; ++q) {
+          for (int a = 0; a < 2; ++a) {
+            const int64_t ea = graph.pair_e[q];
+            const int64_t sa = graph.pose_slot[a == 0 ? graph.ii[ea] : graph.jj[ea]];
+            if (sa < 0) continue;
+            for (int b = 0; b < 2; ++b) {
+              const int64_t fb = graph.pair_f[q];
+              const int64_t sb = graph.pose_slot[b == 0 ? graph.ii[fb] : graph.jj[fb]];
+              if (sb < 0) continue;
+              inv_blocks[q]
+                  .slice(0, a * kDof, (a + 1) * kDof)
+                  .slice(1, b * kDof, (b + 1) * kDof)
+                  .copy_(s_inv.slice(0, sa * kDof, (sa + 1) * kDof).slice(1, sb * kDof, (sb + 1) * kDof));
+            }
+          }
+        }
+        const torch::Tensor quad =
+            (torch::matmul(cross_e, inv_blocks.to(device, opts.dtype())) * cross.index_select(0, pair_f))
+                .sum(-1);
+        const torch::Tensor corr = torch::zeros({num_sources, p}, opts).index_add_(0, pair_slot, quad);
+        local.depth_variance = torch::full({n, h, w}, INFINITY, opts);
+        local.depth_variance.index_copy_(0, sources,
+                                         (c_inv + c_inv.square() * corr).view({num_sources, h, w}));
+      }
+      UpdatePoses(graph, dx, &state->poses);
+    } else if (options.compute_depth_variance && iter + 1 == options.iterations) {
+      local.depth_variance = torch::full({n, h, w}, INFINITY, opts);
+      local.depth_variance.index_copy_(0, sources, c_inv.view({num_sources, h, w}));
+    }
+    const torch::Tensor updated = (state->disps.index_select(0, sources) + dz.view({num_sources, h, w}))
+                                      .clamp_min(options.min_inverse_depth);
+    state->disps.index_copy_(0, sources, updated);
+    local.num_valid_residuals = lin.valid.sum().item<int64_t>();
+    local.iterations = iter + 1;
+  }
+  if (summary != nullptr) {
+    local.final_cost = Cost(Linearize(problem, options, state->poses, state->disps, false));
+    *summary = local;
+  }
+  return absl::OkStatus();
+}
+
+absl::Status RunPoseOnlyBa(const DenseBaProblem& problem, const std::vector<int64_t>& free_poses,
+                           const DenseBaOptions& options, DenseBaState* state, DenseBaSummary* summary) {
+  RETURN_IF_ERROR(CheckOptions(options, state));
+  Graph graph;
+  RETURN_IF_ERROR(ValidateInputs(problem, *state, &graph));
+  std::vector<int64_t> unique = free_poses;
+  std::sort(unique.begin(), unique.end());
+  unique.erase(std::unique(unique.begin(), unique.end()), unique.end());
+  if (unique.empty()) return Invalid("PoseOnlyBundleAdjust: no free poses");
+  if (unique.front() < 0 || unique.back() >= graph.num_poses) {
+    return Invalid("PoseOnlyBundleAdjust: free pose index out of range");
+  }
+  BuildGraph(unique, &graph);
+  const torch::NoGradGuard no_grad;
+  const int64_t e = graph.num_edges, p = graph.height * graph.width;
+  DenseBaSummary local;
+  local.num_free_poses = static_cast<int>(unique.size());
+  for (int iter = 0; iter < options.iterations; ++iter) {
+    const DenseBaLinearization lin = Linearize(problem, options, state->poses, state->disps, true);
+    if (iter == 0) local.initial_cost = Cost(lin);
+    const torch::Tensor jac = torch::cat({lin.jacobian_i, lin.jacobian_j}, -1);
+    const torch::Tensor wjac = jac * lin.weights.unsqueeze(-1);
+    const torch::Tensor blocks =
+        torch::matmul(wjac.reshape({e, 2 * p, kEdgeDof}).transpose(1, 2), jac.reshape({e, 2 * p, kEdgeDof}));
+    const torch::Tensor grad = (wjac * lin.residuals.unsqueeze(-1)).sum({1, 2});
+    torch::Tensor system, rhs, factor;
+    Assemble(graph, blocks, grad, torch::Tensor(), &system, &rhs);
+    RETURN_IF_ERROR(Factorize(system, options, &factor, &local.damping_retries));
+    const torch::Tensor dx = torch::cholesky_solve(rhs.view({-1, 1}), factor).view({-1});
+    if (!torch::isfinite(dx).all().item<bool>()) {
+      return absl::InternalError("PoseOnlyBundleAdjust: non-finite pose update");
+    }
+    local.last_step_norm = dx.norm().item<double>();
+    UpdatePoses(graph, dx, &state->poses);
+    local.num_valid_residuals = lin.valid.sum().item<int64_t>();
+    local.iterations = iter + 1;
+  }
+  if (summary != nullptr) {
+    local.final_cost = Cost(Linearize(problem, options, state->poses, state->disps, false));
+    *summary = local;
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status DenseBaOptions::Validate() const {
+  auto bad = [](const std::string& field, const std::string& why) {
+    return absl::InvalidArgumentError(absl::StrCat("DenseBaOptions.", field, ": ", why));
+  };
+  if (iterations < 1) return bad("iterations", "must be >= 1");
+  if (!(pose_damping_lm >= 0) || !std::isfinite(pose_damping_lm))
+    return bad("pose_damping_lm", "must be >= 0");
+  if (!(pose_damping_ep >= 0) || !std::isfinite(pose_damping_ep))
+    return bad("pose_damping_ep", "must be >= 0");
+  if (!(depth_damping > 0) || !std::isfinite(depth_damping)) return bad("depth_damping", "must be > 0");
+  if (!(weight_scale > 0) || !std::isfinite(weight_scale)) return bad("weight_scale", "must be > 0");
+  if (!(min_homogeneous_depth >= 0) || !std::isfinite(min_homogeneous_depth)) {
+    return bad("min_homogeneous_depth", "must be >= 0");
+  }
+  if (!(min_depth >= 0) || !std::isfinite(min_depth)) return bad("min_depth", "must be >= 0");
+  if (!(min_inverse_depth > 0) || !std::isfinite(min_inverse_depth))
+    return bad("min_inverse_depth", "must be > 0");
+  if (num_fixed_poses < 0) return bad("num_fixed_poses", "must be >= 0");
+  if (max_damping_retries < 0) return bad("max_damping_retries", "must be >= 0");
+  return absl::OkStatus();
+}
+
+absl::Status DenseBundleAdjust(const DenseBaProblem& problem, const DenseBaOptions& options,
+                               DenseBaState* state, DenseBaSummary* summary) {
+  try {
+    return RunDenseBa(problem, options, state, summary);
+  } catch (const c10::Error& error) {
+    return absl::InternalError(
+        absl::StrCat("DenseBundleAdjust: torch error: ", error.what_without_backtrace()));
+  }
+}
+
+absl::Status PoseOnlyBundleAdjust(const DenseBaProblem& problem, const std::vector<int64_t>& free_poses,
+                                  const DenseBaOptions& options, DenseBaState* state,
+                                  DenseBaSummary* summary) {
+  try {
+    return RunPoseOnlyBa(problem, free_poses, options, state, summary);
+  } catch (const c10::Error& error) {
+    return absl::InternalError(
+        absl::StrCat("PoseOnlyBundleAdjust: torch error: ", error.what_without_backtrace()));
+  }
+}
+
+absl::Status LinearizeDenseBa(const DenseBaProblem& problem, const DenseBaOptions& options,
+                              const DenseBaState& state, DenseBaLinearization* linearization) {
+  RETURN_IF_ERROR(options.Validate());
+  if (linearization == nullptr) return Invalid("linearization is null");
+  try {
+    Graph graph;
+    RETURN_IF_ERROR(ValidateInputs(problem, state, &graph));
+    const torch::NoGradGuard no_grad;
+    *linearization = Linearize(problem, options, state.poses, state.disps, true);
+    return absl::OkStatus();
+  } catch (const c10::Error& error) {
+    return absl::InternalError(
+        absl::StrCat("LinearizeDenseBa: torch error: ", error.what_without_backtrace()));
+  }
+}
+
+}  // namespace hislam

@@ -1,0 +1,141 @@
+// Dense bundle adjustment of the frontend (HI-SLAM Eq. (1), the structure of DROID-SLAM's BA): camera
+// poses and per-pixel inverse depths of keyframes at 1/8 resolution are refined so that every pixel p of
+// a source keyframe i reprojects onto the matcher's target in keyframe j,
+//
+//   r = target - Pi(T_ji Pi^-1(p, d_i(p))),   T_ji = T_j T_i^-1 (camera_j_from_camera_i),
+//   min sum_edges sum_p r^T W r,   W = diag(weight_scale * weight).
+//
+// One iteration is a damped Gauss-Newton (Levenberg-Marquardt) step: per edge the 6x6 pose blocks, per
+// pixel the pose-depth cross terms E and the scalar depth term C; the depths (block-diagonal C) are
+// eliminated with the Schur complement S = H - E C^-1 E^T, g' = g - E C^-1 w; the small reduced pose system
+// S dx = g' is solved on the host in float64 with a dense Cholesky factorisation (a sliding window of <= ~25
+// poses gives <= 150 unknowns); the depth update is back-substituted, dz = C^-1 (w - E^T dx). Poses are
+// updated by left perturbation T <- Exp(dx) T, inverse depths by d <- max(d + dz, min_inverse_depth).
+//
+// Everything per pixel runs on the device and in the dtype of the input tensors (float32 or float64, CPU
+// or CUDA); only the reduced pose system (and one scalar cost per iteration) goes to the host.
+#pragma once
+
+#include <torch/types.h>
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/status.h"
+
+namespace hislam {
+
+struct DenseBaOptions {
+  // Gauss-Newton iterations per call. DROID's frontend runs 2 per update-operator step; standalone
+  // refinement (tests, a final pass) uses more.
+  int iterations = 2;
+  // Levenberg-Marquardt damping of the reduced pose system, relative: S_aa += pose_damping_lm * S_aa
+  // (DROID's frontend lm 1e-4; backend 1e-5). Dimensionless.
+  double pose_damping_lm = 1e-4;
+  // Additive damping of the reduced pose system diagonal, S_aa += pose_damping_ep, in the units of the
+  // scaled information (weight_scale * weight / px^2 times px^2 per unit tangent). DROID's frontend ep 0.1,
+  // backend 1e-2: to our reading of DROID's reduced solve, both lm and ep damp the pose system, while the
+  // depths are damped by the learned eta (below).
+  double pose_damping_ep = 0.1;
+  // Additive damping of every depth diagonal C (same units as C: scaled information per (1/m)^2 of inverse
+  // depth, in the map's scale). Keeps unobserved depths (zero weight, pure rotation) finite: their update is
+  // then exactly zero. DROID adds 1e-7 on top of its learned eta.
+  double depth_damping = 1e-7;
+  // Multiplies the per-coordinate weights (confidences in [0, 1]) to form W, in 1/px^2. DROID uses 0.001
+  // x confidence; the scale only matters relative to the damping terms above.
+  double weight_scale = 1e-3;
+  // Residuals whose point lies closer than this to camera j in homogeneous coordinates (z_j * d_i, i.e. the
+  // depth in j relative to the depth in i; scale-free) get zero weight. DROID: 0.2.
+  double min_homogeneous_depth = 0.2;
+  // Residuals whose point has depth < min_depth (map units, both in camera i, 1/d_i, and in camera j)
+  // get zero weight. DROID: 0.25 in its normalised scale (mean inverse depth about 1).
+  double min_depth = 0.25;
+  // Inverse depths are clamped to >= this after every update (1/m in the map's scale). DROID: 0.001.
+  double min_inverse_depth = 1e-3;
+  // Gauge: poses with index < num_fixed_poses are never updated, whatever the window (DROID fixes the
+  // first keyframe; with a monocular camera the scale gauge is held by the damping and the priors).
+  int num_fixed_poses = 1;
+  // When the damped reduced system is not positive definite, the additive damping is multiplied by 10 and
+  // the factorisation retried at most this many times before the call fails.
+  int max_damping_retries = 4;
+  // Also compute the per-pixel marginal variance of the inverse depths at the last iteration.
+  bool compute_depth_variance = false;
+
+  absl::Status Validate() const;
+};
+
+// The inputs of one BA call. All tensors on one device; floating tensors share one dtype (float32 or
+// float64). N keyframes, E edges, h x w pixels at 1/8 resolution.
+struct DenseBaProblem {
+  torch::Tensor intrinsics;  // [4] (fx, fy, cx, cy) at 1/8 resolution (ScaleIntrinsics(k, 1/8, 1/8))
+  torch::Tensor ii;          // [E] int64, source keyframe of each edge
+  torch::Tensor jj;          // [E] int64, target keyframe of each edge (jj != ii)
+  torch::Tensor targets;     // [E, h, w, 2] (u, v) in keyframe j's 1/8 image
+  torch::Tensor weights;     // [E, h, w, 2] confidence per coordinate, >= 0 (typically in [0, 1])
+  // Optional [N, h, w] >= 0: extra per-pixel depth damping added to C (DROID's learned damping, already
+  // scaled by the caller as 0.2 * eta + eps). Undefined for matchers without one.
+  torch::Tensor eta;
+  // Window of optimised poses: indices in [pose_begin, pose_end) (pose_end < 0: up to N), minus the
+  // gauge poses (DenseBaOptions::num_fixed_poses). Poses outside are held fixed but still take part in
+  // edges. The depths of every keyframe that is the source of an edge are optimised; the others are
+  // untouched.
+  int64_t pose_begin = 0;
+  int64_t pose_end = -1;
+};
+
+struct DenseBaState {
+  torch::Tensor poses;  // [N, 7] camera_from_world (tx ty tz qx qy qz qw), updated in place
+  torch::Tensor disps;  // [N, h, w] inverse depths, updated in place
+};
+
+struct DenseBaSummary {
+  int iterations = 0;  // iterations run (0 = not run)
+  // 0.5 sum r^T W r over valid residuals (scaled weights) before the first and after the last update.
+  double initial_cost = 0.0;
+  double final_cost = 0.0;
+  // Pixel-edge pairs whose point passed the depth checks (min_homogeneous_depth, min_depth) at the last
+  // linearisation, whatever their weight.
+  int64_t num_valid_residuals = 0;
+  int num_free_poses = 0;
+  int num_optimised_depth_maps = 0;
+  int damping_retries = 0;      // total extra Cholesky attempts with raised damping
+  double last_step_norm = 0.0;  // |dx| of the last pose update (tangent units)
+  // [N, h, w] marginal variance of each inverse depth, when DenseBaOptions::compute_depth_variance: the
+  // diagonal of the inverse of the full damped Hessian (poses + depths) at the last linearisation, i.e.
+  // Var(d_p) = 1/C_p + (E_p^T S^-1 E_p) / C_p^2 with the Schur-corrected pose uncertainty (not just 1/C_p).
+  // Units: (inverse depth)^2 per unit of the scaled information W = weight_scale * weight; if the weights are
+  // inverse pixel variances (1/px^2), depth_variance * weight_scale is the variance in (1/m)^2 (up to the
+  // damping). Pixels no edge observes get 1 / (depth_damping + eta); keyframes whose depths were not
+  // optimised get +inf.
+  torch::Tensor depth_variance;
+};
+
+// Dense BA over poses and inverse depths. InvalidArgument for empty edges, shape/dtype/device mismatches,
+// out-of-range indices, self edges or non-finite intrinsics; Internal when the reduced system stays
+// indefinite (the state is then left as of the last successful iteration).
+absl::Status DenseBundleAdjust(const DenseBaProblem& problem, const DenseBaOptions& options,
+                               DenseBaState* state, DenseBaSummary* summary = nullptr);
+
+// Motion-only BA: inverse depths fixed, only the poses listed in free_poses (indices into state->poses)
+// are updated (e.g. non-keyframe poses against fixed keyframes). problem.pose_begin/pose_end and
+// options.num_fixed_poses are ignored; eta and the depth options other than the validity thresholds are
+// unused.
+absl::Status PoseOnlyBundleAdjust(const DenseBaProblem& problem, const std::vector<int64_t>& free_poses,
+                                  const DenseBaOptions& options, DenseBaState* state,
+                                  DenseBaSummary* summary = nullptr);
+
+// The linearisation used by both solvers, exposed for tests and diagnostics. P = h * w.
+struct DenseBaLinearization {
+  torch::Tensor residuals;      // [E, P, 2] target - reprojection
+  torch::Tensor weights;        // [E, P, 2] effective weights: weight_scale * weight, 0 where invalid
+  torch::Tensor valid;          // [E, P] bool
+  torch::Tensor jacobian_i;     // [E, P, 2, 6] d(reprojection) / d(left perturbation of pose i)
+  torch::Tensor jacobian_j;     // [E, P, 2, 6] d(reprojection) / d(left perturbation of pose j)
+  torch::Tensor jacobian_disp;  // [E, P, 2] d(reprojection) / d(d_i(p))
+};
+
+// Validates the problem against the state (as the solvers do) and linearises the reprojection.
+absl::Status LinearizeDenseBa(const DenseBaProblem& problem, const DenseBaOptions& options,
+                              const DenseBaState& state, DenseBaLinearization* linearization);
+
+}  // namespace hislam

@@ -1,0 +1,315 @@
+#include "common/tracking/keyframe_buffer.h"
+
+#include <algorithm>
+#include <limits>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "common/camera/projection_tensor.h"
+#include "common/core/check.h"
+#include "common/core/status_macros.h"
+#include "common/geometry/lie_tensor.h"
+
+namespace hislam {
+namespace {
+
+bool IsFloating(torch::ScalarType t) { return t == torch::kFloat32 || t == torch::kFloat64; }
+
+std::string ShapeString(const torch::Tensor& t) {
+  if (!t.defined()) return "undefined";
+  std::string s = "[";
+  for (int64_t d = 0; d < t.dim(); ++d) absl::StrAppend(&s, d ? ", " : "", t.size(d));
+  return s + "]";
+}
+
+absl::Status CheckTensor(const torch::Tensor& t, const char* name, std::vector<int64_t> shape,
+                         bool floating) {
+  if (!t.defined()) return absl::InvalidArgumentError(absl::StrCat("KeyframeInput::", name, " is missing"));
+  if (t.sizes() != at::IntArrayRef(shape)) {
+    std::string expected = "[";
+    for (size_t d = 0; d < shape.size(); ++d) absl::StrAppend(&expected, d ? ", " : "", shape[d]);
+    return absl::InvalidArgumentError(
+        absl::StrCat("KeyframeInput::", name, " has shape ", ShapeString(t), ", expected ", expected, "]"));
+  }
+  if (floating) {
+    if (!IsFloating(t.scalar_type())) {
+      return absl::InvalidArgumentError(absl::StrCat("KeyframeInput::", name, " must be float32 or float64"));
+    }
+    if (!torch::isfinite(t).all().item<bool>()) {
+      return absl::InvalidArgumentError(absl::StrCat("KeyframeInput::", name, " has non-finite values"));
+    }
+  } else if (t.scalar_type() != torch::kUInt8) {
+    return absl::InvalidArgumentError(absl::StrCat("KeyframeInput::", name, " must be uint8"));
+  }
+  return absl::OkStatus();
+}
+
+// New storage of `capacity` rows with the trailing shape of `old`, the first `rows` rows copied over.
+torch::Tensor Regrow(const torch::Tensor& old, int64_t capacity, int64_t rows) {
+  std::vector<int64_t> shape = old.sizes().vec();
+  shape[0] = capacity;
+  torch::Tensor grown = torch::zeros(shape, old.options());
+  if (rows > 0) grown.narrow(0, 0, rows).copy_(old.narrow(0, 0, rows));
+  return grown;
+}
+
+// Moves rows [index + 1, size) to [index, size - 1). The source is cloned first because copy_ between
+// overlapping memory is not defined.
+void ShiftDown(torch::Tensor& storage, int64_t index, int64_t size) {
+  const int64_t count = size - index - 1;
+  if (count > 0) storage.narrow(0, index, count).copy_(storage.narrow(0, index + 1, count).clone());
+}
+
+}  // namespace
+
+absl::Status KeyframeBufferOptions::Validate() const {
+  if (initial_capacity < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("KeyframeBufferOptions::initial_capacity must be >= 1, got ", initial_capacity));
+  }
+  if (max_keyframes < 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "KeyframeBufferOptions::max_keyframes must be >= 0 (0 = unlimited), got ", max_keyframes));
+  }
+  if (max_keyframes > 0 && initial_capacity > max_keyframes) {
+    return absl::InvalidArgumentError(absl::StrCat("KeyframeBufferOptions::initial_capacity (",
+                                                   initial_capacity, ") exceeds max_keyframes (",
+                                                   max_keyframes, ")"));
+  }
+  if (!IsFloating(dtype)) {
+    return absl::InvalidArgumentError("KeyframeBufferOptions::dtype must be float32 or float64");
+  }
+  if (image_height <= 0 || image_width <= 0 || image_height % kKeyframeDepthDownsampling != 0 ||
+      image_width % kKeyframeDepthDownsampling != 0) {
+    return absl::InvalidArgumentError(absl::StrCat("KeyframeBufferOptions::image_height/image_width (",
+                                                   image_height, "x", image_width,
+                                                   ") must be positive multiples of 8"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<KeyframeBuffer> KeyframeBuffer::Create(const KeyframeBufferOptions& options) {
+  RETURN_IF_ERROR(options.Validate());
+  KeyframeBuffer buffer;
+  buffer.options_ = options;
+  try {
+    const auto real = torch::TensorOptions().device(options.device).dtype(options.dtype);
+    const int64_t cap = options.initial_capacity;
+    buffer.poses_ = lie::Se3Identity({cap}, real);
+    buffer.inverse_depths_ = torch::ones({cap, options.depth_height(), options.depth_width()}, real);
+    buffer.depth_variances_ = torch::zeros({cap, options.depth_height(), options.depth_width()}, real);
+    buffer.images_ = torch::zeros({cap, 3, options.image_height, options.image_width},
+                                  torch::TensorOptions().device(options.device).dtype(torch::kUInt8));
+    buffer.intrinsics_ = torch::zeros({cap, 4}, real);
+    buffer.capacity_ = cap;
+  } catch (const c10::Error& e) {
+    return absl::InternalError(
+        absl::StrCat("KeyframeBuffer: allocation failed: ", e.what_without_backtrace()));
+  }
+  return buffer;
+}
+
+absl::Status KeyframeBuffer::Reserve(int64_t new_capacity) {
+  if (new_capacity <= capacity_) return absl::OkStatus();
+  try {
+    poses_ = Regrow(poses_, new_capacity, size_);
+    inverse_depths_ = Regrow(inverse_depths_, new_capacity, size_);
+    depth_variances_ = Regrow(depth_variances_, new_capacity, size_);
+    images_ = Regrow(images_, new_capacity, size_);
+    intrinsics_ = Regrow(intrinsics_, new_capacity, size_);
+  } catch (const c10::Error& e) {
+    return absl::ResourceExhaustedError(absl::StrCat("KeyframeBuffer: growing to ", new_capacity,
+                                                     " keyframes failed: ", e.what_without_backtrace()));
+  }
+  capacity_ = new_capacity;
+  return absl::OkStatus();
+}
+
+absl::StatusOr<int64_t> KeyframeBuffer::Append(const KeyframeInput& keyframe) {
+  const int64_t h = options_.depth_height(), w = options_.depth_width();
+  try {
+    RETURN_IF_ERROR(CheckTensor(keyframe.image, "image", {3, options_.image_height, options_.image_width},
+                                /*floating=*/false));
+    RETURN_IF_ERROR(CheckTensor(keyframe.intrinsics, "intrinsics", {4}, true));
+    RETURN_IF_ERROR(CheckTensor(keyframe.camera_from_world, "camera_from_world", {7}, true));
+    if (keyframe.camera_from_world.narrow(0, 3, 4).norm().item<double>() < 1e-6) {
+      return absl::InvalidArgumentError("KeyframeInput::camera_from_world has a zero quaternion");
+    }
+    if (keyframe.inverse_depth.defined()) {
+      RETURN_IF_ERROR(CheckTensor(keyframe.inverse_depth, "inverse_depth", {h, w}, true));
+    }
+    if (keyframe.depth_variance.defined()) {
+      RETURN_IF_ERROR(CheckTensor(keyframe.depth_variance, "depth_variance", {h, w}, true));
+    }
+  } catch (const c10::Error& e) {
+    return absl::InvalidArgumentError(absl::StrCat("KeyframeBuffer::Append: ", e.what_without_backtrace()));
+  }
+
+  if (size_ == capacity_) {
+    if (options_.max_keyframes > 0 && size_ >= options_.max_keyframes) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "KeyframeBuffer is full with ", size_, " keyframes (KeyframeBufferOptions::max_keyframes = ",
+          options_.max_keyframes, "); raise max_keyframes or set it to 0 for unlimited growth"));
+    }
+    int64_t grown = 2 * capacity_;
+    if (options_.max_keyframes > 0) grown = std::min(grown, options_.max_keyframes);
+    RETURN_IF_ERROR(Reserve(grown));
+  }
+
+  const int64_t index = size_;
+  try {
+    poses_[index].copy_(keyframe.camera_from_world);
+    // Keep the stored quaternion unit length: the BA's left updates assume it.
+    auto q = poses_[index].narrow(0, 3, 4);
+    q.div_(q.norm());
+    intrinsics_[index].copy_(keyframe.intrinsics);
+    images_[index].copy_(keyframe.image);
+    if (keyframe.inverse_depth.defined()) {
+      inverse_depths_[index].copy_(keyframe.inverse_depth);
+    } else {
+      inverse_depths_[index].fill_(1.0);
+    }
+    if (keyframe.depth_variance.defined()) {
+      depth_variances_[index].copy_(keyframe.depth_variance);
+    } else {
+      depth_variances_[index].fill_(std::numeric_limits<double>::infinity());
+    }
+  } catch (const c10::Error& e) {
+    return absl::InvalidArgumentError(absl::StrCat("KeyframeBuffer::Append: ", e.what_without_backtrace()));
+  }
+  ids_.push_back(next_id_++);
+  timestamps_ns_.push_back(keyframe.timestamp_ns);
+  features_.push_back(keyframe.features);
+  ++size_;
+  return index;
+}
+
+absl::Status KeyframeBuffer::CheckIndex(int64_t index) const {
+  if (index < 0 || index >= size_) {
+    return absl::OutOfRangeError(
+        absl::StrCat("KeyframeBuffer: index ", index, " out of range [0, ", size_, ")"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status KeyframeBuffer::Remove(int64_t index) {
+  RETURN_IF_ERROR(CheckIndex(index));
+  try {
+    ShiftDown(poses_, index, size_);
+    ShiftDown(inverse_depths_, index, size_);
+    ShiftDown(depth_variances_, index, size_);
+    ShiftDown(images_, index, size_);
+    ShiftDown(intrinsics_, index, size_);
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("KeyframeBuffer::Remove: ", e.what_without_backtrace()));
+  }
+  ids_.erase(ids_.begin() + index);
+  timestamps_ns_.erase(timestamps_ns_.begin() + index);
+  features_.erase(features_.begin() + index);
+  --size_;
+  return absl::OkStatus();
+}
+
+torch::Tensor KeyframeBuffer::DepthIntrinsics() const {
+  absl::StatusOr<torch::Tensor> scaled =
+      ScaleIntrinsics(intrinsics(), 1.0 / kKeyframeDepthDownsampling, 1.0 / kKeyframeDepthDownsampling);
+  HISLAM_CHECK(scaled.ok());  // shapes are ours
+  return *scaled;
+}
+
+absl::StatusOr<KeyframeWindow> KeyframeBuffer::Window(int64_t begin, int64_t end) const {
+  if (begin < 0 || begin > end || end > size_) {
+    return absl::OutOfRangeError(
+        absl::StrCat("KeyframeBuffer::Window: [", begin, ", ", end, ") is not within [0, ", size_, ")"));
+  }
+  KeyframeWindow window;
+  window.begin = begin;
+  window.end = end;
+  window.camera_from_world = poses_.narrow(0, begin, end - begin);
+  window.inverse_depths = inverse_depths_.narrow(0, begin, end - begin);
+  window.depth_variances = depth_variances_.narrow(0, begin, end - begin);
+  window.images = images_.narrow(0, begin, end - begin);
+  window.intrinsics = intrinsics_.narrow(0, begin, end - begin);
+  return window;
+}
+
+torch::Tensor KeyframeBuffer::WorldFromCamera() const { return lie::Se3Inverse(camera_from_world()); }
+
+absl::StatusOr<Se3d> KeyframeBuffer::WorldFromCamera(int64_t index) const {
+  RETURN_IF_ERROR(CheckIndex(index));
+  ASSIGN_OR_RETURN(std::vector<Se3d> poses, lie::Se3FromTensor(poses_[index]));
+  return poses.at(0).Inverse();
+}
+
+absl::Status KeyframeBuffer::SetWorldFromCamera(int64_t index, const Se3d& world_from_camera) {
+  RETURN_IF_ERROR(CheckIndex(index));
+  try {
+    poses_[index].copy_(lie::Se3ToTensor(world_from_camera.Inverse(), poses_.options()));
+  } catch (const c10::Error& e) {
+    return absl::InternalError(
+        absl::StrCat("KeyframeBuffer::SetWorldFromCamera: ", e.what_without_backtrace()));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<int64_t> KeyframeBuffer::IndexOfId(int64_t id) const {
+  // Ids increase with the index (removal keeps the order), so a binary search finds them.
+  auto it = std::lower_bound(ids_.begin(), ids_.end(), id);
+  if (it == ids_.end() || *it != id) {
+    return absl::NotFoundError(absl::StrCat("KeyframeBuffer: no keyframe with id ", id));
+  }
+  return static_cast<int64_t>(it - ids_.begin());
+}
+
+std::map<std::string, torch::Tensor>& KeyframeBuffer::features(int64_t index) {
+  HISLAM_CHECK(index >= 0 && index < size_);
+  return features_[index];
+}
+
+const std::map<std::string, torch::Tensor>& KeyframeBuffer::features(int64_t index) const {
+  HISLAM_CHECK(index >= 0 && index < size_);
+  return features_[index];
+}
+
+absl::StatusOr<KeyframeState> KeyframeBuffer::ToKeyframeState(int64_t index) const {
+  RETURN_IF_ERROR(CheckIndex(index));
+  KeyframeState state;
+  state.id = ids_[index];
+  state.timestamp_ns = timestamps_ns_[index];
+  ASSIGN_OR_RETURN(state.world_from_camera, WorldFromCamera(index));
+  try {
+    const torch::Tensor k = intrinsics_[index].to(torch::kCPU, torch::kFloat64).contiguous();
+    const double* kp = k.data_ptr<double>();
+    state.calibration.width = static_cast<int>(options_.image_width);
+    state.calibration.height = static_cast<int>(options_.image_height);
+    state.calibration.intrinsics = PinholeIntrinsics{kp[0], kp[1], kp[2], kp[3]};  // undistorted images
+
+    state.depth_width = static_cast<int>(options_.depth_width());
+    state.depth_height = static_cast<int>(options_.depth_height());
+    const torch::Tensor d = inverse_depths_[index].to(torch::kCPU, torch::kFloat32).contiguous();
+    const torch::Tensor v = depth_variances_[index].to(torch::kCPU, torch::kFloat32).contiguous();
+    state.inverse_depth.assign(d.data_ptr<float>(), d.data_ptr<float>() + d.numel());
+    state.depth_variance.assign(v.data_ptr<float>(), v.data_ptr<float>() + v.numel());
+
+    // [3, H, W] planar -> interleaved row-major RGB.
+    const torch::Tensor rgb = images_[index].permute({1, 2, 0}).to(torch::kCPU).contiguous();
+    state.image.width = static_cast<int>(options_.image_width);
+    state.image.height = static_cast<int>(options_.image_height);
+    state.image.pixels.assign(rgb.data_ptr<uint8_t>(), rgb.data_ptr<uint8_t>() + rgb.numel());
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("KeyframeBuffer::ToKeyframeState: ", e.what_without_backtrace()));
+  }
+  return state;
+}
+
+absl::StatusOr<std::vector<KeyframeState>> KeyframeBuffer::ToKeyframeStates() const {
+  std::vector<KeyframeState> states;
+  states.reserve(size_);
+  for (int64_t i = 0; i < size_; ++i) {
+    ASSIGN_OR_RETURN(KeyframeState state, ToKeyframeState(i));
+    states.push_back(std::move(state));
+  }
+  return states;
+}
+
+}  // namespace hislam

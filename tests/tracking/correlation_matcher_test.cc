@@ -1,0 +1,405 @@
+#include "common/tracking/correlation_matcher.h"
+
+#include <gtest/gtest.h>
+#include <torch/cuda.h>
+#include <torch/types.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <vector>
+
+#include "common/synth/sequence.h"
+
+namespace hislam {
+namespace {
+
+constexpr int kWidth = 256;
+constexpr int kHeight = 192;
+constexpr int kH8 = kHeight / 8;
+constexpr int kW8 = kWidth / 8;
+
+// Ground truth of one edge at 1/8 resolution, from ray casting the synthetic scene through each 1/8 pixel's
+// full-resolution centre (8x + 3.5, 8y + 3.5).
+struct EdgeTruth {
+  std::vector<float> flow_target;  // [h*w*2] target in j's 1/8 image
+  std::vector<char> visible;       // in j's view (with a half-pixel margin at 1/8) and not occluded
+  std::vector<char> in_view;       // projects into j's image (occluded or not)
+  std::vector<char> textured;      // the surface seen from i has texture
+};
+
+class Fixture {
+ public:
+  // Scene 0: the default mix of surfaces; scene 1: most surfaces texture-less; scene 2: scene 0 with a
+  // +-30% exposure change over 1 s and pixel noise.
+  static Fixture& Get(int scene = 0) {
+    static Fixture* fixtures[3] = {nullptr, nullptr, nullptr};
+    if (fixtures[scene] == nullptr)
+      fixtures[scene] = new Fixture(scene == 1 ? 0.7 : 0.15, scene == 2 ? 0.3 : 0.0);
+    return *fixtures[scene];
+  }
+  const SyntheticSequence& sequence() const { return *sequence_; }
+  const SynthFrame& frame(int i) const { return frames_[i]; }
+
+  torch::Tensor Image(int i) const {
+    const RgbImage& rgb = frames_[i].rgb;
+    torch::Tensor t =
+        torch::from_blob(const_cast<uint8_t*>(rgb.pixels.data()), {rgb.height, rgb.width, 3}, torch::kByte);
+    return t.permute({2, 0, 1}).contiguous();
+  }
+
+  EdgeTruth Truth(int i, int j) const {
+    const PinholeIntrinsics& k = sequence_->calibration().intrinsics;
+    const Se3d& wi = frames_[i].world_from_camera;
+    const Se3d& wj = frames_[j].world_from_camera;
+    const Se3d jw = wj.Inverse();
+    const Raycaster& rc = sequence_->raycaster();
+    EdgeTruth truth;
+    truth.flow_target.resize(kH8 * kW8 * 2);
+    truth.visible.resize(kH8 * kW8);
+    truth.in_view.resize(kH8 * kW8);
+    truth.textured.resize(kH8 * kW8);
+    for (int y = 0; y < kH8; ++y) {
+      for (int x = 0; x < kW8; ++x) {
+        const int idx = y * kW8 + x;
+        const Eigen::Vector3d d((8.0 * x + 3.5 - k.cx) / k.fx, (8.0 * y + 3.5 - k.cy) / k.fy, 1.0);
+        const Eigen::Vector3d dir = wi.rotation() * d;
+        RayHit hit;
+        bool ok = rc.Intersect(wi.translation(), dir, &hit);
+        const Eigen::Vector3d point = wi.translation() + hit.t * dir;
+        truth.textured[idx] = ok && !sequence_->scene().surfaces[hit.surface].textureless;
+        const Eigen::Vector3d pj = jw * point;
+        Eigen::Vector2d px(0, 0);
+        ok = ok && Project(pj, k, &px);
+        truth.flow_target[idx * 2] = static_cast<float>((px.x() - 3.5) / 8.0);
+        truth.flow_target[idx * 2 + 1] = static_cast<float>((px.y() - 3.5) / 8.0);
+        ok = ok && px.x() >= 4 && px.y() >= 4 && px.x() <= kWidth - 5 && px.y() <= kHeight - 5;
+        truth.in_view[idx] = ok;
+        if (ok) {  // occlusion: the ray from j towards the point must hit it first
+          RayHit hj;
+          const Eigen::Vector3d dj = point - wj.translation();
+          ok = rc.Intersect(wj.translation(), dj, &hj) && hj.t > 0.99;
+        }
+        truth.visible[idx] = ok;
+      }
+    }
+    return truth;
+  }
+
+ private:
+  Fixture(double textureless_fraction, double exposure_amplitude) {
+    SynthOptions o;
+    o.render.exposure_amplitude = exposure_amplitude;
+    o.render.exposure_period_s = 1.0;
+    o.render.noise_sigma = exposure_amplitude > 0.0 ? 2.0 : 0.0;
+    o.scene.textureless_fraction = textureless_fraction;
+    o.seed = 3;
+    o.num_frames = 300;
+    o.camera.width = kWidth;
+    o.camera.height = kHeight;
+    o.scene.texel_size_m = 0.01;
+    auto seq = SyntheticSequence::Create(o);
+    EXPECT_TRUE(seq.ok()) << seq.status();
+    sequence_ = std::move(*seq);
+    for (int i = 0; i < 12; ++i) {
+      auto f = sequence_->RenderFrame(i);
+      EXPECT_TRUE(f.ok());
+      frames_.push_back(std::move(*f));
+    }
+  }
+  std::unique_ptr<SyntheticSequence> sequence_;
+  std::vector<SynthFrame> frames_;
+};
+
+torch::Tensor PixelGrid(int64_t e, torch::Device device) {
+  const auto opts = torch::TensorOptions().dtype(torch::kFloat).device(device);
+  const torch::Tensor ys = torch::arange(kH8, opts), xs = torch::arange(kW8, opts);
+  return torch::stack({xs.view({1, kW8}).expand({kH8, kW8}), ys.view({kH8, 1}).expand({kH8, kW8})}, -1)
+      .unsqueeze(0)
+      .expand({e, kH8, kW8, 2})
+      .contiguous();
+}
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  return v[static_cast<size_t>(std::min<double>(v.size() - 1, q * (v.size() - 1) + 0.5))];
+}
+
+struct Stats {
+  double epe_median = 0, epe_p90 = 0;
+  size_t confident = 0, textured_visible = 0;
+  double weight_median_occluded = 0;
+  double weight_median_textureless = 0, weight_median_invisible = 0, weight_median_textured = 0;
+};
+
+// Matches pairs (i, j) from `starts` and evaluates against the truth.
+Stats Evaluate(CorrelationMatcher& matcher, const std::vector<std::pair<int, int>>& pairs, bool perturbed,
+               torch::Device device, double* seconds_per_edge = nullptr, int scene = 0) {
+  Fixture& fx = Fixture::Get(scene);
+  std::vector<FrameFeatures> feats;
+  for (int i = 0; i < 12; ++i) {
+    auto f = matcher.ComputeFeatures(fx.Image(i).to(device));
+    EXPECT_TRUE(f.ok()) << f.status();
+    feats.push_back(*f);
+  }
+  std::vector<const FrameFeatures*> table;
+  for (auto& f : feats) table.push_back(&f);
+  const int64_t e = static_cast<int64_t>(pairs.size());
+  std::vector<int64_t> ii, jj;
+  std::vector<EdgeTruth> truths;
+  std::vector<float> gt;
+  for (auto [i, j] : pairs) {
+    ii.push_back(i);
+    jj.push_back(j);
+    truths.push_back(fx.Truth(i, j));
+    gt.insert(gt.end(), truths.back().flow_target.begin(), truths.back().flow_target.end());
+  }
+  MatchRequest req;
+  req.ii = torch::tensor(ii, torch::kLong).to(device);
+  req.jj = torch::tensor(jj, torch::kLong).to(device);
+  const torch::Tensor gt_t = torch::from_blob(gt.data(), {e, kH8, kW8, 2}, torch::kFloat).clone();
+  if (perturbed) {
+    torch::manual_seed(7);
+    req.coords = (gt_t + (torch::rand({e, kH8, kW8, 2}) * 4.0 - 2.0)).to(device);  // +-2 px at 1/8
+  } else {
+    req.coords = PixelGrid(e, device);
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  auto res = matcher.Match(req, table);
+  if (device.is_cuda()) torch::cuda::synchronize();
+  const auto t1 = std::chrono::steady_clock::now();
+  if (seconds_per_edge) *seconds_per_edge = std::chrono::duration<double>(t1 - t0).count() / e;
+  EXPECT_TRUE(res.ok()) << res.status();
+  Stats s;
+  if (!res.ok()) return s;
+  const torch::Tensor targets = res->targets.cpu().contiguous(), weights = res->weights.cpu().contiguous();
+  EXPECT_TRUE(torch::isfinite(targets).all().item<bool>());
+  EXPECT_GE(weights.min().item<float>(), 0.0f);
+  EXPECT_LE(weights.max().item<float>(), 1.0f);
+  const float* tp = targets.data_ptr<float>();
+  const float* wp = weights.data_ptr<float>();
+  std::vector<double> all_epe, epe, occluded_epe, w_occluded, w_textureless, w_invisible, w_textured;
+  for (int64_t k = 0; k < e; ++k) {
+    for (int idx = 0; idx < kH8 * kW8; ++idx) {
+      const int64_t o = (k * kH8 * kW8 + idx) * 2;
+      const double w = std::min(wp[o], wp[o + 1]);
+      const EdgeTruth& t = truths[k];
+      if (!t.visible[idx]) {
+        w_invisible.push_back(w);
+        if (t.in_view[idx]) {
+          w_occluded.push_back(w);
+          occluded_epe.push_back(
+              std::hypot(tp[o] - t.flow_target[idx * 2], tp[o + 1] - t.flow_target[idx * 2 + 1]));
+        }
+        continue;
+      }
+      if (!t.textured[idx]) {
+        w_textureless.push_back(w);
+        continue;
+      }
+      ++s.textured_visible;
+      w_textured.push_back(w);
+      all_epe.push_back(std::hypot(tp[o] - t.flow_target[idx * 2], tp[o + 1] - t.flow_target[idx * 2 + 1]));
+      if (w > 0.5) {
+        epe.push_back(std::hypot(tp[o] - t.flow_target[idx * 2], tp[o + 1] - t.flow_target[idx * 2 + 1]));
+      }
+    }
+  }
+  s.confident = epe.size();
+  std::vector<double> mag;
+  for (int64_t k = 0; k < e; ++k) {
+    for (int idx = 0; idx < kH8 * kW8; ++idx) {
+      mag.push_back(std::hypot(truths[k].flow_target[idx * 2] - idx % kW8,
+                               truths[k].flow_target[idx * 2 + 1] - idx / kW8));
+    }
+  }
+  std::printf(
+      "[matcher] GT flow (1/8 px) median %.2f p90 %.2f; EPE on all textured visible pixels median %.3f "
+      "p75 %.3f p90 %.3f\n",
+      Quantile(mag, 0.5), Quantile(mag, 0.9), Quantile(all_epe, 0.5), Quantile(all_epe, 0.75),
+      Quantile(all_epe, 0.9));
+  s.epe_median = Quantile(epe, 0.5);
+  s.epe_p90 = Quantile(epe, 0.9);
+  s.weight_median_textureless = Quantile(w_textureless, 0.5);
+  s.weight_median_invisible = Quantile(w_invisible, 0.5);
+  s.weight_median_occluded = w_occluded.empty() ? 0.0 : Quantile(w_occluded, 0.5);
+  std::printf(
+      "[matcher] occluded but in view: n=%zu, weight median %.3f p90 %.3f, EPE to the hidden point's "
+      "projection median %.3f; confident EPE p99 %.3f\n",
+      w_occluded.size(), s.weight_median_occluded, w_occluded.empty() ? 0.0 : Quantile(w_occluded, 0.9),
+      occluded_epe.empty() ? 0.0 : Quantile(occluded_epe, 0.5), Quantile(epe, 0.99));
+  s.weight_median_textured = Quantile(w_textured, 0.5);
+  std::printf(
+      "[matcher] %s start, %lld edges: EPE(1/8 px) median %.3f p90 %.3f on %zu confident of %zu textured "
+      "visible; "
+      "median weight textured %.3f textureless %.3f (n=%zu) occluded/out %.3f (n=%zu)\n",
+      perturbed ? "perturbed-GT" : "identity", static_cast<long long>(e), s.epe_median, s.epe_p90,
+      s.confident, s.textured_visible, s.weight_median_textured, s.weight_median_textureless,
+      w_textureless.size(), s.weight_median_invisible, w_invisible.size());
+  return s;
+}
+
+const std::vector<std::pair<int, int>> kPairs = {{0, 2}, {2, 0}, {3, 6}, {5, 9}, {8, 11}, {11, 8}};
+
+std::unique_ptr<CorrelationMatcher> MakeMatcher() {
+  auto m = CorrelationMatcher::Create(CorrelationMatcherOptions{});
+  EXPECT_TRUE(m.ok());
+  return std::move(*m);
+}
+
+void CheckAccuracy(const Stats& s) {
+  EXPECT_LT(s.epe_median, 0.3);
+  // The confidence must not be so strict that little is left to measure.
+  EXPECT_GT(s.confident, s.textured_visible / 4);
+  EXPECT_LT(s.weight_median_textureless, 0.2);
+}
+
+TEST(CorrelationMatcherTest, MatchesTexturedPixelsFromIdentityReprojection) {
+  auto m = MakeMatcher();
+  double spe = 0;
+  const Stats s = Evaluate(*m, kPairs, false, torch::kCPU, &spe);
+  std::printf("[matcher] CPU runtime %.1f ms per edge (%dx%d)\n", spe * 1e3, kWidth, kHeight);
+  CheckAccuracy(s);
+}
+
+TEST(CorrelationMatcherTest, MatchesTexturedPixelsFromPerturbedReprojection) {
+  auto m = MakeMatcher();
+  const Stats s = Evaluate(*m, kPairs, true, torch::kCPU);
+  CheckAccuracy(s);
+}
+
+TEST(CorrelationMatcherTest, GivesLowWeightOnOccludedAndOutOfViewPixels) {
+  auto m = MakeMatcher();
+  // Wider baselines leave more pixels out of view or occluded.
+  const Stats s = Evaluate(*m, {{0, 8}, {8, 0}, {1, 10}}, true, torch::kCPU);
+  EXPECT_LT(s.weight_median_invisible, 0.2);
+  EXPECT_LT(s.weight_median_occluded, 0.2);
+  EXPECT_LT(s.weight_median_textureless, 0.2);
+}
+
+TEST(CorrelationMatcherTest, GivesLowWeightOnTexturelessSurfaces) {
+  auto m = MakeMatcher();
+  const Stats s = Evaluate(*m, kPairs, false, torch::kCPU, nullptr, /*scene=*/1);
+  EXPECT_LT(s.weight_median_textureless, 0.2);
+  EXPECT_LT(s.epe_median, 0.3);
+}
+
+TEST(CorrelationMatcherTest, MatchesUnderExposureChangeAndNoise) {
+  auto m = MakeMatcher();
+  const Stats s = Evaluate(*m, kPairs, false, torch::kCPU, nullptr, /*scene=*/2);
+  CheckAccuracy(s);
+}
+
+TEST(CorrelationMatcherTest, IsFiniteAndDeterministicOnBlackAndIdenticalFrames) {
+  auto m = MakeMatcher();
+  Fixture& fx = Fixture::Get();
+  auto black = m->ComputeFeatures(torch::zeros({3, kHeight, kWidth}, torch::kByte));
+  auto img = m->ComputeFeatures(fx.Image(4));
+  ASSERT_TRUE(black.ok() && img.ok());
+  std::vector<const FrameFeatures*> table = {&*black, &*img};
+  MatchRequest req;
+  req.ii = torch::tensor(std::vector<int64_t>{0, 1, 0}, torch::kLong);
+  req.jj = torch::tensor(std::vector<int64_t>{0, 1, 1}, torch::kLong);
+  req.coords = PixelGrid(3, torch::kCPU);
+  auto a = m->Match(req, table);
+  auto b = m->Match(req, table);
+  ASSERT_TRUE(a.ok() && b.ok()) << a.status();
+  EXPECT_TRUE(torch::isfinite(a->targets).all().item<bool>());
+  EXPECT_TRUE(torch::isfinite(a->weights).all().item<bool>());
+  EXPECT_TRUE(torch::equal(a->targets, b->targets));
+  EXPECT_TRUE(torch::equal(a->weights, b->weights));
+  EXPECT_FALSE(a->damping.defined());
+  // Black frames carry no information.
+  EXPECT_EQ(a->weights[0].max().item<float>(), 0.0f);
+  EXPECT_EQ(a->weights[2].max().item<float>(), 0.0f);
+  // An image against itself: confident pixels stay where they are.
+  const torch::Tensor confident = a->weights[1].amin(-1) > 0.5;
+  ASSERT_GT(confident.sum().item<int64_t>(), kH8 * kW8 / 4);
+  const torch::Tensor err = (a->targets[1] - req.coords[1]).norm(2, -1).masked_select(confident);
+  EXPECT_LT(err.max().item<float>(), 0.05f);
+}
+
+TEST(CorrelationMatcherTest, MatchesInFloat64LikeFloat32) {
+  auto m = MakeMatcher();
+  Fixture& fx = Fixture::Get();
+  std::vector<FrameFeatures> f32, f64;
+  for (int i : {0, 2}) {
+    auto a = m->ComputeFeatures(fx.Image(i));
+    auto b = m->ComputeFeatures(fx.Image(i).to(torch::kDouble));
+    ASSERT_TRUE(a.ok() && b.ok());
+    f32.push_back(*a);
+    f64.push_back(*b);
+  }
+  MatchRequest req;
+  req.ii = torch::tensor(std::vector<int64_t>{0, 1}, torch::kLong);
+  req.jj = torch::tensor(std::vector<int64_t>{1, 0}, torch::kLong);
+  req.coords = PixelGrid(2, torch::kCPU);
+  auto a = m->Match(req, {&f32[0], &f32[1]});
+  req.coords = req.coords.to(torch::kDouble);
+  auto b = m->Match(req, {&f64[0], &f64[1]});
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(b->targets.scalar_type(), torch::kDouble);
+  EXPECT_EQ(b->weights.scalar_type(), torch::kDouble);
+  const torch::Tensor confident = (a->weights.amin(-1) > 0.5) & (b->weights.amin(-1) > 0.5);
+  ASSERT_GT(confident.sum().item<int64_t>(), 2 * kH8 * kW8 / 4);
+  const torch::Tensor diff =
+      (a->targets.to(torch::kDouble) - b->targets).norm(2, -1).masked_select(confident);
+  EXPECT_LT(
+      Quantile(std::vector<double>(diff.data_ptr<double>(), diff.data_ptr<double>() + diff.numel()), 0.5),
+      1e-3);
+}
+
+TEST(CorrelationMatcherTest, RejectsBadInput) {
+  auto m = MakeMatcher();
+  EXPECT_FALSE(m->ComputeFeatures(torch::zeros({3, 100, 64}, torch::kByte)).ok());
+  EXPECT_FALSE(m->ComputeFeatures(torch::zeros({1, 64, 64}, torch::kByte)).ok());
+  EXPECT_FALSE(m->ComputeFeatures(torch::full({3, 64, 64}, NAN)).ok());
+  auto f = m->ComputeFeatures(torch::rand({3, kHeight, kWidth}) * 255);
+  ASSERT_TRUE(f.ok());
+  std::vector<const FrameFeatures*> table = {&*f, nullptr};
+  MatchRequest req;
+  req.ii = torch::tensor(std::vector<int64_t>{0}, torch::kLong);
+  req.jj = torch::tensor(std::vector<int64_t>{0}, torch::kLong);
+  req.coords = PixelGrid(1, torch::kCPU);
+  EXPECT_TRUE(m->Match(req, table).ok());
+  MatchRequest bad = req;
+  bad.jj = torch::tensor(std::vector<int64_t>{1}, torch::kLong);  // null features
+  EXPECT_FALSE(m->Match(bad, table).ok());
+  bad.jj = torch::tensor(std::vector<int64_t>{5}, torch::kLong);  // outside the table
+  EXPECT_FALSE(m->Match(bad, table).ok());
+  bad = req;
+  bad.coords = torch::zeros({1, kH8 + 1, kW8, 2});
+  EXPECT_FALSE(m->Match(bad, table).ok());
+  bad.coords = req.coords.clone();
+  bad.coords[0][0][0][0] = NAN;
+  EXPECT_FALSE(m->Match(bad, table).ok());
+  bad = req;
+  bad.ii = torch::zeros({0}, torch::kLong);
+  bad.jj = torch::zeros({0}, torch::kLong);
+  EXPECT_FALSE(m->Match(bad, table).ok());
+  CorrelationMatcherOptions o;
+  o.search_radius = 0;
+  EXPECT_FALSE(o.Validate().ok());
+  o = CorrelationMatcherOptions{};
+  o.ncc_low = 0.95;
+  EXPECT_FALSE(CorrelationMatcher::Create(o).ok());
+}
+
+TEST(CorrelationMatcherTest, MatchesOnCuda) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device";
+  auto m = MakeMatcher();
+  Evaluate(*m, kPairs, false, torch::kCUDA);  // warm-up (CUDA context, kernels)
+  double spe = 0;
+  const Stats s = Evaluate(*m, kPairs, false, torch::kCUDA, &spe);
+  std::printf("[matcher] CUDA runtime %.2f ms per edge (%dx%d, %zu edges)\n", spe * 1e3, kWidth, kHeight,
+              kPairs.size());
+  CheckAccuracy(s);
+  const Stats cpu = Evaluate(*m, kPairs, false, torch::kCPU);
+  EXPECT_NEAR(s.epe_median, cpu.epe_median, 0.05);
+}
+
+}  // namespace
+}  // namespace hislam
