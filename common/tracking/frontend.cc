@@ -1,0 +1,476 @@
+#include "common/tracking/frontend.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "common/camera/projection_tensor.h"
+#include "common/core/status_macros.h"
+#include "common/core/timer.h"
+#include "common/geometry/lie_tensor.h"
+
+namespace hislam {
+namespace {
+
+absl::Status Positive(int value, const char* name) {
+  if (value <= 0) {
+    return absl::InvalidArgumentError(absl::StrCat("FrontendOptions.", name, " must be > 0, got ", value));
+  }
+  return absl::OkStatus();
+}
+
+torch::Tensor ImageToTensor(const RgbImage& image, torch::Device device) {
+  // from_blob does not own the pixels: clone before they can go away.
+  torch::Tensor hwc = torch::from_blob(const_cast<uint8_t*>(image.pixels.data()),
+                                       {image.height, image.width, 3}, torch::kUInt8);
+  return hwc.permute({2, 0, 1}).contiguous().to(device).clone();
+}
+
+bool IsFinite(const torch::Tensor& t) { return torch::isfinite(t).all().item<bool>(); }
+
+// Pi(T_ji * Pi^-1(p, d_i(p))) for every 1/8 pixel p of i, [E, h, w, 2]; points that are not in front of
+// camera j keep their own pixel (identity), so that the matcher searches somewhere sensible.
+absl::StatusOr<torch::Tensor> Reproject(const torch::Tensor& poses, const torch::Tensor& disps,
+                                        const torch::Tensor& intrinsics8, const torch::Tensor& ii,
+                                        const torch::Tensor& jj) {
+  const int64_t e = ii.size(0), h = disps.size(1), w = disps.size(2);
+  ASSIGN_OR_RETURN(torch::Tensor grid, PixelGrid(h, w, disps.device(), disps.scalar_type()));
+  const torch::Tensor pixels = grid.unsqueeze(0).expand({e, h, w, 2});
+  ASSIGN_OR_RETURN(BackProjection bp, BackProject(pixels, disps.index_select(0, ii), intrinsics8));
+  const torch::Tensor t_ji =
+      lie::Se3Compose(poses.index_select(0, jj), lie::Se3Inverse(poses.index_select(0, ii)));
+  const torch::Tensor rotation = lie::So3ToMatrix(t_ji.narrow(-1, 3, 4));  // [E, 3, 3]
+  const torch::Tensor x = bp.homogeneous.narrow(-1, 0, 3).reshape({e, h * w, 3, 1});
+  const torch::Tensor d = bp.homogeneous.narrow(-1, 3, 1).reshape({e, h * w, 1});
+  // Homogeneous motion of (X, d): Y = R X + t d (finite also for d -> 0).
+  const torch::Tensor y =
+      torch::matmul(rotation.unsqueeze(1), x).squeeze(-1) + t_ji.narrow(-1, 0, 3).unsqueeze(1) * d;
+  ProjectOptions project_options;
+  project_options.min_depth = 1e-3;
+  ASSIGN_OR_RETURN(Projection projection, Project(y.reshape({e, h, w, 3}), intrinsics8, project_options));
+  const torch::Tensor ok = projection.valid.unsqueeze(-1) & torch::isfinite(projection.pixels);
+  return torch::where(ok, projection.pixels, pixels);
+}
+
+Se3d Interpolate(const Se3d& a, const Se3d& b, double alpha) {
+  return a * Se3d::Exp(alpha * (a.Inverse() * b).Log());
+}
+
+}  // namespace
+
+const char* TrackingStateName(TrackingState state) {
+  return state == TrackingState::kTracking ? "tracking" : "initializing";
+}
+
+absl::Status FrontendOptions::Validate() const {
+  RETURN_IF_ERROR(motion_filter.Validate());
+  RETURN_IF_ERROR(matcher.Validate());
+  RETURN_IF_ERROR(frame_distance.Validate());
+  RETURN_IF_ERROR(ba.Validate());
+  RETURN_IF_ERROR(Positive(warmup_keyframes, "warmup_keyframes"));
+  if (warmup_keyframes < 2) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FrontendOptions.warmup_keyframes must be >= 2, got ", warmup_keyframes));
+  }
+  RETURN_IF_ERROR(Positive(init_iterations, "init_iterations"));
+  RETURN_IF_ERROR(Positive(init_radius, "init_radius"));
+  RETURN_IF_ERROR(Positive(iterations, "iterations"));
+  RETURN_IF_ERROR(Positive(pose_only_iterations, "pose_only_iterations"));
+  RETURN_IF_ERROR(Positive(max_edge_age, "max_edge_age"));
+  if (pose_only_rematches < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FrontendOptions.pose_only_rematches must be >= 0, got ", pose_only_rematches));
+  }
+  if (!std::isfinite(keyframe_removal_threshold) || keyframe_removal_threshold < 0.0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FrontendOptions.keyframe_removal_threshold must be finite and >= 0, got ",
+                     keyframe_removal_threshold));
+  }
+  if (graph.window_size < 3) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FrontendOptions.graph.window_size must be >= 3, got ", graph.window_size));
+  }
+  if (dtype != torch::kFloat32 && dtype != torch::kFloat64) {
+    return absl::InvalidArgumentError("FrontendOptions.dtype must be float32 or float64");
+  }
+  return absl::OkStatus();
+}
+
+Frontend::Frontend(const FrontendOptions& options, const CameraCalibration& calibration,
+                   KeyframeBuffer buffer, KeyframeGraph graph, std::unique_ptr<CorrelationMatcher> matcher,
+                   MotionFilter filter)
+    : options_(options),
+      calibration_(calibration),
+      buffer_(std::move(buffer)),
+      graph_(std::move(graph)),
+      matcher_(std::move(matcher)),
+      filter_(std::move(filter)) {}
+
+torch::TensorOptions Frontend::FloatOptions() const {
+  return torch::TensorOptions().dtype(options_.dtype).device(options_.device);
+}
+
+absl::StatusOr<std::unique_ptr<Frontend>> Frontend::Create(const FrontendOptions& options,
+                                                           const CameraCalibration& calibration) {
+  RETURN_IF_ERROR(options.Validate());
+  RETURN_IF_ERROR(calibration.Validate());
+  if (calibration.width % 8 != 0 || calibration.height % 8 != 0) {
+    return absl::InvalidArgumentError(absl::StrCat("Frontend: tracking resolution ", calibration.width, "x",
+                                                   calibration.height, " is not a multiple of 8"));
+  }
+  if (!calibration.distortion.IsZero()) {
+    return absl::InvalidArgumentError("Frontend: the calibration must be undistorted (undistort first)");
+  }
+  try {
+    FrontendOptions effective = options;
+    effective.buffer.device = options.device;
+    effective.buffer.dtype = options.dtype;
+    effective.buffer.image_height = calibration.height;
+    effective.buffer.image_width = calibration.width;
+    effective.graph.device = options.device;
+    effective.graph.dtype = options.dtype;
+    effective.graph.depth_height = calibration.height / 8;
+    effective.graph.depth_width = calibration.width / 8;
+    ASSIGN_OR_RETURN(KeyframeBuffer buffer, KeyframeBuffer::Create(effective.buffer));
+    ASSIGN_OR_RETURN(KeyframeGraph graph, KeyframeGraph::Create(effective.graph));
+    ASSIGN_OR_RETURN(std::unique_ptr<CorrelationMatcher> matcher,
+                     CorrelationMatcher::Create(options.matcher));
+    ASSIGN_OR_RETURN(MotionFilter filter, MotionFilter::Create(options.motion_filter, matcher.get()));
+    std::unique_ptr<Frontend> frontend(new Frontend(effective, calibration, std::move(buffer),
+                                                    std::move(graph), std::move(matcher), std::move(filter)));
+    frontend->intrinsics_ = IntrinsicsTensor(calibration.intrinsics, options.device, options.dtype);
+    frontend->intrinsics8_ = IntrinsicsTensor(ScaleIntrinsics(calibration.intrinsics, 1.0 / 8, 1.0 / 8),
+                                              options.device, options.dtype);
+    return frontend;
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("Frontend::Create: ", e.what_without_backtrace()));
+  }
+}
+
+absl::StatusOr<TrackResult> Frontend::Track(int64_t timestamp_ns, const RgbImage& image) {
+  if (image.width != calibration_.width || image.height != calibration_.height ||
+      image.pixels.size() != static_cast<size_t>(image.width) * image.height * 3) {
+    return absl::InvalidArgumentError(absl::StrCat("Frontend::Track: image is ", image.width, "x",
+                                                   image.height, ", expected the tracking resolution ",
+                                                   calibration_.width, "x", calibration_.height));
+  }
+  if (!frames_.empty() && timestamp_ns <= frames_.back().timestamp_ns) {
+    return absl::InvalidArgumentError(absl::StrCat("Frontend::Track: timestamp ", timestamp_ns,
+                                                   " ns is not after the previous ",
+                                                   frames_.back().timestamp_ns));
+  }
+  Timer total;
+  try {
+    absl::StatusOr<TrackResult> result = TrackImpl(timestamp_ns, ImageToTensor(image, options_.device));
+    stats_.total_ms += total.ElapsedMilliseconds();
+    return result;
+  } catch (const c10::Error& e) {
+    stats_.total_ms += total.ElapsedMilliseconds();
+    return absl::InternalError(absl::StrCat("Frontend::Track: ", e.what_without_backtrace()));
+  }
+}
+
+absl::StatusOr<TrackResult> Frontend::TrackImpl(int64_t timestamp_ns, const torch::Tensor& image) {
+  const FrameFeatures* last = keyframe_features_.empty() ? nullptr : &keyframe_features_.back();
+  Timer timer;
+  ASSIGN_OR_RETURN(MotionCheck check, filter_.Check(image, last));
+  stats_.motion_filter_ms += timer.ElapsedMilliseconds();
+  if (last != nullptr) ++stats_.matched_edges;
+
+  TrackResult result;
+  result.frame_index = static_cast<int64_t>(frames_.size());
+  result.mean_flow = check.mean_flow;
+  FrameRecord record;
+  record.timestamp_ns = timestamp_ns;
+
+  if (buffer_.size() == 0) {
+    const torch::Tensor identity = lie::Se3Identity({}, FloatOptions());
+    RETURN_IF_ERROR(AddKeyframe(timestamp_ns, image, std::move(check), identity));
+    record.reference_id = buffer_.ids().back();
+    result.is_keyframe = true;
+  } else if (!initialized_) {
+    // No depth yet: keyframes start at the last keyframe's pose with unit inverse depth (DROID), and the
+    // other frames are interpolated between keyframes once these are known.
+    if (check.is_candidate) {
+      const torch::Tensor pose = buffer_.camera_from_world()[buffer_.size() - 1].clone();
+      RETURN_IF_ERROR(AddKeyframe(timestamp_ns, image, std::move(check), pose));
+      record.reference_id = buffer_.ids().back();
+      result.is_keyframe = true;
+      if (buffer_.size() >= options_.warmup_keyframes) RETURN_IF_ERROR(Initialize());
+    }
+  } else {
+    torch::Tensor pose = last_camera_from_world_.defined()
+                             ? last_camera_from_world_.clone()
+                             : buffer_.camera_from_world()[buffer_.size() - 1].clone();
+    RETURN_IF_ERROR(TrackPose(check, &pose));
+    if (check.is_candidate) {
+      RETURN_IF_ERROR(AddKeyframe(timestamp_ns, image, std::move(check), pose));
+      const int64_t id = buffer_.ids().back();
+      RETURN_IF_ERROR(AddEdgesForNewKeyframe());
+      RETURN_IF_ERROR(UpdateLoop(std::max<int64_t>(0, buffer_.size() - options_.graph.window_size),
+                                 options_.iterations, options_.ba.num_fixed_poses));
+      RETURN_IF_ERROR(MaybeRemoveKeyframe());
+      record.reference_id = id;
+      result.is_keyframe = true;
+    } else {
+      const int64_t last_index = buffer_.size() - 1;
+      ASSIGN_OR_RETURN(std::vector<Se3d> poses,
+                       lie::Se3FromTensor(torch::stack({pose, buffer_.camera_from_world()[last_index]})));
+      record.reference_id = buffer_.ids()[last_index];
+      record.camera_from_reference = poses[0] * poses[1].Inverse();
+    }
+  }
+  frames_.push_back(record);
+  ++stats_.frames;
+  result.state = state();
+
+  // The frame's current pose (for interpolated warm-up frames: the last keyframe's).
+  int64_t reference = record.reference_id >= 0 ? record.reference_id : buffer_.ids().back();
+  ASSIGN_OR_RETURN(Se3d reference_pose, KeyframeCameraFromWorld(reference));
+  const Se3d camera_from_world =
+      record.reference_id >= 0 ? record.camera_from_reference * reference_pose : reference_pose;
+  result.world_from_camera = camera_from_world.Inverse();
+  last_camera_from_world_ = lie::Se3ToTensor(camera_from_world, FloatOptions());
+  return result;
+}
+
+absl::Status Frontend::TrackPose(const MotionCheck& check, torch::Tensor* camera_from_world) {
+  const int64_t last = buffer_.size() - 1;
+  const int64_t h = buffer_.options().depth_height(), w = buffer_.options().depth_width();
+  DenseBaState state;
+  state.poses = torch::stack({buffer_.camera_from_world()[last], *camera_from_world}).clone();
+  state.disps = torch::stack({buffer_.inverse_depths()[last], torch::ones({h, w}, FloatOptions())}).clone();
+  const torch::Tensor initial = state.poses[1].clone();
+  const auto longs = torch::TensorOptions().dtype(torch::kInt64).device(options_.device);
+  DenseBaProblem problem;
+  problem.intrinsics = intrinsics8_;
+  problem.ii = torch::zeros({1}, longs);
+  problem.jj = torch::ones({1}, longs);
+  problem.targets = check.match.targets.to(options_.dtype);
+  problem.weights = check.match.weights.to(options_.dtype);
+  DenseBaOptions ba = options_.ba;
+  ba.iterations = options_.pose_only_iterations;
+  ba.compute_depth_variance = false;
+  const std::vector<const FrameFeatures*> features = {&keyframe_features_[last], &check.features};
+  for (int pass = 0; pass <= options_.pose_only_rematches; ++pass) {
+    if (pass > 0) {
+      ASSIGN_OR_RETURN(torch::Tensor coords,
+                       Reproject(state.poses, state.disps, intrinsics8_, problem.ii, problem.jj));
+      Timer timer;
+      MatchRequest request{problem.ii, problem.jj, coords, torch::Tensor()};
+      ASSIGN_OR_RETURN(MatchResult match, matcher_->Match(request, features));
+      stats_.matcher_ms += timer.ElapsedMilliseconds();
+      ++stats_.matched_edges;
+      problem.targets = match.targets;
+      problem.weights = match.weights;
+    }
+    Timer timer;
+    RETURN_IF_ERROR(PoseOnlyBundleAdjust(problem, {1}, ba, &state));
+    stats_.ba_ms += timer.ElapsedMilliseconds();
+  }
+  // Degenerate input (e.g. a black frame with all weights zero) must never leave a non-finite pose.
+  const torch::Tensor estimate = state.poses[1];
+  *camera_from_world = IsFinite(estimate) ? estimate.clone() : initial;
+  return absl::OkStatus();
+}
+
+absl::Status Frontend::AddKeyframe(int64_t timestamp_ns, const torch::Tensor& image, MotionCheck check,
+                                   const torch::Tensor& camera_from_world) {
+  KeyframeInput input;
+  input.timestamp_ns = timestamp_ns;
+  input.image = image;
+  input.intrinsics = intrinsics_;
+  input.camera_from_world = camera_from_world;
+  if (initialized_ && buffer_.size() > 0) {
+    // A new keyframe starts at the last keyframe's median inverse depth (a robust scene depth).
+    const torch::Tensor median = buffer_.inverse_depths()[buffer_.size() - 1].median();
+    input.inverse_depth = median.expand({buffer_.options().depth_height(), buffer_.options().depth_width()});
+  }
+  ASSIGN_OR_RETURN(int64_t index, buffer_.Append(input));
+  (void)index;
+  keyframe_features_.push_back(std::move(check.features));
+  ++stats_.keyframes_added;
+  return absl::OkStatus();
+}
+
+absl::Status Frontend::Initialize() {
+  const int64_t n = buffer_.size();
+  std::vector<int64_t> ii, jj;
+  for (int64_t i = 0; i < n; ++i) {
+    for (int64_t j = 0; j < n; ++j) {
+      if (i != j && std::abs(i - j) <= options_.init_radius) {
+        ii.push_back(i);
+        jj.push_back(j);
+      }
+    }
+  }
+  RETURN_IF_ERROR(graph_.AddEdges(ii, jj).status());
+  // All poses start equal: only the first is the gauge (a second fixed pose would pin a zero baseline).
+  RETURN_IF_ERROR(UpdateLoop(0, options_.init_iterations, /*num_fixed_poses=*/1));
+  RETURN_IF_ERROR(NormalizeScale());
+  initialized_ = true;
+  return absl::OkStatus();
+}
+
+absl::Status Frontend::NormalizeScale() {
+  // Monocular scale is a free gauge: fix it by a unit mean inverse depth (DROID). Depths scale by s, so
+  // camera_from_world translations scale by s as well; relative poses of frames too.
+  torch::Tensor disps = buffer_.inverse_depths();
+  const double s = disps.mean().item<double>();
+  if (!std::isfinite(s) || s <= 0.0) {
+    return absl::InternalError(absl::StrCat("Frontend: mean inverse depth after initialisation is ", s));
+  }
+  disps.div_(s);
+  buffer_.camera_from_world().narrow(-1, 0, 3).mul_(s);
+  for (FrameRecord& record : frames_) record.camera_from_reference.translation() *= s;
+  for (auto& removed : removed_) removed.second.second.translation() *= s;
+  return absl::OkStatus();
+}
+
+absl::Status Frontend::AddEdgesForNewKeyframe() {
+  const int64_t n = buffer_.size();
+  graph_.DeactivateOutsideWindow(n);
+  graph_.DeactivateEdgesOlderThan(options_.max_edge_age);
+  RETURN_IF_ERROR(graph_.AddTemporalEdges(n - 1).status());
+  const int64_t begin = std::max<int64_t>(0, n - options_.graph.window_size);
+  const torch::Tensor window =
+      torch::arange(begin, n, torch::TensorOptions().dtype(torch::kInt64).device(options_.device));
+  ASSIGN_OR_RETURN(torch::Tensor distance,
+                   FrameDistanceMatrix(buffer_.camera_from_world(), buffer_.inverse_depths(),
+                                       buffer_.DepthIntrinsics(), window, window, options_.frame_distance));
+  RETURN_IF_ERROR(graph_.AddProximityEdges(begin, begin, distance).status());
+  return absl::OkStatus();
+}
+
+absl::Status Frontend::UpdateLoop(int64_t begin, int steps, int num_fixed_poses) {
+  const int64_t n = buffer_.size();
+  ASSIGN_OR_RETURN(KeyframeEdgeSelection active, graph_.ActiveEdgesInWindow(begin, n));
+  if (active.ii.numel() == 0) return absl::OkStatus();
+  ASSIGN_OR_RETURN(KeyframeWindow window, buffer_.Window(begin, n));
+  const torch::Tensor ii = active.ii - begin, jj = active.jj - begin;
+  std::vector<const FrameFeatures*> features;
+  for (int64_t k = begin; k < n; ++k) features.push_back(&keyframe_features_[k]);
+  KeyframeEdgeSelection inactive;
+  bool with_inactive = false;
+  if (options_.use_inactive_edges) {
+    ASSIGN_OR_RETURN(inactive, graph_.InactiveEdgesInWindow(begin, n));
+    with_inactive = inactive.ii.numel() > 0;
+  }
+  DenseBaState state{window.camera_from_world, window.inverse_depths};
+  DenseBaOptions ba_options = options_.ba;
+  ba_options.num_fixed_poses = num_fixed_poses;
+  torch::Tensor targets = active.targets, weights = active.weights;
+  for (int step = 0; step < steps; ++step) {
+    ASSIGN_OR_RETURN(torch::Tensor coords, Reproject(state.poses, state.disps, intrinsics8_, ii, jj));
+    Timer timer;
+    MatchRequest request{ii, jj, coords, targets};
+    ASSIGN_OR_RETURN(MatchResult match, matcher_->Match(request, features));
+    stats_.matcher_ms += timer.ElapsedMilliseconds();
+    stats_.matched_edges += ii.size(0);
+    targets = match.targets.to(options_.dtype);
+    weights = match.weights.to(options_.dtype);
+
+    DenseBaProblem problem;
+    problem.intrinsics = intrinsics8_;
+    problem.ii = with_inactive ? torch::cat({ii, inactive.ii - begin}) : ii;
+    problem.jj = with_inactive ? torch::cat({jj, inactive.jj - begin}) : jj;
+    problem.targets = with_inactive ? torch::cat({targets, inactive.targets}) : targets;
+    problem.weights = with_inactive ? torch::cat({weights, inactive.weights}) : weights;
+    timer.Restart();
+    const absl::Status ba = DenseBundleAdjust(problem, ba_options, &state);
+    stats_.ba_ms += timer.ElapsedMilliseconds();
+    RETURN_IF_ERROR(ba);
+  }
+  // The BA updates its state in place; should it ever return new tensors, write them into the buffer.
+  if (state.poses.data_ptr() != window.camera_from_world.data_ptr())
+    window.camera_from_world.copy_(state.poses);
+  if (state.disps.data_ptr() != window.inverse_depths.data_ptr()) window.inverse_depths.copy_(state.disps);
+
+  torch::Tensor all_targets = graph_.active().targets.clone();
+  torch::Tensor all_weights = graph_.active().weights.clone();
+  const torch::Tensor index = active.indices.to(all_targets.device());
+  all_targets.index_copy_(0, index, targets.to(all_targets.scalar_type()));
+  all_weights.index_copy_(0, index, weights.to(all_weights.scalar_type()));
+  return graph_.UpdateMeasurements(all_targets, all_weights);
+}
+
+absl::Status Frontend::MaybeRemoveKeyframe() {
+  const int64_t n = buffer_.size();
+  // The candidate n - 2 needs two neighbours; n >= 4 also keeps keyframes 0 and 1 (the initial gauge).
+  if (options_.keyframe_removal_threshold <= 0.0 || n < 4) return absl::OkStatus();
+  const auto longs = torch::TensorOptions().dtype(torch::kInt64).device(options_.device);
+  ASSIGN_OR_RETURN(
+      torch::Tensor distance,
+      FrameDistance(buffer_.camera_from_world(), buffer_.inverse_depths(), buffer_.DepthIntrinsics(),
+                    torch::full({1}, n - 3, longs), torch::full({1}, n - 1, longs), options_.frame_distance));
+  const double d = distance.to(torch::kCPU, torch::kFloat64).item<double>();
+  if (!(d < options_.keyframe_removal_threshold)) return absl::OkStatus();
+  const int64_t victim = n - 2;
+  ASSIGN_OR_RETURN(std::vector<Se3d> poses,
+                   lie::Se3FromTensor(torch::stack(
+                       {buffer_.camera_from_world()[victim], buffer_.camera_from_world()[victim - 1]})));
+  removed_.push_back({buffer_.ids()[victim], {buffer_.ids()[victim - 1], poses[0] * poses[1].Inverse()}});
+  RETURN_IF_ERROR(buffer_.Remove(victim));
+  RETURN_IF_ERROR(graph_.RemoveKeyframe(victim));
+  keyframe_features_.erase(keyframe_features_.begin() + victim);
+  ++stats_.keyframes_removed;
+  return absl::OkStatus();
+}
+
+absl::StatusOr<Se3d> Frontend::KeyframeCameraFromWorld(int64_t id) const {
+  Se3d accumulated;  // removed_from_reference chain
+  for (size_t guard = 0; guard <= removed_.size(); ++guard) {
+    absl::StatusOr<int64_t> index = buffer_.IndexOfId(id);
+    if (index.ok()) {
+      ASSIGN_OR_RETURN(std::vector<Se3d> pose, lie::Se3FromTensor(buffer_.camera_from_world()[*index]));
+      return accumulated * pose[0];
+    }
+    auto it = std::find_if(removed_.begin(), removed_.end(), [id](const auto& r) { return r.first == id; });
+    if (it == removed_.end()) return absl::NotFoundError(absl::StrCat("Frontend: unknown keyframe id ", id));
+    accumulated = accumulated * it->second.second;
+    id = it->second.first;
+  }
+  return absl::InternalError("Frontend: cycle in removed keyframe references");
+}
+
+Trajectory Frontend::KeyframeTrajectory() const {
+  Trajectory trajectory;
+  absl::StatusOr<std::vector<Se3d>> poses = lie::Se3FromTensor(buffer_.camera_from_world());
+  if (!poses.ok()) return trajectory;
+  for (int64_t k = 0; k < buffer_.size(); ++k) {
+    trajectory.push_back({buffer_.timestamps_ns()[k], (*poses)[k].Inverse()});
+  }
+  return trajectory;
+}
+
+Trajectory Frontend::FullTrajectory() const {
+  const Trajectory keyframes = KeyframeTrajectory();
+  Trajectory trajectory;
+  for (const FrameRecord& record : frames_) {
+    Se3d world_from_camera;
+    if (record.reference_id >= 0) {
+      absl::StatusOr<Se3d> reference = KeyframeCameraFromWorld(record.reference_id);
+      if (reference.ok()) world_from_camera = (record.camera_from_reference * *reference).Inverse();
+    } else if (!keyframes.empty()) {
+      // Warm-up frame: interpolate between the keyframes around it in time.
+      auto after = std::lower_bound(keyframes.begin(), keyframes.end(), record.timestamp_ns,
+                                    [](const StampedPose& p, int64_t t) { return p.timestamp_ns < t; });
+      if (after == keyframes.begin()) {
+        world_from_camera = after->world_from_camera;
+      } else if (after == keyframes.end()) {
+        world_from_camera = keyframes.back().world_from_camera;
+      } else {
+        const auto before = after - 1;
+        const double alpha = static_cast<double>(record.timestamp_ns - before->timestamp_ns) /
+                             static_cast<double>(after->timestamp_ns - before->timestamp_ns);
+        world_from_camera = Interpolate(before->world_from_camera, after->world_from_camera, alpha);
+      }
+    }
+    trajectory.push_back({record.timestamp_ns, world_from_camera});
+  }
+  return trajectory;
+}
+
+}  // namespace hislam

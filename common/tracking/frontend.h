@@ -1,0 +1,180 @@
+// The tracking frontend (HI-SLAM Sec. III-A, paper Eq. (1); DROID-SLAM's frontend loop) on the weight-free
+// CorrelationMatcher:
+//
+//   every frame:   motion filter (features once, mean flow to the last keyframe) and, once initialised, a
+//                  pose-only BA against the last keyframe, so that every frame gets a pose;
+//   keyframes:     a frame whose flow exceeds the motion filter threshold is appended to the KeyframeBuffer
+//                  (initial pose: its pose-only estimate; inverse depth: the last keyframe's median)
+//                  and connected by temporal and proximity edges (FrameDistanceMatrix on the window); then
+//                  `iterations` update steps { match all active window edges from the current
+//                  reprojection -> targets, weights; DenseBundleAdjust (2 Gauss-Newton iterations) over the
+//                  window }; the measurements go into the KeyframeGraph, edges leaving the window become
+//                  inactive, and a redundant keyframe is dropped (DROID's rule, see FrontendOptions);
+//   warm-up:       the first `warmup_keyframes` keyframes are collected without optimisation and then
+//                  initialised together (more update steps, first pose fixed); the monocular scale is
+//                  free, so afterwards the mean inverse depth is normalised to 1 and the translations are
+//                  scaled accordingly (DROID does the same).
+//
+// Non-keyframes and removed keyframes keep their pose relative to a keyframe (the one they were tracked
+// against, or the neighbour of a removed keyframe), so FullTrajectory() follows later keyframe refinement.
+// Frames seen during the warm-up, before any depth existed, are interpolated between keyframes in time.
+//
+// Not thread-safe: one caller feeds frames in order.
+#pragma once
+
+#include <torch/types.h>
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "common/camera/pinhole_camera.h"
+#include "common/core/image.h"
+#include "common/geometry/se3.h"
+#include "common/io/trajectory.h"
+#include "common/tracking/correlation_matcher.h"
+#include "common/tracking/dense_ba.h"
+#include "common/tracking/frame_distance.h"
+#include "common/tracking/keyframe_buffer.h"
+#include "common/tracking/keyframe_graph.h"
+#include "common/tracking/motion_filter.h"
+
+namespace hislam {
+
+struct FrontendOptions {
+  MotionFilterOptions motion_filter;
+  CorrelationMatcherOptions matcher;
+  // Window, temporal radius, proximity threshold, NMS and factor cap of the graph (DROID: window 25,
+  // radius 2, proximity 16, nms 1, 48 factors). Its device/dtype/depth size are set by the frontend.
+  KeyframeGraphOptions graph;
+  FrameDistanceOptions frame_distance;
+  // BA of the update loop (DROID frontend: 2 iterations per step, lm 1e-4, ep 0.1). num_fixed_poses counts
+  // from the first keyframe of the optimised window after the initialisation (default 1: that keyframe is
+  // the gauge, as in DROID; 2 also holds the monocular scale). The initialisation always fixes one.
+  DenseBaOptions ba;
+  // Keyframe storage (device/dtype/size are set by the frontend).
+  KeyframeBufferOptions buffer;
+
+  // Keyframes collected before the joint initialisation. Default 8 (DROID: 8-12).
+  int warmup_keyframes = 8;
+  // Update steps (match + BA) of the initialisation. Default 8.
+  int init_iterations = 8;
+  // Edges of the initialisation: all pairs within this index distance. Default 3 (DROID).
+  int init_radius = 3;
+  // Update steps per new keyframe. Default 4.
+  int iterations = 4;
+  // Pose-only BA of a non-keyframe: Gauss-Newton iterations per match, and rematches from the current
+  // reprojection after the motion filter's grid-initialised match. Defaults 4 and 1.
+  int pose_only_iterations = 4;
+  int pose_only_rematches = 1;
+  // Redundant keyframe removal (DROID): after the update, keyframe N-2 is dropped when the frame distance
+  // (symmetric, 1/8 pixels) between its neighbours N-3 and N-1 is below this. Default 8.0 (= 2 x DROID's
+  // keyframe_thresh 4.0, reference.md). 0 disables removal.
+  double keyframe_removal_threshold = 8.0;
+  // Active edges updated more often than this are retired (made inactive). Default 25 (DROID).
+  int max_edge_age = 25;
+  // Also use inactive edges within the window as fixed factors in the BA (DROID's use_inactive). Default
+  // true.
+  bool use_inactive_edges = true;
+  torch::Device device = torch::kCPU;
+  torch::ScalarType dtype = torch::kFloat32;  // float32 or float64
+
+  absl::Status Validate() const;
+};
+
+enum class TrackingState { kInitializing, kTracking };
+const char* TrackingStateName(TrackingState state);
+
+struct TrackResult {
+  int64_t frame_index = -1;  // index of the input frame (0, 1, ...)
+  bool is_keyframe = false;  // became a keyframe (it may be removed later as redundant)
+  Se3d world_from_camera;    // current estimate (identity-based during the warm-up)
+  TrackingState state = TrackingState::kInitializing;
+  double mean_flow = 0.0;  // motion filter flow to the last keyframe (1/8 pixels)
+};
+
+// Wall-clock time per stage, accumulated over all Track() calls (milliseconds).
+struct FrontendStats {
+  int64_t frames = 0;
+  int64_t keyframes_added = 0;
+  int64_t keyframes_removed = 0;
+  int64_t matched_edges = 0;      // edges matched in total (one match = one edge)
+  double motion_filter_ms = 0.0;  // motion filter: ComputeFeatures + its match to the last keyframe
+  double matcher_ms = 0.0;        // Match of the pose-only rematches and the update loop
+  double ba_ms = 0.0;             // DenseBundleAdjust and PoseOnlyBundleAdjust
+  double total_ms = 0.0;          // whole Track() calls
+};
+
+class Frontend {
+ public:
+  // calibration: at tracking resolution (width, height multiples of 8, no distortion: undistort first).
+  static absl::StatusOr<std::unique_ptr<Frontend>> Create(const FrontendOptions& options,
+                                                          const CameraCalibration& calibration);
+
+  // One frame at tracking resolution (calibration size), timestamps strictly increasing.
+  // InvalidArgument for a wrong image size or non-increasing timestamp; errors of the components are
+  // passed on (the frontend stays usable: the frame is then not recorded).
+  absl::StatusOr<TrackResult> Track(int64_t timestamp_ns, const RgbImage& image);
+
+  // world_from_camera of every input frame (TUM-ready), with the current keyframe estimates.
+  Trajectory FullTrajectory() const;
+  // world_from_camera of the current keyframes.
+  Trajectory KeyframeTrajectory() const;
+
+  int64_t num_keyframes() const { return buffer_.size(); }
+  int64_t num_frames() const { return static_cast<int64_t>(frames_.size()); }
+  TrackingState state() const {
+    return initialized_ ? TrackingState::kTracking : TrackingState::kInitializing;
+  }
+  const FrontendStats& stats() const { return stats_; }
+  const KeyframeBuffer& buffer() const { return buffer_; }
+  const KeyframeGraph& graph() const { return graph_; }
+  const FrontendOptions& options() const { return options_; }
+
+ private:
+  // How a frame's pose is obtained from the keyframes.
+  struct FrameRecord {
+    int64_t timestamp_ns = 0;
+    // Id of the reference keyframe, -1: interpolate between keyframes by time (warm-up frames).
+    int64_t reference_id = -1;
+    Se3d camera_from_reference;  // frame_from_keyframe (identity for the keyframe itself)
+  };
+
+  Frontend(const FrontendOptions& options, const CameraCalibration& calibration, KeyframeBuffer buffer,
+           KeyframeGraph graph, std::unique_ptr<CorrelationMatcher> matcher, MotionFilter filter);
+
+  absl::StatusOr<TrackResult> TrackImpl(int64_t timestamp_ns, const torch::Tensor& image);
+  // Pose-only BA of a frame against the last keyframe; camera_from_world [7] in/out.
+  absl::Status TrackPose(const MotionCheck& check, torch::Tensor* camera_from_world);
+  absl::Status AddKeyframe(int64_t timestamp_ns, const torch::Tensor& image, MotionCheck check,
+                           const torch::Tensor& camera_from_world);
+  absl::Status Initialize();
+  absl::Status AddEdgesForNewKeyframe();
+  // `steps` update steps over the keyframes [begin, size()), the first num_fixed_poses of them fixed.
+  absl::Status UpdateLoop(int64_t begin, int steps, int num_fixed_poses);
+  absl::Status MaybeRemoveKeyframe();
+  absl::Status NormalizeScale();
+  // Pose of a keyframe id, following removed keyframes to their references.
+  absl::StatusOr<Se3d> KeyframeCameraFromWorld(int64_t id) const;
+  torch::TensorOptions FloatOptions() const;
+
+  FrontendOptions options_;
+  CameraCalibration calibration_;
+  torch::Tensor intrinsics_;   // [4] at tracking resolution
+  torch::Tensor intrinsics8_;  // [4] at 1/8
+  KeyframeBuffer buffer_;
+  KeyframeGraph graph_;
+  std::unique_ptr<CorrelationMatcher> matcher_;
+  MotionFilter filter_;
+  std::vector<FrameFeatures> keyframe_features_;  // parallel to buffer_
+  std::vector<FrameRecord> frames_;
+  // Removed keyframe id -> (reference keyframe id, removed_from_reference).
+  std::vector<std::pair<int64_t, std::pair<int64_t, Se3d>>> removed_;
+  torch::Tensor last_camera_from_world_;  // [7] pose of the previous frame (initial guess)
+  bool initialized_ = false;
+  FrontendStats stats_;
+};
+
+}  // namespace hislam
