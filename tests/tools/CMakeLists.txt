@@ -5,3 +5,9 @@ add_test(NAME ToolsPipeline.GeneratesReadsAndEvaluatesASequence
                  $<TARGET_FILE:hislam_synth_tool> $<TARGET_FILE:hislam_dataset> $<TARGET_FILE:hislam_eval_tool>
                  ${CMAKE_CURRENT_BINARY_DIR}/pipeline)
 set_tests_properties(ToolsPipeline.GeneratesReadsAndEvaluatesASequence PROPERTIES TIMEOUT 300)
+
+add_test(NAME ToolsRun.TracksASequenceAndWritesItsOutputs
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_smoke_test.sh
+                 $<TARGET_FILE:hislam_synth_tool> $<TARGET_FILE:hislam_run> $<TARGET_FILE:hislam_eval_tool>
+                 ${CMAKE_CURRENT_BINARY_DIR}/run_smoke)
+set_tests_properties(ToolsRun.TracksASequenceAndWritesItsOutputs PROPERTIES TIMEOUT 300)

@@ -1,0 +1,31 @@
+# Tracker (frontend) configuration for hislam_run. Every key is optional; the values below are the built-in
+# defaults (paper Sec. III-A and DROID-SLAM's frontend, see ../shared/notes/reference.md).
+
+# Input preparation: images are resized to about this many pixels (DROID: 384 x 512) and cropped to
+# multiples of 8 (the dense state lives at 1/8 resolution).
+resize_target_area: 196608
+
+# Motion filter: a frame becomes a keyframe candidate when the confidence-weighted mean flow to the last
+# keyframe, at 1/8 resolution, exceeds this (pixels). Paper/DROID: 2.4 (TUM evaluation: 1.5).
+flow_threshold: 2.4
+
+# Keyframes collected before the joint initialisation (DROID: 8-12) and its update steps.
+warmup_keyframes: 8
+init_iterations: 8
+# Update steps (match + 2 BA iterations) per new keyframe.
+iterations: 4
+# Redundant keyframe removal: keyframe N-2 is dropped when the frame distance between its neighbours is
+# below this (1/8 pixels; 2 x DROID's keyframe_thresh 4.0). 0 disables.
+keyframe_removal_threshold: 8.0
+
+# Keyframe graph: sliding window (keyframes), proximity edges below this frame distance (1/8 pixels; TUM 12),
+# at most this many active factors.
+window_size: 25
+proximity_threshold: 16.0
+max_factors: 48
+
+# Weight-free matcher: forward-backward consistency check (about 30% of the matcher time).
+forward_backward: true
+
+# Dense BA: poses of the window kept fixed as the gauge.
+num_fixed_poses: 1

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# usage: run_smoke_test.sh HISLAM_SYNTH HISLAM_RUN HISLAM_EVAL WORK_DIR
+# hislam_run end to end on a short generated sequence: every input frame gets a pose, the keyframe outputs and
+# summary are written, bad flags are refused. (Tracking accuracy is asserted by FrontendTest.)
+set -euo pipefail
+synth=$1 run=$2 eval=$3 work=$4
+rm -rf "$work" && mkdir -p "$work"
+"$synth" --out "$work/seq" --frames 300 --width 256 --height 192 --seed 7 > /dev/null
+cat > "$work/fast.yaml" <<'YAML'
+resize_target_area: 49152
+flow_threshold: 1.5
+warmup_keyframes: 4
+init_iterations: 2
+iterations: 1
+window_size: 6
+max_factors: 8
+forward_backward: false
+YAML
+"$run" --dataset "$work/seq" --format replica --out "$work/out" --config "$work/fast.yaml" --max-frames 24 \
+  > "$work/run.log"
+grep -q '^run_frames 24 keyframes ' "$work/run.log"
+[ "$(grep -vc '^#' "$work/out/traj_full.txt")" -eq 24 ]
+[ -s "$work/out/traj_kf.txt" ] && [ -s "$work/out/summary.json" ]
+ls "$work/out/depth/"kf*.png > /dev/null
+grep -q '"frames": 24' "$work/out/summary.json"
+"$eval" ate --gt "$work/seq/groundtruth.txt" --est "$work/out/traj_full.txt" | grep -q '^matched 24$'
+# Unknown configuration keys and devices are errors, not silent defaults.
+echo "flow_treshold: 2.0" > "$work/typo.yaml"
+if "$run" --dataset "$work/seq" --out "$work/x" --config "$work/typo.yaml" 2> "$work/typo.log"; then exit 1; fi
+grep -q "unknown key 'flow_treshold'" "$work/typo.log"
+if "$run" --dataset "$work/seq" --out "$work/x" --device tpu 2> /dev/null; then exit 1; fi
+echo "hislam_run smoke ok"
