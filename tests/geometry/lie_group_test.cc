@@ -17,6 +17,7 @@ namespace {
 
 using testing_util::ExpOf;
 using testing_util::GroupInfo;
+using testing_util::GroupNames;
 using testing_util::MaxAbsDiff;
 using testing_util::NumericJacobian;
 using testing_util::RandomTangent;
@@ -68,14 +69,6 @@ class LieGroupTest : public ::testing::Test {
   }
 
   std::mt19937 rng_{20240611};
-};
-
-class GroupNames {
- public:
-  template <typename G>
-  static std::string GetName(int) {
-    return std::string(GroupInfo<G>::kName) + (sizeof(typename GroupInfo<G>::Scalar) == 4 ? "f" : "d");
-  }
 };
 
 using Groups = ::testing::Types<So3f, So3d, Se3f, Se3d, Sim3f, Sim3d>;

@@ -4,6 +4,7 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <random>
+#include <string>
 
 #include "common/geometry/se3.h"
 #include "common/geometry/sim3.h"
@@ -102,6 +103,15 @@ template <typename A, typename B>
 double MaxAbsDiff(const Eigen::MatrixBase<A>& a, const Eigen::MatrixBase<B>& b) {
   return (a.template cast<double>() - b.template cast<double>()).cwiseAbs().maxCoeff();
 }
+
+// Typed-test name generator: "So3f", "Se3d", ...
+class GroupNames {
+ public:
+  template <typename G>
+  static std::string GetName(int) {
+    return std::string(GroupInfo<G>::kName) + (sizeof(typename GroupInfo<G>::Scalar) == 4 ? "f" : "d");
+  }
+};
 
 }  // namespace testing_util
 }  // namespace hislam
