@@ -8,6 +8,8 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "common/camera/projection_tensor.h"
+#include "common/core/status_macros.h"
 
 namespace hislam {
 namespace {
@@ -326,8 +328,8 @@ absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& reques
     const int stages = options_.refine_stages;
     const int64_t n = h * w;
     // Source pixel grid (1/8 coordinates), [1,N,2].
-    const torch::Tensor ys = torch::arange(h, fopts), xs = torch::arange(w, fopts);
-    const torch::Tensor grid = torch::stack({xs.repeat({h}), ys.repeat_interleave(w)}, -1).view({1, n, 2});
+    ASSIGN_OR_RETURN(torch::Tensor pixel_grid, PixelGrid(h, w, fopts.device(), fopts.dtype().toScalarType()));
+    const torch::Tensor grid = pixel_grid.view({1, n, 2});
 
     auto gather = [&](const std::vector<int64_t>& idx, bool descriptors, int level) {
       std::vector<torch::Tensor> parts;

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "common/camera/projection_tensor.h"
 #include "common/core/status_macros.h"
 #include "common/geometry/lie_tensor.h"
 
@@ -141,8 +142,9 @@ absl::StatusOr<torch::Tensor> FrameDistance(const torch::Tensor& poses, const to
     const torch::Tensor intrinsics_n =
         intrinsics.dim() == 1 ? intrinsics.unsqueeze(0).expand({n, 4}) : intrinsics;
     const int64_t h = inverse_depths.size(1), w = inverse_depths.size(2);
-    const torch::Tensor grid_v = torch::arange(h, poses.options()).view({h, 1}).expand({h, w}).contiguous();
-    const torch::Tensor grid_u = torch::arange(w, poses.options()).view({1, w}).expand({h, w}).contiguous();
+    ASSIGN_OR_RETURN(const torch::Tensor grid, PixelGrid(h, w, poses.device(), poses.scalar_type()));
+    const torch::Tensor grid_u = grid.select(-1, 0).contiguous();
+    const torch::Tensor grid_v = grid.select(-1, 1).contiguous();
 
     std::vector<torch::Tensor> chunks;
     for (int64_t begin = 0; begin < pairs; begin += options.max_pairs_per_chunk) {

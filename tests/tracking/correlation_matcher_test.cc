@@ -1,4 +1,5 @@
 #include "common/tracking/correlation_matcher.h"
+#include "common/camera/projection_tensor.h"
 
 #include <gtest/gtest.h>
 #include <torch/cuda.h>
@@ -113,13 +114,9 @@ class Fixture {
   std::vector<SynthFrame> frames_;
 };
 
+// The 1/8 pixel grid repeated for e edges: the identity reprojection, [e, h, w, 2].
 torch::Tensor PixelGrid(int64_t e, torch::Device device) {
-  const auto opts = torch::TensorOptions().dtype(torch::kFloat).device(device);
-  const torch::Tensor ys = torch::arange(kH8, opts), xs = torch::arange(kW8, opts);
-  return torch::stack({xs.view({1, kW8}).expand({kH8, kW8}), ys.view({kH8, 1}).expand({kH8, kW8})}, -1)
-      .unsqueeze(0)
-      .expand({e, kH8, kW8, 2})
-      .contiguous();
+  return hislam::PixelGrid(kH8, kW8, device, torch::kFloat)->unsqueeze(0).expand({e, kH8, kW8, 2}).contiguous();
 }
 
 double Quantile(std::vector<double> v, double q) {
