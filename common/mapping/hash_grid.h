@@ -1,0 +1,143 @@
+// Multi-resolution hash encoding of 3-D points (Instant-NGP, Mueller et al. 2022), the h_theta_hash of the
+// HI-SLAM hybrid scene representation (Sec. III-C, Eq. (2)).
+//
+// Geometry. The scene is an axis-aligned box in world metres. Points are normalised isotropically by the
+// box's largest extent E: u = (x - box.min) / E, so u lies in [0, extent_i / E] per axis (inside [0, 1]) and
+// every level has cubic cells. Level l has resolution N_l cells along E (vertices 0..N_l), with
+//   N_0 = base_resolution, N_{L-1} = ceil(E / finest_cell_size_m) (at least N_0),
+//   N_l = floor(N_0 * b^l), b = exp((ln N_{L-1} - ln N_0) / (L - 1)) (the per-level growth factor).
+// A level whose (N_l + 1)^3 vertices fit the table is indexed densely (x + R y + R^2 z, R = N_l + 1, no
+// collisions); finer levels use the spatial hash (x * 1) xor (y * 2654435761) xor (z * 805459861) modulo the
+// table size (a power of two, so the modulo is a mask). Features of the 8 cell corners are interpolated
+// trilinearly and the levels concatenated: [N, L * F].
+//
+// Differentiability. Everything is torch tensor code, so autograd gives gradients w.r.t. the table (for
+// Adam) and w.r.t. the input points: the trilinear weights are polynomials in the fractional position, the
+// cell index (floor) is piecewise constant. The gradient w.r.t. x is itself differentiable (double backward),
+// which the normal loss needs (Eq. (5) normals are SDF gradients). The gradient is discontinuous across cell
+// faces (trilinear interpolation is C0), as in Instant-NGP.
+//
+// Outside the box. Points are clamped to the box for the lookup and reported in a mask; the caller (the
+// neural field) decides what outside means (free space).
+//
+// HashGridEncode() is a free function over tensors so that a fused CUDA kernel can replace it later without
+// changing the module.
+#pragma once
+
+#include <torch/nn/module.h>
+#include <torch/types.h>
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+
+namespace hislam {
+
+// An axis-aligned box in world coordinates, metres. Valid when max > min on every axis.
+struct AxisAlignedBox {
+  Eigen::Vector3d min = Eigen::Vector3d::Zero();
+  Eigen::Vector3d max = Eigen::Vector3d::Ones();
+
+  Eigen::Vector3d Extent() const { return max - min; }
+  absl::Status Validate() const;
+};
+
+struct HashGridOptions {
+  // Number of resolution levels L. Default 16 (paper Sec. IV-A).
+  int64_t num_levels = 16;
+  // Features per level F. Default 2 (Instant-NGP, GO-SLAM). The encoding has L * F channels.
+  int64_t features_per_level = 2;
+  // Table entries per level T = 2^log2_table_size. Default 16 (rooms); the paper uses 19 for the apartment.
+  int64_t log2_table_size = 16;
+  // Cells along the box's largest extent at the coarsest level. Default 16 (paper).
+  int64_t base_resolution = 16;
+  // Cell size of the finest level, metres: its resolution is ceil(largest extent / this). Default 0.04
+  // (paper).
+  double finest_cell_size_m = 0.04;
+  // Table entries start uniform in [-init_scale, init_scale]. Default 1e-4 (Instant-NGP).
+  double init_scale = 1e-4;
+
+  absl::Status Validate() const;
+};
+
+// One level of the grid, for logging and tests.
+struct HashGridLevel {
+  int64_t resolution = 0;    // cells along the box's largest extent (vertices 0..resolution)
+  double cell_size_m = 0.0;  // largest extent / resolution
+  bool dense = false;        // (resolution + 1)^3 <= table size: one entry per vertex, no hashing
+};
+
+// Per-level resolutions (N_l above) for the options and a box's largest extent (metres).
+std::vector<int64_t> HashGridResolutions(const HashGridOptions& options, double max_extent_m);
+
+// Table rows of the 8 corners of the cell holding each point, and their trilinear weights (for tests and
+// tools; HashGridEncode uses a corner-major layout internally, these are permuted views of it).
+struct HashGridCorners {
+  torch::Tensor indices;  // [N, L, 8] int64, row within the level's table, in [0, T)
+  torch::Tensor weights;  // [N, L, 8] float, sum 1 per point and level; differentiable w.r.t. the points
+};
+
+// unit_points: [N, 3] float in [0, 1] (values outside are clamped). resolutions: [L] int64, on the points'
+// device. table_size: T. Corner c = (dx, dy, dz) is at index c = dx + 2 dy + 4 dz.
+HashGridCorners HashGridCornerIndices(const torch::Tensor& unit_points, const torch::Tensor& resolutions,
+                                      int64_t table_size);
+
+// The encoding: [N, L * F] (level-major: level l occupies columns l*F .. l*F + F - 1). table: [L, T, F]
+// float, same device as the points. Throws c10::Error on shape or device mismatch (programmer error).
+torch::Tensor HashGridEncode(const torch::Tensor& unit_points, const torch::Tensor& table,
+                             const torch::Tensor& resolutions);
+
+struct HashGridEncoding {
+  torch::Tensor features;  // [N, L * F]
+  torch::Tensor inside;    // [N] bool: the point lies in the box (closed); outside points were clamped
+};
+
+// The module: one [L, T, F] parameter "table" (every level gets T rows; dense levels use the first
+// (N_l + 1)^3). Box and resolutions are buffers, so module->to(device) moves everything.
+class HashGrid : public torch::nn::Module {
+ public:
+  // InvalidArgument for bad options or box. The module is on `device`, float32.
+  static absl::StatusOr<std::shared_ptr<HashGrid>> Create(const HashGridOptions& options,
+                                                          const AxisAlignedBox& box,
+                                                          torch::Device device = torch::kCPU);
+
+  // points: [N, 3] world metres (any float dtype; computed in float32) on the module's device.
+  // Throws c10::Error on a bad shape.
+  HashGridEncoding Encode(const torch::Tensor& points) const;
+
+  // World points -> isotropically normalised coordinates clamped to the box ([N, 3], see the file comment);
+  // `inside` (if not null) gets the [N] bool mask of points in the box.
+  torch::Tensor Normalize(const torch::Tensor& points, torch::Tensor* inside = nullptr) const;
+
+  // Encoding of already normalised coordinates (Normalize()'s output).
+  torch::Tensor EncodeNormalized(const torch::Tensor& unit_points) const;
+
+  int64_t output_dim() const { return options_.num_levels * options_.features_per_level; }
+  int64_t table_size() const { return int64_t{1} << options_.log2_table_size; }
+  const torch::Tensor& table() const { return table_; }
+  const std::vector<HashGridLevel>& levels() const { return levels_; }
+  const HashGridOptions& options() const { return options_; }
+  const AxisAlignedBox& box() const { return box_; }
+  double max_extent_m() const { return max_extent_m_; }
+  // One line per level: resolution, cell size, dense or hashed (for logging the effective configuration).
+  std::string Describe() const;
+
+ private:
+  HashGrid(const HashGridOptions& options, const AxisAlignedBox& box);
+
+  HashGridOptions options_;
+  AxisAlignedBox box_;
+  double max_extent_m_ = 1.0;
+  std::vector<HashGridLevel> levels_;
+  torch::Tensor table_;        // [L, T, F] parameter
+  torch::Tensor resolutions_;  // [L] int64 buffer
+  torch::Tensor box_min_;      // [3] float buffer
+  torch::Tensor unit_max_;     // [3] float buffer: extent_i / E
+};
+
+}  // namespace hislam

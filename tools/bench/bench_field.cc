@@ -1,0 +1,139 @@
+// hislam_bench_field: one map-optimisation iteration of the neural field at the paper's settings (Sec. IV-A:
+// 2048 rays x (11 + 32) samples, 16 levels, table 2^16, base 16, 4 cm finest cell, two 32-unit MLPs): sample
+// depths, query the field with SDF gradients (normals), render, the five losses, backward, Adam step.
+// Prints machine-readable `key value` lines; the timings are means over --iterations after --warmup.
+#include <torch/cuda.h>
+#include <torch/optim/adam.h>
+#include <torch/types.h>
+#include <torch/utils.h>
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+
+#include "common/core/timer.h"
+#include "common/mapping/mapping_losses.h"
+#include "common/mapping/neural_field.h"
+#include "common/mapping/volume_rendering.h"
+
+namespace {
+
+void Sync(const torch::Device& device) {
+  if (device.is_cuda()) torch::cuda::synchronize();
+}
+
+template <typename T>
+T OrDie(absl::StatusOr<T> value) {
+  if (!value.ok()) {
+    std::fprintf(stderr, "hislam_bench_field: %s\n", value.status().ToString().c_str());
+    std::exit(1);
+  }
+  return *std::move(value);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace hislam;
+  std::string device_name = "cpu";
+  int iterations = 10, warmup = 2;
+  int64_t rays = 2048, log2_table_size = 16;
+  CLI::App app{"Times forward + backward of the HI-SLAM neural field at the paper's mapping batch"};
+  app.add_option("--device", device_name, "cpu or cuda")
+      ->check(CLI::IsMember({"cpu", "cuda"}))
+      ->capture_default_str();
+  app.add_option("--iterations", iterations, "timed iterations")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--warmup", warmup, "untimed iterations first")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app.add_option("--rays", rays, "rays per iteration")->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--log2-table-size", log2_table_size, "hash table size per level (log2)")
+      ->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  if (device_name == "cuda" && !torch::cuda::is_available()) {
+    std::fprintf(stderr, "hislam_bench_field: CUDA is not available\n");
+    return 1;
+  }
+  const torch::Device device =
+      device_name == "cuda" ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
+  torch::manual_seed(1);
+
+  // An 8 x 6 x 3 m room (Replica / ScanNet scale): finest level 200 cells.
+  AxisAlignedBox box;
+  box.min = Eigen::Vector3d(0.0, 0.0, 0.0);
+  box.max = Eigen::Vector3d(8.0, 6.0, 3.0);
+  NeuralFieldOptions field_options;
+  field_options.hash_grid.log2_table_size = log2_table_size;
+  auto field = OrDie(NeuralField::Create(field_options, box, device));
+  torch::optim::Adam adam(field->parameters(), torch::optim::AdamOptions(1e-2));
+  const VolumeRenderingOptions render_options;
+  DepthSampleOptions sample_options;
+  sample_options.far_m = 6.0;
+  const MappingLossOptions loss_options;
+  const int64_t samples = sample_options.SamplesPerRay();
+
+  // Rays from a camera in the middle of the room; targets are random (only the cost matters here).
+  const auto floats = torch::TensorOptions().dtype(torch::kFloat32).device(device);
+  const torch::Tensor origin = torch::tensor({4.0f, 3.0f, 1.5f}, floats).view({1, 1, 3});
+  const torch::Tensor direction = SdfNormals(torch::randn({rays, 3}, floats)).unsqueeze(1);
+  const torch::Tensor target_depth = torch::rand({rays}, floats) * 2.0 + 0.5;
+  MappingLossInputs in;
+  in.target_colour = torch::rand({rays, 3}, floats);
+  in.target_depth = target_depth;
+  in.depth_variance = torch::rand({rays}, floats) * 1e-2 + 1e-3;
+  in.prior_normal = SdfNormals(torch::randn({rays, 3}, floats));
+
+  double forward_ms = 0.0, backward_ms = 0.0, step_ms = 0.0, total_ms = 0.0;
+  double last_loss = 0.0;
+  for (int it = 0; it < warmup + iterations; ++it) {
+    Sync(device);
+    Timer timer;
+    const torch::Tensor z = OrDie(SampleDepthsAlongRays(sample_options, target_depth));
+    const torch::Tensor points = (origin + direction * z.unsqueeze(-1)).reshape({-1, 3});
+    const FieldSamples field_samples = OrDie(field->Query(points, /*need_gradient=*/true));
+    const RenderedRays rendered =
+        OrDie(RenderRays(render_options, z, field_samples.sdf.view({rays, samples}),
+                         field_samples.rgb.view({rays, samples, 3}),
+                         SdfNormals(field_samples.gradient).view({rays, samples, 3})));
+    in.rendered_colour = rendered.colour;
+    in.rendered_depth = rendered.depth;
+    in.rendered_normal = rendered.normal;
+    in.ray_valid = rendered.valid;
+    in.sample_depths = z;
+    in.sample_sdf = field_samples.sdf.view({rays, samples});
+    const MappingLosses losses = OrDie(ComputeMappingLosses(loss_options, in));
+    Sync(device);
+    const double t_forward = timer.ElapsedMilliseconds();
+    adam.zero_grad();
+    losses.total.backward();
+    Sync(device);
+    const double t_backward = timer.ElapsedMilliseconds();
+    adam.step();
+    Sync(device);
+    const double t_total = timer.ElapsedMilliseconds();
+    if (it >= warmup) {
+      forward_ms += t_forward;
+      backward_ms += t_backward - t_forward;
+      step_ms += t_total - t_backward;
+      total_ms += t_total;
+    }
+    last_loss = losses.total.item<double>();
+  }
+  int64_t parameters = 0;
+  for (const auto& p : field->parameters()) parameters += p.numel();
+  std::printf("device %s\n", device.str().c_str());
+  std::printf("rays %lld\n", static_cast<long long>(rays));
+  std::printf("samples_per_ray %lld\n", static_cast<long long>(samples));
+  std::printf("points %lld\n", static_cast<long long>(rays * samples));
+  std::printf("parameters %lld\n", static_cast<long long>(parameters));
+  std::printf("iterations %d\n", iterations);
+  std::printf("forward_ms %.3f\n", forward_ms / iterations);
+  std::printf("backward_ms %.3f\n", backward_ms / iterations);
+  std::printf("adam_step_ms %.3f\n", step_ms / iterations);
+  std::printf("iteration_ms %.3f\n", total_ms / iterations);
+  std::printf("last_loss %.6g\n", last_loss);
+  return 0;
+}
