@@ -9,6 +9,8 @@ packages=(
   libeigen3-dev libabsl-dev
   libprotobuf-dev protobuf-compiler libgrpc++-dev protobuf-compiler-grpc
   libtorch-dev
+  # OpenBLAS for libtorch's CPU matrix products (Debian's default libblas is the slow reference BLAS).
+  libopenblas0-openmp
   libopencv-dev
   libpng-dev libturbojpeg0-dev
   libyaml-cpp-dev libcli11-dev libnanoflann-dev nlohmann-json3-dev

@@ -1,3 +1,3 @@
 hislam_add_library(NAME hislam_core
-  SRCS parallel.cc
+  SRCS allocator.cc parallel.cc
   DEPS absl::status absl::statusor absl::strings absl::str_format Threads::Threads)

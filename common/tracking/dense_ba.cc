@@ -201,6 +201,15 @@ DenseBaLinearization Linearize(const DenseBaProblem& problem, const DenseBaOptio
   lin.residuals =
       torch::where(valid2, problem.targets.reshape({e, p, 2}) - pixels, torch::zeros_like(pixels));
   lin.weights = problem.weights.reshape({e, p, 2}) * options.weight_scale * valid2.to(opts.dtype());
+  if (options.robust_loss != DenseBaOptions::RobustLoss::kNone) {
+    // IRLS weight of the pixel's residual norm, the same for both coordinates.
+    const torch::Tensor norm = lin.residuals.norm(2, -1, /*keepdim=*/true);
+    const double k = options.robust_loss_scale;
+    const torch::Tensor robust = options.robust_loss == DenseBaOptions::RobustLoss::kHuber
+                                     ? (k / norm.clamp_min(1e-12)).clamp_max(1.0)
+                                     : 1.0 / (1.0 + (norm / k).square());
+    lin.weights = lin.weights * robust;
+  }
   if (!with_jacobians) return lin;
 
   // d(pixel)/d(spatial point) [E, P, 2, 3]; zero where invalid.
@@ -496,6 +505,8 @@ absl::Status DenseBaOptions::Validate() const {
     return bad("min_inverse_depth", "must be > 0");
   if (num_fixed_poses < 0) return bad("num_fixed_poses", "must be >= 0");
   if (max_damping_retries < 0) return bad("max_damping_retries", "must be >= 0");
+  if (!(robust_loss_scale > 0) || !std::isfinite(robust_loss_scale))
+    return bad("robust_loss_scale", "must be > 0");
   return absl::OkStatus();
 }
 

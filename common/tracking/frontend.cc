@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/camera/projection_tensor.h"
+#include "common/core/allocator.h"
 #include "common/core/status_macros.h"
 #include "common/core/timer.h"
 #include "common/geometry/lie_tensor.h"
@@ -79,6 +80,10 @@ absl::Status FrontendOptions::Validate() const {
   RETURN_IF_ERROR(Positive(iterations, "iterations"));
   RETURN_IF_ERROR(Positive(pose_only_iterations, "pose_only_iterations"));
   RETURN_IF_ERROR(Positive(max_edge_age, "max_edge_age"));
+  if (retrack_passes < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FrontendOptions.retrack_passes must be >= 0, got ", retrack_passes));
+  }
   if (pose_only_rematches < 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("FrontendOptions.pose_only_rematches must be >= 0, got ", pose_only_rematches));
@@ -116,6 +121,7 @@ absl::StatusOr<std::unique_ptr<Frontend>> Frontend::Create(const FrontendOptions
                                                            const CameraCalibration& calibration) {
   RETURN_IF_ERROR(options.Validate());
   RETURN_IF_ERROR(calibration.Validate());
+  TuneAllocatorForLargeTensors();
   if (calibration.width % 8 != 0 || calibration.height % 8 != 0) {
     return absl::InvalidArgumentError(absl::StrCat("Frontend: tracking resolution ", calibration.width, "x",
                                                    calibration.height, " is not a multiple of 8"));
@@ -175,13 +181,17 @@ absl::StatusOr<TrackResult> Frontend::Track(int64_t timestamp_ns, const RgbImage
 absl::StatusOr<TrackResult> Frontend::TrackImpl(int64_t timestamp_ns, const torch::Tensor& image) {
   const FrameFeatures* last = keyframe_features_.empty() ? nullptr : &keyframe_features_.back();
   Timer timer;
-  ASSIGN_OR_RETURN(MotionCheck check, filter_.Check(image, last));
+  const MotionCheck* previous = previous_check_.match.targets.defined() ? &previous_check_ : nullptr;
+  ASSIGN_OR_RETURN(MotionCheck check, filter_.Check(image, last, previous));
+  // The next frame's filter starts from this match (against the same keyframe; reset when one is added).
+  previous_check_.match = check.match;
   stats_.motion_filter_ms += timer.ElapsedMilliseconds();
   if (last != nullptr) ++stats_.matched_edges;
 
   TrackResult result;
   result.frame_index = static_cast<int64_t>(frames_.size());
   result.mean_flow = check.mean_flow;
+  result.flow_weight = check.total_weight;
   FrameRecord record;
   record.timestamp_ns = timestamp_ns;
 
@@ -205,12 +215,23 @@ absl::StatusOr<TrackResult> Frontend::TrackImpl(int64_t timestamp_ns, const torc
                              ? last_camera_from_world_.clone()
                              : buffer_.camera_from_world()[buffer_.size() - 1].clone();
     RETURN_IF_ERROR(TrackPose(check, &pose));
+    if (options_.keyframe_by_induced_flow) {
+      // The flow the tracked pose induces on the last keyframe's pixels (with its depth) replaces the
+      // matcher's flow from the pixel grid: that one saturates near 2 px at 1/8 because large-flow pixels
+      // lose confidence when matched from the identity, so the default threshold 2.4 was never reached
+      // (measured: one keyframe in 60 frames of the synthetic sequence, tracking lost).
+      ASSIGN_OR_RETURN(double induced, InducedFlow(pose));
+      check.mean_flow = induced;
+      result.mean_flow = induced;
+      check.is_candidate = induced > options_.motion_filter.flow_threshold;
+    }
     if (check.is_candidate) {
       RETURN_IF_ERROR(AddKeyframe(timestamp_ns, image, std::move(check), pose));
       const int64_t id = buffer_.ids().back();
       RETURN_IF_ERROR(AddEdgesForNewKeyframe());
       RETURN_IF_ERROR(UpdateLoop(std::max<int64_t>(0, buffer_.size() - options_.graph.window_size),
                                  options_.iterations, options_.ba.num_fixed_poses));
+      RETURN_IF_ERROR(RetrackPendingFrames());
       RETURN_IF_ERROR(MaybeRemoveKeyframe());
       record.reference_id = id;
       result.is_keyframe = true;
@@ -220,6 +241,9 @@ absl::StatusOr<TrackResult> Frontend::TrackImpl(int64_t timestamp_ns, const torc
                        lie::Se3FromTensor(torch::stack({pose, buffer_.camera_from_world()[last_index]})));
       record.reference_id = buffer_.ids()[last_index];
       record.camera_from_reference = poses[0] * poses[1].Inverse();
+      if (options_.retrack_passes > 0) {
+        pending_.push_back({frames_.size(), std::move(check.features), pose.clone()});
+      }
     }
   }
   frames_.push_back(record);
@@ -234,6 +258,19 @@ absl::StatusOr<TrackResult> Frontend::TrackImpl(int64_t timestamp_ns, const torc
   result.world_from_camera = camera_from_world.Inverse();
   last_camera_from_world_ = lie::Se3ToTensor(camera_from_world, FloatOptions());
   return result;
+}
+
+absl::StatusOr<double> Frontend::InducedFlow(const torch::Tensor& camera_from_world) const {
+  const int64_t last = buffer_.size() - 1;
+  const torch::Tensor poses = torch::stack({buffer_.camera_from_world()[last], camera_from_world});
+  const torch::Tensor disps = torch::stack({buffer_.inverse_depths()[last], buffer_.inverse_depths()[last]});
+  const auto longs = torch::TensorOptions().dtype(torch::kInt64).device(options_.device);
+  const torch::Tensor ii = torch::zeros({1}, longs), jj = torch::ones({1}, longs);
+  ASSIGN_OR_RETURN(torch::Tensor coords, Reproject(poses, disps, intrinsics8_, ii, jj));
+  ASSIGN_OR_RETURN(torch::Tensor grid,
+                   PixelGrid(disps.size(1), disps.size(2), disps.device(), disps.scalar_type()));
+  const double flow = (coords[0] - grid).norm(2, -1).mean().item<double>();
+  return std::isfinite(flow) ? flow : 0.0;
 }
 
 absl::Status Frontend::TrackPose(const MotionCheck& check, torch::Tensor* camera_from_world) {
@@ -276,6 +313,106 @@ absl::Status Frontend::TrackPose(const MotionCheck& check, torch::Tensor* camera
   return absl::OkStatus();
 }
 
+absl::Status Frontend::RetrackPendingFrames() {
+  std::vector<PendingFrame> pending = std::move(pending_);
+  pending_.clear();
+  const int64_t n = buffer_.size();
+  if (pending.empty() || n < 2 || options_.retrack_passes == 0) return absl::OkStatus();
+  return TrackAgainstKeyframes(n - 2, n - 1, options_.retrack_passes, &pending);
+}
+
+absl::Status Frontend::TrackAgainstKeyframes(int64_t first, int64_t second, int passes,
+                                             std::vector<PendingFrame>* frames) {
+  // Poses: [first keyframe, second keyframe, frame 0, frame 1, ...]; edges from both keyframes to each frame.
+  const int64_t count = static_cast<int64_t>(frames->size());
+  const int64_t h = buffer_.options().depth_height(), w = buffer_.options().depth_width();
+  std::vector<torch::Tensor> poses = {buffer_.camera_from_world()[first],
+                                      buffer_.camera_from_world()[second]};
+  std::vector<torch::Tensor> disps = {buffer_.inverse_depths()[first], buffer_.inverse_depths()[second]};
+  std::vector<const FrameFeatures*> features = {&keyframe_features_[first], &keyframe_features_[second]};
+  std::vector<int64_t> ii, jj, free_poses;
+  for (int64_t k = 0; k < count; ++k) {
+    poses.push_back((*frames)[k].camera_from_world);
+    disps.push_back(torch::ones({h, w}, FloatOptions()));
+    features.push_back(&(*frames)[k].features);
+    free_poses.push_back(2 + k);
+    for (int64_t source : {0, 1}) {
+      ii.push_back(source);
+      jj.push_back(2 + k);
+    }
+  }
+  DenseBaState state{torch::stack(poses).clone(), torch::stack(disps).clone()};
+  const torch::Tensor initial = state.poses.clone();
+  const auto longs = torch::TensorOptions().dtype(torch::kInt64);
+  DenseBaProblem problem;
+  problem.intrinsics = intrinsics8_;
+  problem.ii = torch::tensor(ii, longs).to(options_.device);
+  problem.jj = torch::tensor(jj, longs).to(options_.device);
+  DenseBaOptions ba = options_.ba;
+  ba.iterations = options_.pose_only_iterations;
+  ba.compute_depth_variance = false;
+  for (int pass = 0; pass < passes; ++pass) {
+    ASSIGN_OR_RETURN(torch::Tensor coords,
+                     Reproject(state.poses, state.disps, intrinsics8_, problem.ii, problem.jj));
+    Timer timer;
+    ASSIGN_OR_RETURN(
+        MatchResult match,
+        matcher_->Match(MatchRequest{problem.ii, problem.jj, coords, torch::Tensor()}, features));
+    stats_.matcher_ms += timer.ElapsedMilliseconds();
+    stats_.matched_edges += problem.ii.size(0);
+    problem.targets = match.targets.to(options_.dtype);
+    problem.weights = match.weights.to(options_.dtype);
+    timer.Restart();
+    RETURN_IF_ERROR(PoseOnlyBundleAdjust(problem, free_poses, ba, &state));
+    stats_.ba_ms += timer.ElapsedMilliseconds();
+  }
+  const int64_t reference_id = buffer_.ids()[first];
+  ASSIGN_OR_RETURN(std::vector<Se3d> all, lie::Se3FromTensor(state.poses));
+  ASSIGN_OR_RETURN(std::vector<Se3d> before, lie::Se3FromTensor(initial));
+  for (int64_t k = 0; k < count; ++k) {
+    // Degenerate frames (no confident match to either keyframe) keep their first estimate.
+    const bool finite = all[2 + k].translation().allFinite() && all[2 + k].rotation().Log().allFinite();
+    const Se3d& pose = finite ? all[2 + k] : before[2 + k];
+    FrameRecord& record = frames_[(*frames)[k].record];
+    record.reference_id = reference_id;
+    record.camera_from_reference = pose * all[0].Inverse();
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Frontend::RefineFramePose(int64_t timestamp_ns, const RgbImage& image) {
+  if (image.width != calibration_.width || image.height != calibration_.height) {
+    return absl::InvalidArgumentError(absl::StrCat("Frontend::RefineFramePose: image is ", image.width, "x",
+                                                   image.height, ", expected ", calibration_.width, "x",
+                                                   calibration_.height));
+  }
+  auto it = std::lower_bound(frames_.begin(), frames_.end(), timestamp_ns,
+                             [](const FrameRecord& r, int64_t t) { return r.timestamp_ns < t; });
+  if (it == frames_.end() || it->timestamp_ns != timestamp_ns) {
+    return absl::NotFoundError(absl::StrCat("Frontend::RefineFramePose: no tracked frame at ", timestamp_ns));
+  }
+  if (!initialized_ || buffer_.size() < 2) return absl::OkStatus();
+  const std::vector<int64_t>& stamps = buffer_.timestamps_ns();
+  auto after = std::lower_bound(stamps.begin(), stamps.end(), timestamp_ns);
+  if (after != stamps.end() && *after == timestamp_ns) return absl::OkStatus();  // a current keyframe
+  // The keyframes around the frame in time (the last two beyond either end).
+  int64_t second = std::clamp<int64_t>(after - stamps.begin(), 1, buffer_.size() - 1);
+  const int64_t first = second - 1;
+  const size_t record = static_cast<size_t>(it - frames_.begin());
+  const Trajectory full = FullTrajectory();
+  try {
+    const torch::Tensor pixels = ImageToTensor(image, options_.device);
+    ASSIGN_OR_RETURN(FrameFeatures features, matcher_->ComputeFeatures(pixels));
+    std::vector<PendingFrame> frames;
+    frames.push_back({record, std::move(features),
+                      lie::Se3ToTensor(full[record].world_from_camera.Inverse(), FloatOptions())});
+    return TrackAgainstKeyframes(first, second, options_.retrack_passes > 0 ? options_.retrack_passes : 1,
+                                 &frames);
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("Frontend::RefineFramePose: ", e.what_without_backtrace()));
+  }
+}
+
 absl::Status Frontend::AddKeyframe(int64_t timestamp_ns, const torch::Tensor& image, MotionCheck check,
                                    const torch::Tensor& camera_from_world) {
   KeyframeInput input;
@@ -289,6 +426,7 @@ absl::Status Frontend::AddKeyframe(int64_t timestamp_ns, const torch::Tensor& im
     input.inverse_depth = median.expand({buffer_.options().depth_height(), buffer_.options().depth_width()});
   }
   ASSIGN_OR_RETURN(int64_t index, buffer_.Append(input));
+  previous_check_ = MotionCheck();
   (void)index;
   keyframe_features_.push_back(std::move(check.features));
   ++stats_.keyframes_added;

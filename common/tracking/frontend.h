@@ -57,6 +57,10 @@ struct FrontendOptions {
   // Keyframe storage (device/dtype/size are set by the frontend).
   KeyframeBufferOptions buffer;
 
+  // Once initialised, decide keyframes by the mean flow that the frame's tracked pose induces on the last
+  // keyframe (its depth) instead of the matcher's confidence-weighted flow from the pixel grid; the
+  // threshold is motion_filter.flow_threshold either way (1/8 pixels). Default true (see Track()).
+  bool keyframe_by_induced_flow = true;
   // Keyframes collected before the joint initialisation. Default 8 (DROID: 8-12).
   int warmup_keyframes = 8;
   // Update steps (match + BA) of the initialisation. Default 8.
@@ -69,6 +73,12 @@ struct FrontendOptions {
   // reprojection after the motion filter's grid-initialised match. Defaults 4 and 1.
   int pose_only_iterations = 4;
   int pose_only_rematches = 1;
+  // When the next keyframe has been optimised, the frames tracked since the previous keyframe are tracked
+  // again against both keyframes (two edges each, rematched from the current reprojection), with these
+  // passes of pose_only_iterations. Why: a frame's first estimate comes from the newest keyframe alone,
+  // whose depth has seen only a few update steps; on the synthetic sequences that estimate lagged behind
+  // the true motion by about half a frame step. 0 disables (frames keep their first estimate).
+  int retrack_passes = 1;
   // Redundant keyframe removal (DROID): after the update, keyframe N-2 is dropped when the frame distance
   // (symmetric, 1/8 pixels) between its neighbours N-3 and N-1 is below this. Default 8.0 (= 2 x DROID's
   // keyframe_thresh 4.0, reference.md). 0 disables removal.
@@ -92,7 +102,10 @@ struct TrackResult {
   bool is_keyframe = false;  // became a keyframe (it may be removed later as redundant)
   Se3d world_from_camera;    // current estimate (identity-based during the warm-up)
   TrackingState state = TrackingState::kInitializing;
-  double mean_flow = 0.0;  // motion filter flow to the last keyframe (1/8 pixels)
+  // Flow to the last keyframe (1/8 pixels) the keyframe decision used: the motion filter's during the
+  // warm-up, the pose-induced flow afterwards (FrontendOptions::keyframe_by_induced_flow).
+  double mean_flow = 0.0;
+  double flow_weight = 0.0;  // total confidence behind mean_flow (sum of per-pixel weights)
 };
 
 // Wall-clock time per stage, accumulated over all Track() calls (milliseconds).
@@ -117,6 +130,15 @@ class Frontend {
   // InvalidArgument for a wrong image size or non-increasing timestamp; errors of the components are
   // passed on (the frontend stays usable: the frame is then not recorded).
   absl::StatusOr<TrackResult> Track(int64_t timestamp_ns, const RgbImage& image);
+
+  // Second pass (DROID's trajectory filler): tracks an already tracked frame again against the two current
+  // keyframes around it in time, with their final depths, starting from its current pose. Call it for the
+  // frames after the whole sequence has been tracked (hislam_run does, unless --no-refine); it replaces the
+  // online estimate in FullTrajectory(). Why: online, a frame is tracked against keyframes whose depth
+  // has seen few updates and which may later be dropped as redundant, and its pose then follows the dropped
+  // keyframe's immature relative pose. NotFound for a timestamp that was not tracked; keyframes are
+  // left unchanged.
+  absl::Status RefineFramePose(int64_t timestamp_ns, const RgbImage& image);
 
   // world_from_camera of every input frame (TUM-ready), with the current keyframe estimates.
   Trajectory FullTrajectory() const;
@@ -146,6 +168,9 @@ class Frontend {
            KeyframeGraph graph, std::unique_ptr<CorrelationMatcher> matcher, MotionFilter filter);
 
   absl::StatusOr<TrackResult> TrackImpl(int64_t timestamp_ns, const torch::Tensor& image);
+  // Mean flow (1/8 pixels) that moving from the last keyframe to camera_from_world [7] induces on the
+  // keyframe's pixels with its depth.
+  absl::StatusOr<double> InducedFlow(const torch::Tensor& camera_from_world) const;
   // Pose-only BA of a frame against the last keyframe; camera_from_world [7] in/out.
   absl::Status TrackPose(const MotionCheck& check, torch::Tensor* camera_from_world);
   absl::Status AddKeyframe(int64_t timestamp_ns, const torch::Tensor& image, MotionCheck check,
@@ -155,6 +180,13 @@ class Frontend {
   // `steps` update steps over the keyframes [begin, size()), the first num_fixed_poses of them fixed.
   absl::Status UpdateLoop(int64_t begin, int steps, int num_fixed_poses);
   absl::Status MaybeRemoveKeyframe();
+  // Tracks the pending frames against the last two keyframes and clears them.
+  absl::Status RetrackPendingFrames();
+  struct PendingFrame;
+  // Pose-only BA of frames against keyframes (buffer indices) first and second, `passes` rematches; the
+  // frames' records then refer to `first`.
+  absl::Status TrackAgainstKeyframes(int64_t first, int64_t second, int passes,
+                                     std::vector<PendingFrame>* frames);
   absl::Status NormalizeScale();
   // Pose of a keyframe id, following removed keyframes to their references.
   absl::StatusOr<Se3d> KeyframeCameraFromWorld(int64_t id) const;
@@ -170,8 +202,17 @@ class Frontend {
   MotionFilter filter_;
   std::vector<FrameFeatures> keyframe_features_;  // parallel to buffer_
   std::vector<FrameRecord> frames_;
+  // Frames tracked since the last keyframe (indices into frames_, their features and current pose),
+  // tracked again once the next keyframe exists (FrontendOptions::retrack_passes).
+  struct PendingFrame {
+    size_t record = 0;
+    FrameFeatures features;
+    torch::Tensor camera_from_world;  // [7]
+  };
+  std::vector<PendingFrame> pending_;
   // Removed keyframe id -> (reference keyframe id, removed_from_reference).
   std::vector<std::pair<int64_t, std::pair<int64_t, Se3d>>> removed_;
+  MotionCheck previous_check_;            // match of the previous frame against the last keyframe (its start)
   torch::Tensor last_camera_from_world_;  // [7] pose of the previous frame (initial guess)
   bool initialized_ = false;
   FrontendStats stats_;

@@ -28,7 +28,8 @@ absl::StatusOr<MotionFilter> MotionFilter::Create(const MotionFilterOptions& opt
 }
 
 absl::StatusOr<MotionCheck> MotionFilter::Check(const torch::Tensor& image,
-                                                const FrameFeatures* last_keyframe) const {
+                                                const FrameFeatures* last_keyframe,
+                                                const MotionCheck* previous) const {
   MotionCheck check;
   ASSIGN_OR_RETURN(check.features, matcher_->ComputeFeatures(image));
   if (last_keyframe == nullptr) {
@@ -50,9 +51,18 @@ absl::StatusOr<MotionCheck> MotionFilter::Check(const torch::Tensor& image,
     request.ii = torch::zeros({1}, longs);
     request.jj = torch::ones({1}, longs);
     request.coords = grid.unsqueeze(0);
+    if (previous != nullptr && previous->match.targets.defined() &&
+        previous->match.targets.sizes() == request.coords.sizes()) {
+      const torch::Tensor targets = previous->match.targets.to(grid.options());
+      const torch::Tensor confident = previous->match.weights.to(grid.options()).mean(-1, true) > 0.05;
+      const torch::Tensor flow = (targets - request.coords).masked_select(confident).view({-1, 2});
+      const torch::Tensor shift =
+          flow.size(0) > 0 ? std::get<0>(flow.median(0)) : torch::zeros({2}, grid.options());
+      request.coords = torch::where(confident, targets, request.coords + shift);
+    }
     ASSIGN_OR_RETURN(check.match, matcher_->Match(request, {last_keyframe, &check.features}));
     // Per-pixel confidence: the mean of both coordinate weights; flow measured from the pixel grid (the
-    // identity reprojection), as DROID's filter measures the network's first flow estimate.
+    // identity reprojection), as DROID's filter measures the network's flow estimate.
     const torch::Tensor weight = check.match.weights[0].mean(-1);
     const torch::Tensor flow = (check.match.targets[0] - grid).norm(2, -1);
     const torch::Tensor finite = torch::isfinite(flow) & torch::isfinite(weight);

@@ -5,8 +5,10 @@
 # multiples of 8 (the dense state lives at 1/8 resolution).
 resize_target_area: 196608
 
-# Motion filter: a frame becomes a keyframe candidate when the confidence-weighted mean flow to the last
-# keyframe, at 1/8 resolution, exceeds this (pixels). Paper/DROID: 2.4 (TUM evaluation: 1.5).
+# Motion filter: a frame becomes a keyframe candidate when the mean flow to the last keyframe, at 1/8
+# resolution, exceeds this (pixels): during the warm-up the matcher's confidence-weighted flow (each frame
+# starting from the previous frame's match), afterwards the flow its tracked pose induces on the last
+# keyframe. Paper/DROID: 2.4 (TUM evaluation: 1.5).
 flow_threshold: 2.4
 
 # Keyframes collected before the joint initialisation (DROID: 8-12) and its update steps.
@@ -27,5 +29,19 @@ max_factors: 48
 # Weight-free matcher: forward-backward consistency check (about 30% of the matcher time).
 forward_backward: true
 
-# Dense BA: poses of the window kept fixed as the gauge.
+# Dense BA: poses of the window kept fixed as the gauge; Gauss-Newton iterations per update step (DROID: 2;
+# the weight-free matcher converges much better with 4); robust loss on the per-pixel residual norm
+# (none|huber|cauchy) and its scale in 1/8 pixels.
 num_fixed_poses: 1
+ba_iterations: 4
+robust_loss: cauchy
+robust_loss_scale: 0.2
+
+# Non-keyframes: pose-only BA iterations and rematches against the newest keyframe, and passes of tracking
+# again against both keyframes around them once the next keyframe exists (0: off).
+pose_only_iterations: 4
+pose_only_rematches: 1
+retrack_passes: 1
+
+# Matcher search: weight of the quadratic penalty on the distance from the current reprojection.
+motion_prior_weight: 0.3

@@ -1,5 +1,4 @@
 #include "common/tracking/correlation_matcher.h"
-#include "common/camera/projection_tensor.h"
 
 #include <gtest/gtest.h>
 #include <torch/cuda.h>
@@ -12,6 +11,7 @@
 #include <memory>
 #include <vector>
 
+#include "common/camera/projection_tensor.h"
 #include "common/synth/sequence.h"
 
 namespace hislam {
@@ -116,7 +116,10 @@ class Fixture {
 
 // The 1/8 pixel grid repeated for e edges: the identity reprojection, [e, h, w, 2].
 torch::Tensor PixelGrid(int64_t e, torch::Device device) {
-  return hislam::PixelGrid(kH8, kW8, device, torch::kFloat)->unsqueeze(0).expand({e, kH8, kW8, 2}).contiguous();
+  return hislam::PixelGrid(kH8, kW8, device, torch::kFloat)
+      ->unsqueeze(0)
+      .expand({e, kH8, kW8, 2})
+      .contiguous();
 }
 
 double Quantile(std::vector<double> v, double q) {

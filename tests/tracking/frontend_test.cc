@@ -37,16 +37,11 @@ std::unique_ptr<SyntheticSequence> MakeSequence(int loop_frames) {
 // Options for the 2-core CI: fewer update steps, edges and a smaller window than DROID's defaults.
 FrontendOptions FastOptions() {
   FrontendOptions options;
-  // The weight-free matcher's confidence-weighted flow from the pixel grid saturates near 2 px at 1/8 on
-  // this sequence (large-flow pixels lose confidence), so the default 2.4 is never reached: use DROID's TUM
-  // setting 1.5.
-  options.motion_filter.flow_threshold = 1.5;
   options.warmup_keyframes = 6;
   options.init_iterations = 4;
   options.iterations = 2;
   options.graph.window_size = 10;
   options.graph.max_factors = 16;
-  options.matcher.forward_backward = false;  // about 30% faster matching
   return options;
 }
 
@@ -120,10 +115,12 @@ TEST(FrontendTest, TracksShortSyntheticArcWithSmallAte) {
   auto frontend = Frontend::Create(FastOptions(), sequence->calibration());
   ASSERT_TRUE(frontend.ok()) << frontend.status();
   Trajectory reference;
+  std::vector<RgbImage> images;
   double length = 0.0;
   for (int i = 0; i < kFrames; ++i) {
     auto frame = sequence->RenderFrame(i);
     ASSERT_TRUE(frame.ok()) << frame.status();
+    images.push_back(frame->rgb);
     auto result = (*frontend)->Track(frame->timestamp_ns, frame->rgb);
     ASSERT_TRUE(result.ok()) << "frame " << i << ": " << result.status();
     EXPECT_EQ(result->frame_index, i);
@@ -135,6 +132,15 @@ TEST(FrontendTest, TracksShortSyntheticArcWithSmallAte) {
     reference.push_back({frame->timestamp_ns, frame->world_from_camera});
   }
   EXPECT_EQ((*frontend)->state(), TrackingState::kTracking);
+  auto online = EvaluateTrajectory(reference, (*frontend)->FullTrajectory());
+  ASSERT_TRUE(online.ok()) << online.status();
+  // Second pass: every frame tracked again against the final keyframes around it.
+  for (int i = 0; i < kFrames; ++i) {
+    ASSERT_TRUE((*frontend)->RefineFramePose(reference[i].timestamp_ns, images[i]).ok()) << "frame " << i;
+  }
+  EXPECT_EQ((*frontend)->RefineFramePose(reference.back().timestamp_ns + 1, images[0]).code(),
+            absl::StatusCode::kNotFound);
+  EXPECT_FALSE((*frontend)->RefineFramePose(reference[0].timestamp_ns, RgbImage(8, 8)).ok());
   const Trajectory full = (*frontend)->FullTrajectory();
   ASSERT_EQ(static_cast<int>(full.size()), kFrames);
   for (const StampedPose& pose : full) EXPECT_TRUE(Finite(pose.world_from_camera));
@@ -148,16 +154,17 @@ TEST(FrontendTest, TracksShortSyntheticArcWithSmallAte) {
   ASSERT_TRUE(kf_evaluation.ok()) << kf_evaluation.status();
   const FrontendStats& stats = (*frontend)->stats();
   std::printf(
-      "frontend: %d frames, path %.3f m, keyframes %lld (added %lld, removed %lld), ATE rmse full %.4f m, "
-      "keyframes %.4f m, scale %.3f; ms: motion filter %.0f, matcher %.0f (%lld edges), BA %.0f, total "
-      "%.0f\n",
+      "frontend: %d frames, path %.3f m, keyframes %lld (added %lld, removed %lld), ATE rmse full %.4f m "
+      "(online %.4f m), keyframes %.4f m, scale %.3f; ms: motion filter %.0f, matcher %.0f (%lld edges), BA "
+      "%.0f, total %.0f\n",
       kFrames, length, static_cast<long long>(keyframes), static_cast<long long>(stats.keyframes_added),
-      static_cast<long long>(stats.keyframes_removed), evaluation->ate_m.rmse, kf_evaluation->ate_m.rmse,
-      evaluation->scale(), stats.motion_filter_ms, stats.matcher_ms,
+      static_cast<long long>(stats.keyframes_removed), evaluation->ate_m.rmse, online->ate_m.rmse,
+      kf_evaluation->ate_m.rmse, evaluation->scale(), stats.motion_filter_ms, stats.matcher_ms,
       static_cast<long long>(stats.matched_edges), stats.ba_ms, stats.total_ms);
-  // Measured: 6.8 cm RMSE over a 1.7 m arc (keyframes alone 5.1 cm). The issue's target is 2 cm; this bound
-  // (6 % of the path) guards what the weight-free frontend achieves today.
-  EXPECT_LT(evaluation->ate_m.rmse, 0.10);
+  // The issue's bound for a short sequence of the own generator: 2 cm (measured: see the printed line and
+  // the closing note of the tracker issue).
+  EXPECT_LT(evaluation->ate_m.rmse, 0.02);
+  EXPECT_LT(kf_evaluation->ate_m.rmse, 0.02);
 }
 
 // On CPU, and on CUDA when available (device-agnostic frontend).

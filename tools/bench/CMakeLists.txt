@@ -1,3 +1,19 @@
 # Benchmarks: programs that print machine-readable timings (never timed unit tests).
 add_executable(hislam_bench_io bench_io.cc)
 target_link_libraries(hislam_bench_io PRIVATE hislam_io hislam_core)
+add_executable(hislam_bench_meshing bench_meshing.cc)
+target_link_libraries(hislam_bench_meshing PRIVATE hislam_meshing hislam_core)
+
+# Neural field forward + backward at the paper's mapping batch (2048 rays x 43 samples), CPU or CUDA.
+if(TARGET hislam_mapping)
+  add_executable(hislam_bench_field bench_field.cc)
+  target_include_directories(hislam_bench_field PRIVATE ${HISLAM_CLI11_INCLUDE})
+  target_link_libraries(hislam_bench_field PRIVATE hislam_mapping hislam_core)
+  target_compile_options(hislam_bench_field PRIVATE -Wall -Wextra -Wno-unused-parameter)
+endif()
+
+# Tracking frontend: features, matching per edge and the whole frontend on a generated sequence.
+add_executable(hislam_bench_tracker bench_tracker.cc)
+target_include_directories(hislam_bench_tracker PRIVATE ${HISLAM_CLI11_INCLUDE})
+target_link_libraries(hislam_bench_tracker PRIVATE hislam_tracking hislam_synth hislam_eval hislam_core)
+target_compile_options(hislam_bench_tracker PRIVATE -Wall -Wextra -Wno-unused-parameter)

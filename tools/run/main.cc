@@ -4,17 +4,19 @@
 //   traj_kf.txt     the keyframes' poses (TUM format);
 //   depth/kf%06d.png keyframe depth maps at 1/8 resolution (16-bit PNG, 6553.5 units per map unit: the
 //                   monocular map has an arbitrary scale);
-//   summary.json    frames, keyframes, seconds, fps and per-stage milliseconds.
+//   summary.json    frames, keyframes, seconds, fps and per-stage milliseconds;
+//   frames.tsv      per frame: keyframe flag, motion-filter flow and weight, state, milliseconds.
+// After tracking, a second pass re-tracks every non-keyframe against the final keyframes around it
+// (Frontend::RefineFramePose, DROID's trajectory filler); --no-refine keeps the online poses.
 // It prints one machine-readable line: `run_frames <n> keyframes <n> seconds <t> fps <f> out <dir>`.
+#include <torch/cuda.h>
+#include <yaml-cpp/yaml.h>
+
+#include <CLI/CLI.hpp>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
-
-#include <yaml-cpp/yaml.h>
-
-#include <CLI/CLI.hpp>
-#include <torch/cuda.h>
 
 #include "absl/strings/str_format.h"
 #include "common/camera/distortion.h"
@@ -49,17 +51,50 @@ absl::Status LoadConfig(const std::string& path, RunConfig* config) {
     for (const auto& entry : root) {
       const std::string key = entry.first.as<std::string>();
       const YAML::Node& value = entry.second;
-      if (key == "resize_target_area") config->resize.target_area = value.as<double>();
-      else if (key == "flow_threshold") f.motion_filter.flow_threshold = value.as<double>();
-      else if (key == "warmup_keyframes") f.warmup_keyframes = value.as<int>();
-      else if (key == "init_iterations") f.init_iterations = value.as<int>();
-      else if (key == "iterations") f.iterations = value.as<int>();
-      else if (key == "keyframe_removal_threshold") f.keyframe_removal_threshold = value.as<double>();
-      else if (key == "window_size") f.graph.window_size = value.as<int64_t>();
-      else if (key == "proximity_threshold") f.graph.proximity_threshold = value.as<double>();
-      else if (key == "max_factors") f.graph.max_factors = value.as<int64_t>();
-      else if (key == "forward_backward") f.matcher.forward_backward = value.as<bool>();
-      else if (key == "num_fixed_poses") f.ba.num_fixed_poses = value.as<int>();
+      if (key == "resize_target_area")
+        config->resize.target_area = value.as<double>();
+      else if (key == "flow_threshold")
+        f.motion_filter.flow_threshold = value.as<double>();
+      else if (key == "warmup_keyframes")
+        f.warmup_keyframes = value.as<int>();
+      else if (key == "init_iterations")
+        f.init_iterations = value.as<int>();
+      else if (key == "iterations")
+        f.iterations = value.as<int>();
+      else if (key == "keyframe_removal_threshold")
+        f.keyframe_removal_threshold = value.as<double>();
+      else if (key == "window_size")
+        f.graph.window_size = value.as<int64_t>();
+      else if (key == "proximity_threshold")
+        f.graph.proximity_threshold = value.as<double>();
+      else if (key == "max_factors")
+        f.graph.max_factors = value.as<int64_t>();
+      else if (key == "forward_backward")
+        f.matcher.forward_backward = value.as<bool>();
+      else if (key == "num_fixed_poses")
+        f.ba.num_fixed_poses = value.as<int>();
+      else if (key == "robust_loss_scale")
+        f.ba.robust_loss_scale = value.as<double>();
+      else if (key == "robust_loss") {
+        const std::string loss = value.as<std::string>();
+        if (loss == "none")
+          f.ba.robust_loss = DenseBaOptions::RobustLoss::kNone;
+        else if (loss == "huber")
+          f.ba.robust_loss = DenseBaOptions::RobustLoss::kHuber;
+        else if (loss == "cauchy")
+          f.ba.robust_loss = DenseBaOptions::RobustLoss::kCauchy;
+        else
+          return absl::InvalidArgumentError(path + ": robust_loss must be none, huber or cauchy");
+      } else if (key == "ba_iterations")
+        f.ba.iterations = value.as<int>();
+      else if (key == "retrack_passes")
+        f.retrack_passes = value.as<int>();
+      else if (key == "pose_only_iterations")
+        f.pose_only_iterations = value.as<int>();
+      else if (key == "pose_only_rematches")
+        f.pose_only_rematches = value.as<int>();
+      else if (key == "motion_prior_weight")
+        f.matcher.motion_prior_weight = value.as<double>();
       else {
         return absl::InvalidArgumentError(
             absl::StrFormat("%s:%d: unknown key '%s'", path, entry.first.Mark().line + 1, key));
@@ -90,7 +125,7 @@ int Fail(const absl::Status& status) {
 
 int Run(const std::string& dataset, const std::string& format, const std::string& calib,
         const std::string& out_dir, const std::string& config_path, const std::string& device_text,
-        int64_t max_frames, int stride) {
+        int64_t max_frames, int stride, bool refine) {
   RunConfig config;
   if (!config_path.empty()) {
     if (absl::Status status = LoadConfig(config_path, &config); !status.ok()) return Fail(status);
@@ -129,6 +164,11 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   if (!frontend_or.ok()) return Fail(frontend_or.status());
   Frontend& frontend = **frontend_or;
 
+  // Per-frame log (frames.tsv): what the motion filter saw and what the frontend decided, for diagnosis.
+  std::filesystem::create_directories(out_dir);
+  std::ofstream frame_log(out_dir + "/frames.tsv");
+  frame_log << "# frame\ttimestamp_ns\tkeyframe\tmean_flow\tflow_weight\tstate\tkeyframes\tms\n";
+
   Timer timer;
   int64_t frames = 0;
   while (true) {
@@ -144,15 +184,47 @@ int Run(const std::string& dataset, const std::string& format, const std::string
     }
     absl::StatusOr<RgbImage> resized = ApplyResize(image, *geometry);
     if (!resized.ok()) return Fail(resized.status());
+    Timer frame_timer;
     absl::StatusOr<TrackResult> result = frontend.Track(frame.timestamp_ns, *resized);
     if (!result.ok()) {
-      return Fail(absl::Status(result.status().code(),
-                               absl::StrCat(frame.source, ": ", result.status().message())));
+      return Fail(
+          absl::Status(result.status().code(), absl::StrCat(frame.source, ": ", result.status().message())));
     }
+    frame_log << absl::StrFormat("%d\t%d\t%d\t%.3f\t%.1f\t%s\t%d\t%.1f\n", result->frame_index,
+                                 frame.timestamp_ns, result->is_keyframe ? 1 : 0, result->mean_flow,
+                                 result->flow_weight, TrackingStateName(result->state),
+                                 frontend.num_keyframes(), frame_timer.ElapsedMilliseconds());
     ++frames;
   }
   const double seconds = timer.ElapsedSeconds();
   if (frames == 0) return Fail(absl::InvalidArgumentError("the dataset yielded no frames"));
+
+  // Second pass over the frames (DROID's trajectory filler): every non-keyframe is tracked again against the
+  // final keyframes around it. Not counted in fps (the online poses were already produced).
+  double refine_seconds = 0.0;
+  if (refine) {
+    Timer refine_timer;
+    auto again_or = CreateDatasetReader(format, dataset, dataset_options);
+    if (!again_or.ok()) return Fail(again_or.status());
+    while (true) {
+      auto next = (*again_or)->Next();
+      if (!next.ok()) return Fail(next.status());
+      if (!next->has_value()) break;
+      Frame& frame = **next;
+      RgbImage image = std::move(frame.rgb);
+      if (undistortion) {
+        absl::StatusOr<RgbImage> undistorted = RemapRgbBilinear(image, *undistortion);
+        if (!undistorted.ok()) return Fail(undistorted.status());
+        image = *std::move(undistorted);
+      }
+      absl::StatusOr<RgbImage> resized = ApplyResize(image, *geometry);
+      if (!resized.ok()) return Fail(resized.status());
+      if (absl::Status s = frontend.RefineFramePose(frame.timestamp_ns, *resized); !s.ok()) {
+        return Fail(absl::Status(s.code(), absl::StrCat(frame.source, ": ", s.message())));
+      }
+    }
+    refine_seconds = refine_timer.ElapsedSeconds();
+  }
 
   std::filesystem::create_directories(out_dir + "/depth");
   if (absl::Status s = WriteTumTrajectory(out_dir + "/traj_full.txt", frontend.FullTrajectory()); !s.ok())
@@ -175,10 +247,11 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   summary << absl::StrFormat(
       "{\n  \"dataset\": \"%s\",\n  \"device\": \"%s\",\n  \"width\": %d,\n  \"height\": %d,\n"
       "  \"frames\": %d,\n  \"keyframes\": %d,\n  \"seconds\": %.3f,\n  \"fps\": %.3f,\n"
-      "  \"motion_filter_ms\": %.1f,\n  \"matcher_ms\": %.1f,\n  \"ba_ms\": %.1f,\n  \"total_ms\": %.1f\n}\n",
+      "  \"refine_seconds\": %.3f,\n  \"motion_filter_ms\": %.1f,\n  \"matcher_ms\": %.1f,\n  \"ba_ms\": "
+      "%.1f,\n  \"total_ms\": %.1f\n}\n",
       dataset, device->str(), tracking_calibration->width, tracking_calibration->height, frames,
-      frontend.num_keyframes(), seconds, frames / seconds, stats.motion_filter_ms, stats.matcher_ms,
-      stats.ba_ms, stats.total_ms);
+      frontend.num_keyframes(), seconds, frames / seconds, refine_seconds, stats.motion_filter_ms,
+      stats.matcher_ms, stats.ba_ms, stats.total_ms);
   std::printf("run_frames %lld keyframes %lld seconds %.3f fps %.3f out %s\n", static_cast<long long>(frames),
               static_cast<long long>(frontend.num_keyframes()), seconds, frames / seconds, out_dir.c_str());
   return 0;
@@ -192,6 +265,7 @@ int main(int argc, char** argv) {
   std::string dataset, format = "auto", calib, out_dir, config, device = "cpu";
   int64_t max_frames = -1;
   int stride = 1;
+  bool no_refine = false;
   app.add_option("--dataset", dataset, "dataset folder or video file")->required();
   app.add_option("--format", format, "auto|replica|tum|scannet|folder|video")->capture_default_str();
   app.add_option("--calib", calib, "calib.txt overriding the dataset's intrinsics");
@@ -199,7 +273,10 @@ int main(int argc, char** argv) {
   app.add_option("--config", config, "YAML configuration (deploy/config/tracker_default.yaml)");
   app.add_option("--device", device, "cpu, cuda or cuda:N")->capture_default_str();
   app.add_option("--max-frames", max_frames, "stop after this many frames (-1: all)")->capture_default_str();
-  app.add_option("--stride", stride, "use every n-th frame")->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_flag("--no-refine", no_refine, "skip the second pass that re-tracks non-keyframes");
+  app.add_option("--stride", stride, "use every n-th frame")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
-  return hislam::Run(dataset, format, calib, out_dir, config, device, max_frames, stride);
+  return hislam::Run(dataset, format, calib, out_dir, config, device, max_frames, stride, !no_refine);
 }
