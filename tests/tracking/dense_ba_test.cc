@@ -517,12 +517,14 @@ TEST(DenseBaTest, PoseOnlyRecoversPosesWithFixedDepths) {
       DenseBaState gt;
       MakeProblem(EdgesWithin(2), dtype, device, &problem, &gt);
       DenseBaState state = Perturbed(gt, 3, /*perturb_depth=*/false);
+      // Compared with the start, not gt: Exp(0) * pose is not bit-exact on CUDA.
+      const DenseBaState start = Clone(state);
       DenseBaOptions options;
       options.iterations = 8;
       DenseBaSummary summary;
       ASSERT_TRUE(PoseOnlyBundleAdjust(problem, {3, 4}, options, &state, &summary).ok());
       EXPECT_TRUE(torch::equal(state.disps, gt.disps));
-      EXPECT_TRUE(torch::equal(state.poses.slice(0, 0, 3), gt.poses.slice(0, 0, 3)));
+      EXPECT_TRUE(torch::equal(state.poses.slice(0, 0, 3), start.poses.slice(0, 0, 3)));
       const Errors err = Compare(state, gt);
       EXPECT_LT(err.translation_m, 1e-4);
       EXPECT_LT(err.rotation_deg, 1e-3);
