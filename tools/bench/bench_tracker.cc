@@ -8,7 +8,9 @@
 //   match_ms_per_edge   Match per edge, a batch of --edges edges (forward-backward on and off)
 //   ba_ms               one DenseBundleAdjust call (2 iterations) over a window of the generated keyframes
 //   frontend_*          the whole frontend over --frames frames: fps, per-stage ms per frame, keyframes,
-//                       ATE (Sim(3)-aligned RMSE against the generator's ground truth)
+//                       ATE (Sim(3)-aligned RMSE against the generator's ground truth) of the online
+//                       trajectory, of the keyframes, and after the RefineFramePose pass
+//                       (frontend_ate_rmse_m)
 // Frames are rendered before anything is timed.
 #include <ATen/Parallel.h>
 #include <torch/cuda.h>
@@ -52,9 +54,9 @@ int Fail(const absl::Status& status) {
 struct BenchArgs {
   std::string device = "cpu";
   int width = 512, height = 384, frames = 60, loop_frames = 300, seed = 7, edges = 8, repeats = 5;
-  double flow_threshold = 1.5;
+  double flow_threshold = 2.4;
   int iterations = 2, window = 10, max_factors = 16;
-  bool forward_backward = false;
+  bool no_forward_backward = false;
 };
 
 int Run(const BenchArgs& args) {
@@ -127,7 +129,7 @@ int Run(const BenchArgs& args) {
   options.iterations = args.iterations;
   options.graph.window_size = args.window;
   options.graph.max_factors = args.max_factors;
-  options.matcher.forward_backward = args.forward_backward;
+  options.matcher.forward_backward = !args.no_forward_backward;
   auto frontend_or = Frontend::Create(options, sequence.calibration());
   if (!frontend_or.ok()) return Fail(frontend_or.status());
   Frontend& frontend = **frontend_or;
@@ -150,8 +152,19 @@ int Run(const BenchArgs& args) {
               stats.motion_filter_ms / n, stats.matcher_ms / n);
   std::printf("frontend_ba_ms_per_frame %.3f\nfrontend_total_ms_per_frame %.3f\n", stats.ba_ms / n,
               stats.total_ms / n);
-  auto evaluation = EvaluateTrajectory(reference, frontend.FullTrajectory());
-  if (evaluation.ok()) std::printf("frontend_ate_rmse_m %.5f\n", evaluation->ate_m.rmse);
+  auto online = EvaluateTrajectory(reference, frontend.FullTrajectory());
+  if (online.ok()) std::printf("frontend_online_ate_rmse_m %.5f\n", online->ate_m.rmse);
+  auto keyframes = EvaluateTrajectory(reference, frontend.KeyframeTrajectory());
+  if (keyframes.ok()) std::printf("frontend_keyframe_ate_rmse_m %.5f\n", keyframes->ate_m.rmse);
+  // The second pass hislam_run makes (DROID's trajectory filler), timed separately.
+  timer.Restart();
+  for (const SynthFrame& frame : frames) {
+    if (absl::Status s = frontend.RefineFramePose(frame.timestamp_ns, frame.rgb); !s.ok()) return Fail(s);
+  }
+  Sync(device);
+  std::printf("refine_ms_per_frame %.3f\n", timer.ElapsedMilliseconds() / n);
+  auto refined = EvaluateTrajectory(reference, frontend.FullTrajectory());
+  if (refined.ok()) std::printf("frontend_ate_rmse_m %.5f\n", refined->ate_m.rmse);
   return 0;
 }
 
@@ -174,7 +187,7 @@ int main(int argc, char** argv) {
   app.add_option("--iterations", args.iterations)->capture_default_str();
   app.add_option("--window", args.window)->capture_default_str();
   app.add_option("--max-factors", args.max_factors)->capture_default_str();
-  app.add_flag("--forward-backward", args.forward_backward);
+  app.add_flag("--no-forward-backward", args.no_forward_backward, "skip the matcher's backward check");
   CLI11_PARSE(app, argc, argv);
   return hislam::Run(args);
 }

@@ -160,6 +160,16 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   absl::StatusOr<CameraCalibration> tracking_calibration = ResizeCalibration(input_calibration, *geometry);
   if (!tracking_calibration.ok()) return Fail(tracking_calibration.status());
 
+  // Undistortion (when the calibration has distortion) and resize to the tracking resolution.
+  auto prepare = [&](RgbImage image) -> absl::StatusOr<RgbImage> {
+    if (undistortion) {
+      absl::StatusOr<RgbImage> undistorted = RemapRgbBilinear(image, *undistortion);
+      if (!undistorted.ok()) return undistorted.status();
+      image = *std::move(undistorted);
+    }
+    return ApplyResize(image, *geometry);
+  };
+
   auto frontend_or = Frontend::Create(config.frontend, *tracking_calibration);
   if (!frontend_or.ok()) return Fail(frontend_or.status());
   Frontend& frontend = **frontend_or;
@@ -176,13 +186,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
     if (!next.ok()) return Fail(next.status());
     if (!next->has_value()) break;
     Frame& frame = **next;
-    RgbImage image = std::move(frame.rgb);
-    if (undistortion) {
-      absl::StatusOr<RgbImage> undistorted = RemapRgbBilinear(image, *undistortion);
-      if (!undistorted.ok()) return Fail(undistorted.status());
-      image = *std::move(undistorted);
-    }
-    absl::StatusOr<RgbImage> resized = ApplyResize(image, *geometry);
+    absl::StatusOr<RgbImage> resized = prepare(std::move(frame.rgb));
     if (!resized.ok()) return Fail(resized.status());
     Timer frame_timer;
     absl::StatusOr<TrackResult> result = frontend.Track(frame.timestamp_ns, *resized);
@@ -211,13 +215,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
       if (!next.ok()) return Fail(next.status());
       if (!next->has_value()) break;
       Frame& frame = **next;
-      RgbImage image = std::move(frame.rgb);
-      if (undistortion) {
-        absl::StatusOr<RgbImage> undistorted = RemapRgbBilinear(image, *undistortion);
-        if (!undistorted.ok()) return Fail(undistorted.status());
-        image = *std::move(undistorted);
-      }
-      absl::StatusOr<RgbImage> resized = ApplyResize(image, *geometry);
+      absl::StatusOr<RgbImage> resized = prepare(std::move(frame.rgb));
       if (!resized.ok()) return Fail(resized.status());
       if (absl::Status s = frontend.RefineFramePose(frame.timestamp_ns, *resized); !s.ok()) {
         return Fail(absl::Status(s.code(), absl::StrCat(frame.source, ": ", s.message())));
