@@ -517,9 +517,18 @@ absl::Status Frontend::UpdateLoop(int64_t begin, int steps, int num_fixed_poses)
     problem.targets = with_inactive ? torch::cat({targets, inactive.targets}) : targets;
     problem.weights = with_inactive ? torch::cat({weights, inactive.weights}) : weights;
     timer.Restart();
-    const absl::Status ba = DenseBundleAdjust(problem, ba_options, &state);
+    // The last step also yields the inverse-depth variances (the marginals of the BA Hessian) that the
+    // mapper's certainty-weighted sampling and depth loss (paper Eq. 7, 12) use.
+    ba_options.compute_depth_variance = options_.compute_depth_variance && step + 1 == steps;
+    DenseBaSummary summary;
+    const absl::Status ba = DenseBundleAdjust(problem, ba_options, &state, &summary);
     stats_.ba_ms += timer.ElapsedMilliseconds();
     RETURN_IF_ERROR(ba);
+    if (summary.depth_variance.defined()) {
+      // Keyframes whose depths this BA did not optimise come back as +inf: keep their earlier variance.
+      const torch::Tensor variance = summary.depth_variance.to(window.depth_variances.scalar_type());
+      window.depth_variances.copy_(torch::where(torch::isfinite(variance), variance, window.depth_variances));
+    }
   }
   // The BA updates its state in place; should it ever return new tensors, write them into the buffer.
   if (state.poses.data_ptr() != window.camera_from_world.data_ptr())

@@ -54,6 +54,10 @@ struct FrontendOptions {
   // from the first keyframe of the optimised window after the initialisation (default 1: that keyframe is
   // the gauge, as in DROID; 2 also holds the monocular scale). The initialisation always fixes one.
   DenseBaOptions ba;
+  // Store the inverse-depth variance of the optimised keyframes after each keyframe's update (the
+  // marginal of the BA Hessian, in the BA's scaled-information units: relative to DenseBaOptions::
+  // weight_scale x confidence, so comparable between pixels and keyframes, not metric). Default true.
+  bool compute_depth_variance = true;
   // Keyframe storage (device/dtype/size are set by the frontend).
   KeyframeBufferOptions buffer;
 

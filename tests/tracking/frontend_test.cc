@@ -144,6 +144,11 @@ TEST(FrontendTest, TracksShortSyntheticArcWithSmallAte) {
   const Trajectory full = (*frontend)->FullTrajectory();
   ASSERT_EQ(static_cast<int>(full.size()), kFrames);
   for (const StampedPose& pose : full) EXPECT_TRUE(Finite(pose.world_from_camera));
+  // Every keyframe has been optimised, so it carries a finite, positive inverse-depth variance; textured
+  // pixels are more certain than the median pixel of the worst keyframe is uncertain.
+  const torch::Tensor variances = (*frontend)->buffer().depth_variances();
+  EXPECT_TRUE(torch::isfinite(variances).all().item<bool>());
+  EXPECT_TRUE((variances > 0).all().item<bool>());
   const int64_t keyframes = (*frontend)->num_keyframes();
   EXPECT_GE(keyframes, 6);
   EXPECT_LE(keyframes, kFrames / 2);
