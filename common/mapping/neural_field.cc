@@ -108,7 +108,8 @@ absl::StatusOr<FieldSamples> NeuralField::Query(const torch::Tensor& points, boo
   }
 }
 
-absl::StatusOr<torch::Tensor> NeuralField::QuerySdf(const torch::Tensor& points) const {
+absl::StatusOr<torch::Tensor> NeuralField::QueryChunked(const torch::Tensor& points, bool colour,
+                                                        const char* caller) const {
   RETURN_IF_ERROR(CheckPoints(points, /*same_device=*/false));
   try {
     at::NoGradGuard no_grad;
@@ -116,30 +117,25 @@ absl::StatusOr<torch::Tensor> NeuralField::QuerySdf(const torch::Tensor& points)
     std::vector<torch::Tensor> chunks;
     for (int64_t start = 0; start < x.size(0); start += options_.query_chunk_size) {
       const int64_t length = std::min(options_.query_chunk_size, x.size(0) - start);
-      chunks.push_back(Evaluate(x.narrow(0, start, length), /*need_colour=*/false).sdf);
+      FieldSamples samples = Evaluate(x.narrow(0, start, length), /*need_colour=*/colour);
+      chunks.push_back(colour ? samples.rgb : samples.sdf);
     }
-    if (chunks.empty()) return at::zeros({0}, points.options().dtype(torch::kFloat32));
+    if (chunks.empty()) {
+      return colour ? at::zeros({0, 3}, points.options().dtype(torch::kFloat32))
+                    : at::zeros({0}, points.options().dtype(torch::kFloat32));
+    }
     return at::cat(chunks, 0).to(points.device());
   } catch (const c10::Error& e) {
-    return absl::InternalError(absl::StrCat("NeuralField::QuerySdf: ", e.what_without_backtrace()));
+    return absl::InternalError(absl::StrCat("NeuralField::", caller, ": ", e.what_without_backtrace()));
   }
 }
 
+absl::StatusOr<torch::Tensor> NeuralField::QuerySdf(const torch::Tensor& points) const {
+  return QueryChunked(points, /*colour=*/false, "QuerySdf");
+}
+
 absl::StatusOr<torch::Tensor> NeuralField::QueryColour(const torch::Tensor& points) const {
-  RETURN_IF_ERROR(CheckPoints(points, /*same_device=*/false));
-  try {
-    at::NoGradGuard no_grad;
-    const torch::Tensor x = points.to(device(), torch::kFloat32);
-    std::vector<torch::Tensor> chunks;
-    for (int64_t start = 0; start < x.size(0); start += options_.query_chunk_size) {
-      const int64_t length = std::min(options_.query_chunk_size, x.size(0) - start);
-      chunks.push_back(Evaluate(x.narrow(0, start, length), /*need_colour=*/true).rgb);
-    }
-    if (chunks.empty()) return at::zeros({0, 3}, points.options().dtype(torch::kFloat32));
-    return at::cat(chunks, 0).to(points.device());
-  } catch (const c10::Error& e) {
-    return absl::InternalError(absl::StrCat("NeuralField::QueryColour: ", e.what_without_backtrace()));
-  }
+  return QueryChunked(points, /*colour=*/true, "QueryColour");
 }
 
 std::string NeuralField::Describe() const {

@@ -80,6 +80,9 @@ class NeuralField : public torch::nn::Module {
   explicit NeuralField(const NeuralFieldOptions& options) : options_(options) {}
   // Unchecked evaluation; `x` must already be float32 on the field's device.
   FieldSamples Evaluate(const torch::Tensor& x, bool need_colour) const;
+  // Gradient-free evaluation in chunks of options_.query_chunk_size: rgb [N,3] when colour, else sdf [N].
+  absl::StatusOr<torch::Tensor> QueryChunked(const torch::Tensor& points, bool colour,
+                                             const char* caller) const;
   absl::Status CheckPoints(const torch::Tensor& points, bool same_device) const;
 
   NeuralFieldOptions options_;
