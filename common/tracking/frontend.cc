@@ -181,10 +181,10 @@ absl::StatusOr<TrackResult> Frontend::Track(int64_t timestamp_ns, const RgbImage
 absl::StatusOr<TrackResult> Frontend::TrackImpl(int64_t timestamp_ns, const torch::Tensor& image) {
   const FrameFeatures* last = keyframe_features_.empty() ? nullptr : &keyframe_features_.back();
   Timer timer;
-  const MotionCheck* previous = previous_check_.match.targets.defined() ? &previous_check_ : nullptr;
+  const MatchResult* previous = previous_match_.targets.defined() ? &previous_match_ : nullptr;
   ASSIGN_OR_RETURN(MotionCheck check, filter_.Check(image, last, previous));
   // The next frame's filter starts from this match (against the same keyframe; reset when one is added).
-  previous_check_.match = check.match;
+  previous_match_ = check.match;
   stats_.motion_filter_ms += timer.ElapsedMilliseconds();
   if (last != nullptr) ++stats_.matched_edges;
 
@@ -273,6 +273,32 @@ absl::StatusOr<double> Frontend::InducedFlow(const torch::Tensor& camera_from_wo
   return std::isfinite(flow) ? flow : 0.0;
 }
 
+absl::Status Frontend::PoseOnlyPasses(const std::vector<const FrameFeatures*>& features,
+                                      const std::vector<int64_t>& free_poses, int passes, bool match_first,
+                                      DenseBaProblem* problem, DenseBaState* state) {
+  DenseBaOptions ba = options_.ba;
+  ba.iterations = options_.pose_only_iterations;
+  ba.compute_depth_variance = false;
+  for (int pass = 0; pass < passes; ++pass) {
+    if (pass > 0 || match_first) {
+      ASSIGN_OR_RETURN(torch::Tensor coords,
+                       Reproject(state->poses, state->disps, intrinsics8_, problem->ii, problem->jj));
+      Timer timer;
+      ASSIGN_OR_RETURN(
+          MatchResult match,
+          matcher_->Match(MatchRequest{problem->ii, problem->jj, coords, torch::Tensor()}, features));
+      stats_.matcher_ms += timer.ElapsedMilliseconds();
+      stats_.matched_edges += problem->ii.size(0);
+      problem->targets = match.targets.to(options_.dtype);
+      problem->weights = match.weights.to(options_.dtype);
+    }
+    Timer timer;
+    RETURN_IF_ERROR(PoseOnlyBundleAdjust(*problem, free_poses, ba, state));
+    stats_.ba_ms += timer.ElapsedMilliseconds();
+  }
+  return absl::OkStatus();
+}
+
 absl::Status Frontend::TrackPose(const MotionCheck& check, torch::Tensor* camera_from_world) {
   const int64_t last = buffer_.size() - 1;
   const int64_t h = buffer_.options().depth_height(), w = buffer_.options().depth_width();
@@ -287,26 +313,9 @@ absl::Status Frontend::TrackPose(const MotionCheck& check, torch::Tensor* camera
   problem.jj = torch::ones({1}, longs);
   problem.targets = check.match.targets.to(options_.dtype);
   problem.weights = check.match.weights.to(options_.dtype);
-  DenseBaOptions ba = options_.ba;
-  ba.iterations = options_.pose_only_iterations;
-  ba.compute_depth_variance = false;
-  const std::vector<const FrameFeatures*> features = {&keyframe_features_[last], &check.features};
-  for (int pass = 0; pass <= options_.pose_only_rematches; ++pass) {
-    if (pass > 0) {
-      ASSIGN_OR_RETURN(torch::Tensor coords,
-                       Reproject(state.poses, state.disps, intrinsics8_, problem.ii, problem.jj));
-      Timer timer;
-      MatchRequest request{problem.ii, problem.jj, coords, torch::Tensor()};
-      ASSIGN_OR_RETURN(MatchResult match, matcher_->Match(request, features));
-      stats_.matcher_ms += timer.ElapsedMilliseconds();
-      ++stats_.matched_edges;
-      problem.targets = match.targets;
-      problem.weights = match.weights;
-    }
-    Timer timer;
-    RETURN_IF_ERROR(PoseOnlyBundleAdjust(problem, {1}, ba, &state));
-    stats_.ba_ms += timer.ElapsedMilliseconds();
-  }
+  // The motion filter's match is the first pass's measurement; the rematches start from the estimate.
+  RETURN_IF_ERROR(PoseOnlyPasses({&keyframe_features_[last], &check.features}, {1},
+                                 1 + options_.pose_only_rematches, /*match_first=*/false, &problem, &state));
   // Degenerate input (e.g. a black frame with all weights zero) must never leave a non-finite pose.
   const torch::Tensor estimate = state.poses[1];
   *camera_from_world = IsFinite(estimate) ? estimate.clone() : initial;
@@ -348,24 +357,7 @@ absl::Status Frontend::TrackAgainstKeyframes(int64_t first, int64_t second, int 
   problem.intrinsics = intrinsics8_;
   problem.ii = torch::tensor(ii, longs).to(options_.device);
   problem.jj = torch::tensor(jj, longs).to(options_.device);
-  DenseBaOptions ba = options_.ba;
-  ba.iterations = options_.pose_only_iterations;
-  ba.compute_depth_variance = false;
-  for (int pass = 0; pass < passes; ++pass) {
-    ASSIGN_OR_RETURN(torch::Tensor coords,
-                     Reproject(state.poses, state.disps, intrinsics8_, problem.ii, problem.jj));
-    Timer timer;
-    ASSIGN_OR_RETURN(
-        MatchResult match,
-        matcher_->Match(MatchRequest{problem.ii, problem.jj, coords, torch::Tensor()}, features));
-    stats_.matcher_ms += timer.ElapsedMilliseconds();
-    stats_.matched_edges += problem.ii.size(0);
-    problem.targets = match.targets.to(options_.dtype);
-    problem.weights = match.weights.to(options_.dtype);
-    timer.Restart();
-    RETURN_IF_ERROR(PoseOnlyBundleAdjust(problem, free_poses, ba, &state));
-    stats_.ba_ms += timer.ElapsedMilliseconds();
-  }
+  RETURN_IF_ERROR(PoseOnlyPasses(features, free_poses, passes, /*match_first=*/true, &problem, &state));
   const int64_t reference_id = buffer_.ids()[first];
   ASSIGN_OR_RETURN(std::vector<Se3d> all, lie::Se3FromTensor(state.poses));
   ASSIGN_OR_RETURN(std::vector<Se3d> before, lie::Se3FromTensor(initial));
@@ -399,13 +391,13 @@ absl::Status Frontend::RefineFramePose(int64_t timestamp_ns, const RgbImage& ima
   int64_t second = std::clamp<int64_t>(after - stamps.begin(), 1, buffer_.size() - 1);
   const int64_t first = second - 1;
   const size_t record = static_cast<size_t>(it - frames_.begin());
-  const Trajectory full = FullTrajectory();
+  const Se3d world_from_camera = FrameWorldFromCamera(*it, KeyframeTrajectory());
   try {
     const torch::Tensor pixels = ImageToTensor(image, options_.device);
     ASSIGN_OR_RETURN(FrameFeatures features, matcher_->ComputeFeatures(pixels));
     std::vector<PendingFrame> frames;
-    frames.push_back({record, std::move(features),
-                      lie::Se3ToTensor(full[record].world_from_camera.Inverse(), FloatOptions())});
+    frames.push_back(
+        {record, std::move(features), lie::Se3ToTensor(world_from_camera.Inverse(), FloatOptions())});
     return TrackAgainstKeyframes(first, second, options_.retrack_passes > 0 ? options_.retrack_passes : 1,
                                  &frames);
   } catch (const c10::Error& e) {
@@ -426,7 +418,7 @@ absl::Status Frontend::AddKeyframe(int64_t timestamp_ns, const torch::Tensor& im
     input.inverse_depth = median.expand({buffer_.options().depth_height(), buffer_.options().depth_width()});
   }
   ASSIGN_OR_RETURN(int64_t index, buffer_.Append(input));
-  previous_check_ = MotionCheck();
+  previous_match_ = MatchResult();
   (void)index;
   keyframe_features_.push_back(std::move(check.features));
   ++stats_.keyframes_added;
@@ -592,30 +584,28 @@ Trajectory Frontend::KeyframeTrajectory() const {
   return trajectory;
 }
 
+Se3d Frontend::FrameWorldFromCamera(const FrameRecord& record, const Trajectory& keyframes) const {
+  if (record.reference_id >= 0) {
+    absl::StatusOr<Se3d> reference = KeyframeCameraFromWorld(record.reference_id);
+    return reference.ok() ? (record.camera_from_reference * *reference).Inverse() : Se3d();
+  }
+  if (keyframes.empty()) return Se3d();
+  // Warm-up frame: interpolate between the keyframes around it in time.
+  auto after = std::lower_bound(keyframes.begin(), keyframes.end(), record.timestamp_ns,
+                                [](const StampedPose& p, int64_t t) { return p.timestamp_ns < t; });
+  if (after == keyframes.begin()) return after->world_from_camera;
+  if (after == keyframes.end()) return keyframes.back().world_from_camera;
+  const auto before = after - 1;
+  const double alpha = static_cast<double>(record.timestamp_ns - before->timestamp_ns) /
+                       static_cast<double>(after->timestamp_ns - before->timestamp_ns);
+  return Interpolate(before->world_from_camera, after->world_from_camera, alpha);
+}
+
 Trajectory Frontend::FullTrajectory() const {
   const Trajectory keyframes = KeyframeTrajectory();
   Trajectory trajectory;
   for (const FrameRecord& record : frames_) {
-    Se3d world_from_camera;
-    if (record.reference_id >= 0) {
-      absl::StatusOr<Se3d> reference = KeyframeCameraFromWorld(record.reference_id);
-      if (reference.ok()) world_from_camera = (record.camera_from_reference * *reference).Inverse();
-    } else if (!keyframes.empty()) {
-      // Warm-up frame: interpolate between the keyframes around it in time.
-      auto after = std::lower_bound(keyframes.begin(), keyframes.end(), record.timestamp_ns,
-                                    [](const StampedPose& p, int64_t t) { return p.timestamp_ns < t; });
-      if (after == keyframes.begin()) {
-        world_from_camera = after->world_from_camera;
-      } else if (after == keyframes.end()) {
-        world_from_camera = keyframes.back().world_from_camera;
-      } else {
-        const auto before = after - 1;
-        const double alpha = static_cast<double>(record.timestamp_ns - before->timestamp_ns) /
-                             static_cast<double>(after->timestamp_ns - before->timestamp_ns);
-        world_from_camera = Interpolate(before->world_from_camera, after->world_from_camera, alpha);
-      }
-    }
-    trajectory.push_back({record.timestamp_ns, world_from_camera});
+    trajectory.push_back({record.timestamp_ns, FrameWorldFromCamera(record, keyframes)});
   }
   return trajectory;
 }

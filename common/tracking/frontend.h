@@ -175,6 +175,11 @@ class Frontend {
   // Mean flow (1/8 pixels) that moving from the last keyframe to camera_from_world [7] induces on the
   // keyframe's pixels with its depth.
   absl::StatusOr<double> InducedFlow(const torch::Tensor& camera_from_world) const;
+  // `passes` rounds of { match the problem's edges from the current reprojection (skipped in the first round
+  // unless match_first: the problem's targets are used), pose-only BA of free_poses }.
+  absl::Status PoseOnlyPasses(const std::vector<const FrameFeatures*>& features,
+                              const std::vector<int64_t>& free_poses, int passes, bool match_first,
+                              DenseBaProblem* problem, DenseBaState* state);
   // Pose-only BA of a frame against the last keyframe; camera_from_world [7] in/out.
   absl::Status TrackPose(const MotionCheck& check, torch::Tensor* camera_from_world);
   absl::Status AddKeyframe(int64_t timestamp_ns, const torch::Tensor& image, MotionCheck check,
@@ -192,6 +197,8 @@ class Frontend {
   absl::Status TrackAgainstKeyframes(int64_t first, int64_t second, int passes,
                                      std::vector<PendingFrame>* frames);
   absl::Status NormalizeScale();
+  // world_from_camera of one frame from its record; `keyframes` is KeyframeTrajectory() (for warm-up frames).
+  Se3d FrameWorldFromCamera(const FrameRecord& record, const Trajectory& keyframes) const;
   // Pose of a keyframe id, following removed keyframes to their references.
   absl::StatusOr<Se3d> KeyframeCameraFromWorld(int64_t id) const;
   torch::TensorOptions FloatOptions() const;
@@ -216,7 +223,7 @@ class Frontend {
   std::vector<PendingFrame> pending_;
   // Removed keyframe id -> (reference keyframe id, removed_from_reference).
   std::vector<std::pair<int64_t, std::pair<int64_t, Se3d>>> removed_;
-  MotionCheck previous_check_;            // match of the previous frame against the last keyframe (its start)
+  MatchResult previous_match_;            // match of the previous frame against the last keyframe (its start)
   torch::Tensor last_camera_from_world_;  // [7] pose of the previous frame (initial guess)
   bool initialized_ = false;
   FrontendStats stats_;

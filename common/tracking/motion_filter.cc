@@ -29,7 +29,7 @@ absl::StatusOr<MotionFilter> MotionFilter::Create(const MotionFilterOptions& opt
 
 absl::StatusOr<MotionCheck> MotionFilter::Check(const torch::Tensor& image,
                                                 const FrameFeatures* last_keyframe,
-                                                const MotionCheck* previous) const {
+                                                const MatchResult* previous) const {
   MotionCheck check;
   ASSIGN_OR_RETURN(check.features, matcher_->ComputeFeatures(image));
   if (last_keyframe == nullptr) {
@@ -51,10 +51,10 @@ absl::StatusOr<MotionCheck> MotionFilter::Check(const torch::Tensor& image,
     request.ii = torch::zeros({1}, longs);
     request.jj = torch::ones({1}, longs);
     request.coords = grid.unsqueeze(0);
-    if (previous != nullptr && previous->match.targets.defined() &&
-        previous->match.targets.sizes() == request.coords.sizes()) {
-      const torch::Tensor targets = previous->match.targets.to(grid.options());
-      const torch::Tensor confident = previous->match.weights.to(grid.options()).mean(-1, true) > 0.05;
+    if (previous != nullptr && previous->targets.defined() &&
+        previous->targets.sizes() == request.coords.sizes()) {
+      const torch::Tensor targets = previous->targets.to(grid.options());
+      const torch::Tensor confident = previous->weights.to(grid.options()).mean(-1, true) > 0.05;
       const torch::Tensor flow = (targets - request.coords).masked_select(confident).view({-1, 2});
       const torch::Tensor shift =
           flow.size(0) > 0 ? std::get<0>(flow.median(0)) : torch::zeros({2}, grid.options());

@@ -43,13 +43,13 @@ class MotionFilter {
   static absl::StatusOr<MotionFilter> Create(const MotionFilterOptions& options, DenseMatcher* matcher);
 
   // image: [3, H, W] uint8 RGB at tracking resolution. last_keyframe: features of the last keyframe, or
-  // null for the first frame (which is then a candidate). previous: the check of the previous frame against
-  // the same keyframe, or null; its confident targets (elsewhere its mean flow) start the search instead of
+  // null for the first frame (which is then a candidate). previous: the match of the previous frame against
+  // the same keyframe, or null; its confident targets (elsewhere its median flow) start the search instead of
   // the pixel grid, so that flow growing over the frames since the keyframe is followed rather than lost
   // (from the grid, pixels beyond about 2 px at 1/8 lose confidence and the mean flow saturates).
   // InvalidArgument for bad images or features.
   absl::StatusOr<MotionCheck> Check(const torch::Tensor& image, const FrameFeatures* last_keyframe,
-                                    const MotionCheck* previous = nullptr) const;
+                                    const MatchResult* previous = nullptr) const;
 
   const MotionFilterOptions& options() const { return options_; }
 

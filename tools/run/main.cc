@@ -16,6 +16,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <map>
 #include <string>
 
 #include "absl/strings/str_format.h"
@@ -47,58 +49,49 @@ absl::Status LoadConfig(const std::string& path, RunConfig* config) {
   if (!root.IsDefined() || root.IsNull()) return absl::OkStatus();
   if (!root.IsMap()) return absl::InvalidArgumentError(path + ": expected a mapping of keys to values");
   FrontendOptions& f = config->frontend;
+  using Setter = std::function<void(const YAML::Node&)>;
+  const std::map<std::string, Setter> setters = {
+      {"resize_target_area", [&](const YAML::Node& v) { config->resize.target_area = v.as<double>(); }},
+      {"flow_threshold", [&](const YAML::Node& v) { f.motion_filter.flow_threshold = v.as<double>(); }},
+      {"warmup_keyframes", [&](const YAML::Node& v) { f.warmup_keyframes = v.as<int>(); }},
+      {"init_iterations", [&](const YAML::Node& v) { f.init_iterations = v.as<int>(); }},
+      {"iterations", [&](const YAML::Node& v) { f.iterations = v.as<int>(); }},
+      {"keyframe_removal_threshold",
+       [&](const YAML::Node& v) { f.keyframe_removal_threshold = v.as<double>(); }},
+      {"window_size", [&](const YAML::Node& v) { f.graph.window_size = v.as<int64_t>(); }},
+      {"proximity_threshold", [&](const YAML::Node& v) { f.graph.proximity_threshold = v.as<double>(); }},
+      {"max_factors", [&](const YAML::Node& v) { f.graph.max_factors = v.as<int64_t>(); }},
+      {"forward_backward", [&](const YAML::Node& v) { f.matcher.forward_backward = v.as<bool>(); }},
+      {"motion_prior_weight", [&](const YAML::Node& v) { f.matcher.motion_prior_weight = v.as<double>(); }},
+      {"num_fixed_poses", [&](const YAML::Node& v) { f.ba.num_fixed_poses = v.as<int>(); }},
+      {"ba_iterations", [&](const YAML::Node& v) { f.ba.iterations = v.as<int>(); }},
+      {"robust_loss_scale", [&](const YAML::Node& v) { f.ba.robust_loss_scale = v.as<double>(); }},
+      {"retrack_passes", [&](const YAML::Node& v) { f.retrack_passes = v.as<int>(); }},
+      {"pose_only_iterations", [&](const YAML::Node& v) { f.pose_only_iterations = v.as<int>(); }},
+      {"pose_only_rematches", [&](const YAML::Node& v) { f.pose_only_rematches = v.as<int>(); }},
+  };
+  const std::map<std::string, DenseBaOptions::RobustLoss> robust_losses = {
+      {"none", DenseBaOptions::RobustLoss::kNone},
+      {"huber", DenseBaOptions::RobustLoss::kHuber},
+      {"cauchy", DenseBaOptions::RobustLoss::kCauchy}};
   try {
     for (const auto& entry : root) {
       const std::string key = entry.first.as<std::string>();
       const YAML::Node& value = entry.second;
-      if (key == "resize_target_area")
-        config->resize.target_area = value.as<double>();
-      else if (key == "flow_threshold")
-        f.motion_filter.flow_threshold = value.as<double>();
-      else if (key == "warmup_keyframes")
-        f.warmup_keyframes = value.as<int>();
-      else if (key == "init_iterations")
-        f.init_iterations = value.as<int>();
-      else if (key == "iterations")
-        f.iterations = value.as<int>();
-      else if (key == "keyframe_removal_threshold")
-        f.keyframe_removal_threshold = value.as<double>();
-      else if (key == "window_size")
-        f.graph.window_size = value.as<int64_t>();
-      else if (key == "proximity_threshold")
-        f.graph.proximity_threshold = value.as<double>();
-      else if (key == "max_factors")
-        f.graph.max_factors = value.as<int64_t>();
-      else if (key == "forward_backward")
-        f.matcher.forward_backward = value.as<bool>();
-      else if (key == "num_fixed_poses")
-        f.ba.num_fixed_poses = value.as<int>();
-      else if (key == "robust_loss_scale")
-        f.ba.robust_loss_scale = value.as<double>();
-      else if (key == "robust_loss") {
-        const std::string loss = value.as<std::string>();
-        if (loss == "none")
-          f.ba.robust_loss = DenseBaOptions::RobustLoss::kNone;
-        else if (loss == "huber")
-          f.ba.robust_loss = DenseBaOptions::RobustLoss::kHuber;
-        else if (loss == "cauchy")
-          f.ba.robust_loss = DenseBaOptions::RobustLoss::kCauchy;
-        else
+      if (key == "robust_loss") {
+        auto loss = robust_losses.find(value.as<std::string>());
+        if (loss == robust_losses.end()) {
           return absl::InvalidArgumentError(path + ": robust_loss must be none, huber or cauchy");
-      } else if (key == "ba_iterations")
-        f.ba.iterations = value.as<int>();
-      else if (key == "retrack_passes")
-        f.retrack_passes = value.as<int>();
-      else if (key == "pose_only_iterations")
-        f.pose_only_iterations = value.as<int>();
-      else if (key == "pose_only_rematches")
-        f.pose_only_rematches = value.as<int>();
-      else if (key == "motion_prior_weight")
-        f.matcher.motion_prior_weight = value.as<double>();
-      else {
+        }
+        f.ba.robust_loss = loss->second;
+        continue;
+      }
+      auto setter = setters.find(key);
+      if (setter == setters.end()) {
         return absl::InvalidArgumentError(
             absl::StrFormat("%s:%d: unknown key '%s'", path, entry.first.Mark().line + 1, key));
       }
+      setter->second(value);
     }
   } catch (const YAML::Exception& e) {
     return absl::InvalidArgumentError(absl::StrFormat("%s: %s", path, e.what()));
