@@ -32,5 +32,9 @@ function(hislam_add_test)
     HISLAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     HISLAM_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
   include(GoogleTest)
-  gtest_discover_tests(${ARG_NAME} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT ${ARG_TIMEOUT})
+  # One OpenMP thread per test process: ctest runs as many tests in parallel as there are cores, and libtorch's
+  # spinning OpenMP workers of two concurrent processes slowed the frontend test from 15 s to over 120 s on
+  # the 2-core machine.
+  gtest_discover_tests(${ARG_NAME} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT ${ARG_TIMEOUT}
+                       ENVIRONMENT "OMP_NUM_THREADS=1")
 endfunction()
