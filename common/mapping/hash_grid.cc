@@ -153,6 +153,19 @@ torch::Tensor HashGridEncode(const torch::Tensor& unit_points, const torch::Tens
               "HashGridEncode: points, table and resolutions must be on one device");
   const int64_t levels = table.size(0), rows = table.size(1), features = table.size(2);
   const int64_t n = unit_points.size(0);
+  // Large batches in chunks: the corner indices and weights are 8 * N * L elements per tensor (90 MB of
+  // int64 at the paper's 2048 x 43 points), and allocations beyond the allocator's mmap threshold (32 MiB,
+  // allocator.h) are fresh pages each time; on the CPU the page faults cost about a third of the encoding.
+  // Chunks of at most 2^21 corner entries stay on the reused heap. Autograd sees one graph per chunk.
+  const int64_t max_points = std::max<int64_t>(1, (int64_t{1} << 21) / (8 * levels));
+  if (n > max_points && unit_points.device().is_cpu()) {
+    std::vector<torch::Tensor> parts;
+    for (int64_t start = 0; start < n; start += max_points) {
+      parts.push_back(HashGridEncode(unit_points.narrow(0, start, std::min(max_points, n - start)), table,
+                                     resolutions));
+    }
+    return at::cat(parts, 0);
+  }
   const HashGridCorners corners = CornerMajorCorners(unit_points.to(table.scalar_type()), resolutions, rows);
   // One gather over all levels: level l's rows start at l * T of the flattened table. The table is gathered
   // feature-major ([F, L * T], columns), so that the interpolation below again runs over long rows.

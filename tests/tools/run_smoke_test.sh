@@ -29,4 +29,25 @@ echo "flow_treshold: 2.0" > "$work/typo.yaml"
 if "$run" --dataset "$work/seq" --out "$work/x" --config "$work/typo.yaml" 2> "$work/typo.log"; then exit 1; fi
 grep -q "unknown key 'flow_treshold'" "$work/typo.log"
 if "$run" --dataset "$work/seq" --out "$work/x" --device tpu 2> /dev/null; then exit 1; fi
+# Mapping on ground truth (no tracker) and on the tracker's keyframes: mesh, transform and map figures.
+cat > "$work/map.yaml" <<'YAML'
+mapper:
+  rays_per_iteration: 256
+  hash_levels: 8
+  log2_table_size: 12
+  finest_cell_size_m: 0.08
+  voxel_size_m: 0.08
+YAML
+"$run" --dataset "$work/seq" --format replica --out "$work/gtmap" --config "$work/fast.yaml" \
+  --config "$work/map.yaml" --max-frames 12 --mesh --poses gt --depth gt > "$work/gtmap.log"
+grep -q '^map_keyframes ' "$work/gtmap.log"
+[ -s "$work/gtmap/mesh.ply" ] && grep -q '"rendered_depth_l1_m": 0\.' "$work/gtmap/summary.json"
+"$eval" mesh --est "$work/gtmap/mesh.ply" --gt "$work/seq/mesh.ply" --samples 5000 | grep -q '^acc_cm '
+"$run" --dataset "$work/seq" --format replica --out "$work/map" --config "$work/fast.yaml" \
+  --config "$work/map.yaml" --max-frames 24 --mesh --no-refine > "$work/map.log"
+[ -s "$work/map/mesh.ply" ] && [ -s "$work/map/mesh_gt_from_map.txt" ]
+grep -q '"map_iterations": ' "$work/map/summary.json"
+echo "mapper: {rays_per_iteration: 0}" > "$work/badmap.yaml"
+if "$run" --dataset "$work/seq" --out "$work/x" --config "$work/badmap.yaml" 2> /dev/null; then exit 1; fi
+if "$run" --dataset "$work/seq" --out "$work/x" --poses gt 2> /dev/null; then exit 1; fi
 echo "hislam_run smoke ok"

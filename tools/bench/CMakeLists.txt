@@ -17,3 +17,11 @@ add_executable(hislam_bench_tracker bench_tracker.cc)
 target_include_directories(hislam_bench_tracker PRIVATE ${HISLAM_CLI11_INCLUDE})
 target_link_libraries(hislam_bench_tracker PRIVATE hislam_tracking hislam_synth hislam_eval hislam_core)
 target_compile_options(hislam_bench_tracker PRIVATE -Wall -Wextra -Wno-unused-parameter)
+
+# Neural map: the online schedule on ground-truth poses and depths, mesh extraction and its accuracy.
+if(TARGET hislam_mapping)
+  add_executable(hislam_bench_mapper bench_mapper.cc)
+  target_include_directories(hislam_bench_mapper PRIVATE ${HISLAM_CLI11_INCLUDE})
+  target_link_libraries(hislam_bench_mapper PRIVATE hislam_mapping hislam_synth hislam_eval hislam_io hislam_core)
+  target_compile_options(hislam_bench_mapper PRIVATE -Wall -Wextra -Wno-unused-parameter)
+endif()

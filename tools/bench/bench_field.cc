@@ -12,6 +12,7 @@
 #include <cstdlib>
 #include <string>
 
+#include "common/core/allocator.h"
 #include "common/core/timer.h"
 #include "common/mapping/mapping_losses.h"
 #include "common/mapping/neural_field.h"
@@ -59,6 +60,7 @@ int main(int argc, char** argv) {
   }
   const torch::Device device =
       device_name == "cuda" ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
+  TuneAllocatorForLargeTensors();
   torch::manual_seed(1);
 
   // An 8 x 6 x 3 m room (Replica / ScanNet scale): finest level 200 cells.

@@ -8,6 +8,13 @@
 //   frames.tsv      per frame: keyframe flag, motion-filter flow and weight, state, milliseconds.
 // After tracking, a second pass re-tracks every non-keyframe against the final keyframes around it
 // (Frontend::RefineFramePose, DROID's trajectory filler); --no-refine keeps the online poses.
+// With --mesh the neural map (common/mapping/neural_map.h) is trained online from the keyframes and
+//   mesh.ply        the culled, coloured mesh (map units; with ground-truth poses, metres)
+//   mesh_gt_from_map.txt  4x4 similarity map -> ground-truth world (for `hislam_eval mesh --transform`)
+// are written, and summary.json gains the mapping figures and the rendered-depth L1 at the keyframes.
+// --poses gt / --depth gt feed the map ground truth instead of tracker output (evaluation only; see
+// tools/run/run_mapping.h). Mapper settings: the `mapper:` section of the YAML (deploy/config/
+// mapper_default.yaml lists them).
 // It prints one machine-readable line: `run_frames <n> keyframes <n> seconds <t> fps <f> out <dir>`.
 #include <torch/cuda.h>
 #include <yaml-cpp/yaml.h>
@@ -19,15 +26,19 @@
 #include <functional>
 #include <map>
 #include <string>
+#include <vector>
 
 #include "absl/strings/str_format.h"
 #include "common/camera/distortion.h"
 #include "common/camera/image_resize.h"
+#include "common/core/status_macros.h"
 #include "common/core/timer.h"
 #include "common/datasets/dataset_factory.h"
 #include "common/io/image_codec.h"
+#include "common/io/ply_io.h"
 #include "common/io/trajectory_io.h"
 #include "common/tracking/frontend.h"
+#include "tools/run/run_mapping.h"
 
 namespace hislam {
 namespace {
@@ -35,7 +46,65 @@ namespace {
 struct RunConfig {
   FrontendOptions frontend;
   ResizeOptions resize;
+  RunMappingOptions mapping;
 };
+
+// The `mapper:` section (deploy/config/mapper_default.yaml).
+absl::Status LoadMapperConfig(const std::string& path, const YAML::Node& node, RunMappingOptions* mapping) {
+  if (!node.IsMap()) return absl::InvalidArgumentError(path + ": mapper: expected a mapping");
+  NeuralMapOptions& m = mapping->map;
+  using Setter = std::function<void(const YAML::Node&)>;
+  const std::map<std::string, Setter> setters = {
+      {"rays_per_iteration", [&](const YAML::Node& v) { m.rays_per_iteration = v.as<int64_t>(); }},
+      {"certainty_fraction", [&](const YAML::Node& v) { m.certainty_fraction = v.as<double>(); }},
+      {"iterations_per_keyframe", [&](const YAML::Node& v) { m.iterations_per_keyframe = v.as<int>(); }},
+      {"iterations_after_global_update",
+       [&](const YAML::Node& v) { m.iterations_after_global_update = v.as<int>(); }},
+      {"final_iterations", [&](const YAML::Node& v) { mapping->final_iterations = v.as<int>(); }},
+      {"hash_grid_learning_rate", [&](const YAML::Node& v) { m.hash_grid_learning_rate = v.as<double>(); }},
+      {"network_learning_rate", [&](const YAML::Node& v) { m.network_learning_rate = v.as<double>(); }},
+      {"hash_levels", [&](const YAML::Node& v) { m.field.hash_grid.num_levels = v.as<int64_t>(); }},
+      {"hash_features_per_level",
+       [&](const YAML::Node& v) { m.field.hash_grid.features_per_level = v.as<int64_t>(); }},
+      {"log2_table_size", [&](const YAML::Node& v) { m.field.hash_grid.log2_table_size = v.as<int64_t>(); }},
+      {"base_resolution", [&](const YAML::Node& v) { m.field.hash_grid.base_resolution = v.as<int64_t>(); }},
+      {"finest_cell_size_m",
+       [&](const YAML::Node& v) { m.field.hash_grid.finest_cell_size_m = v.as<double>(); }},
+      {"truncation_m",
+       [&](const YAML::Node& v) {
+         m.losses.truncation_m = v.as<double>();
+         m.sampling.band_half_width_m = v.as<double>();
+         m.field.outside_sdf_m = v.as<double>();
+       }},
+      {"bell_width_m", [&](const YAML::Node& v) { m.rendering.bell_width_m = v.as<double>(); }},
+      {"band_samples", [&](const YAML::Node& v) { m.sampling.num_band_samples = v.as<int64_t>(); }},
+      {"uniform_samples", [&](const YAML::Node& v) { m.sampling.num_uniform_samples = v.as<int64_t>(); }},
+      {"near_m", [&](const YAML::Node& v) { m.sampling.near_m = v.as<double>(); }},
+      {"far_m", [&](const YAML::Node& v) { m.sampling.far_m = v.as<double>(); }},
+      {"colour_weight", [&](const YAML::Node& v) { m.losses.colour_weight = v.as<double>(); }},
+      {"depth_weight", [&](const YAML::Node& v) { m.losses.depth_weight = v.as<double>(); }},
+      {"normal_weight", [&](const YAML::Node& v) { m.losses.normal_weight = v.as<double>(); }},
+      {"sdf_weight", [&](const YAML::Node& v) { m.losses.sdf_weight = v.as<double>(); }},
+      {"free_space_weight", [&](const YAML::Node& v) { m.losses.free_space_weight = v.as<double>(); }},
+      {"max_depth_m", [&](const YAML::Node& v) { m.max_depth_m = v.as<double>(); }},
+      {"bounds_margin_m", [&](const YAML::Node& v) { m.bounds_margin_m = v.as<double>(); }},
+      {"bounds_growth_m", [&](const YAML::Node& v) { m.bounds_growth_m = v.as<double>(); }},
+      {"voxel_size_m", [&](const YAML::Node& v) { m.meshing.voxel_size = v.as<float>(); }},
+      {"cull_mesh", [&](const YAML::Node& v) { m.cull_mesh = v.as<bool>(); }},
+      {"nominal_median_depth_m",
+       [&](const YAML::Node& v) { mapping->nominal_median_depth_m = v.as<double>(); }},
+  };
+  for (const auto& entry : node) {
+    const std::string key = entry.first.as<std::string>();
+    auto setter = setters.find(key);
+    if (setter == setters.end()) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("%s:%d: unknown mapper key '%s'", path, entry.first.Mark().line + 1, key));
+    }
+    setter->second(entry.second);
+  }
+  return mapping->map.Validate();
+}
 
 // Reads deploy/config/tracker_default.yaml-style files. Unknown keys are errors, so a typo never silently
 // falls back to a default.
@@ -78,6 +147,10 @@ absl::Status LoadConfig(const std::string& path, RunConfig* config) {
     for (const auto& entry : root) {
       const std::string key = entry.first.as<std::string>();
       const YAML::Node& value = entry.second;
+      if (key == "mapper") {
+        RETURN_IF_ERROR(LoadMapperConfig(path, value, &config->mapping));
+        continue;
+      }
       if (key == "robust_loss") {
         auto loss = robust_losses.find(value.as<std::string>());
         if (loss == robust_losses.end()) {
@@ -116,11 +189,85 @@ int Fail(const absl::Status& status) {
   return 1;
 }
 
+// Writes mesh.ply and mesh_gt_from_map.txt; returns the summary.json members (with a leading comma).
+absl::StatusOr<std::string> WriteMappingOutputs(RunMapping& mapping, const Frontend* frontend,
+                                                const std::string& out_dir) {
+  RunMappingSummary summary;
+  ASSIGN_OR_RETURN(TriangleMesh mesh, mapping.Finish(frontend, &summary));
+  RETURN_IF_ERROR(WritePly(out_dir + "/mesh.ply", mesh));
+  if (summary.gt_from_map.has_value()) {
+    std::ofstream transform(out_dir + "/mesh_gt_from_map.txt");
+    transform << "# gt_world_from_map similarity (row-major 4x4): hislam_eval mesh --transform\n";
+    const Eigen::Matrix4d m = summary.gt_from_map->Matrix();
+    for (int r = 0; r < 4; ++r) {
+      transform << absl::StrFormat("%.9g %.9g %.9g %.9g\n", m(r, 0), m(r, 1), m(r, 2), m(r, 3));
+    }
+  }
+  const NeuralMapStats& stats = mapping.map().stats();
+  std::printf("map_keyframes %lld iterations %lld mesh_faces %zu rendered_depth_l1_m %.4f\n",
+              static_cast<long long>(summary.keyframes), static_cast<long long>(summary.iterations),
+              mesh.faces.size(), summary.rendered_depth_l1_m);
+  return absl::StrFormat(
+      ",\n  \"map_keyframes\": %d,\n  \"map_iterations\": %d,\n  \"map_field_rebuilds\": %d,\n"
+      "  \"mapping_seconds\": %.3f,\n  \"mapping_ms_per_10_iterations\": %.2f,\n  \"mesh_seconds\": %.3f,\n"
+      "  \"mesh_vertices\": %d,\n  \"mesh_faces\": %d,\n  \"rendered_depth_l1_m\": %.5f,\n"
+      "  \"rendered_depth_pixels\": %d",
+      summary.keyframes, summary.iterations, stats.field_rebuilds, summary.mapping_seconds,
+      summary.iterations > 0 ? 1e4 * summary.mapping_seconds / summary.iterations : 0.0, summary.mesh_seconds,
+      mesh.vertices.size(), mesh.faces.size(), summary.rendered_depth_l1_m, summary.rendered_depth_pixels);
+}
+
+// --poses gt --depth gt: no tracker; the map is fed ground truth (RunMapping's keyframe rule).
+template <typename Prepare, typename PrepareDepth>
+int RunGroundTruthMapping(DatasetReader& reader, const Prepare& prepare, const PrepareDepth& prepare_depth,
+                          RunMapping& mapping, const std::string& dataset, const std::string& out_dir,
+                          torch::Device device, const CameraCalibration& calibration) {
+  std::filesystem::create_directories(out_dir);
+  Timer timer;
+  int64_t frames = 0;
+  while (true) {
+    auto next = reader.Next();
+    if (!next.ok()) return Fail(next.status());
+    if (!next->has_value()) break;
+    Frame& frame = **next;
+    if (!frame.world_from_camera.has_value() || !frame.depth.has_value()) {
+      return Fail(absl::FailedPreconditionError(
+          absl::StrCat(frame.source, ": --poses gt --depth gt need ground-truth poses and depth")));
+    }
+    absl::StatusOr<RgbImage> resized = prepare(std::move(frame.rgb));
+    if (!resized.ok()) return Fail(resized.status());
+    absl::StatusOr<std::optional<DepthImage>> depth = prepare_depth(frame.depth);
+    if (!depth.ok()) return Fail(depth.status());
+    if (absl::Status s =
+            mapping.OnGroundTruthFrame(frame.timestamp_ns, *resized, **depth, *frame.world_from_camera);
+        !s.ok()) {
+      return Fail(absl::Status(s.code(), absl::StrCat(frame.source, ": ", s.message())));
+    }
+    ++frames;
+  }
+  const double seconds = timer.ElapsedSeconds();
+  if (frames == 0) return Fail(absl::InvalidArgumentError("the dataset yielded no frames"));
+  absl::StatusOr<std::string> mapping_json = WriteMappingOutputs(mapping, nullptr, out_dir);
+  if (!mapping_json.ok()) return Fail(mapping_json.status());
+  std::ofstream summary(out_dir + "/summary.json");
+  summary << absl::StrFormat(
+      "{\n  \"dataset\": \"%s\",\n  \"device\": \"%s\",\n  \"width\": %d,\n  \"height\": %d,\n"
+      "  \"frames\": %d,\n  \"poses\": \"gt\",\n  \"depth\": \"gt\",\n  \"seconds\": %.3f,\n"
+      "  \"fps\": %.3f%s\n}\n",
+      dataset, device.str(), calibration.width, calibration.height, frames, seconds, frames / seconds,
+      *mapping_json);
+  std::printf("run_frames %lld keyframes %lld seconds %.3f fps %.3f out %s\n", static_cast<long long>(frames),
+              static_cast<long long>(mapping.map().num_keyframes()), seconds, frames / seconds,
+              out_dir.c_str());
+  return 0;
+}
+
 int Run(const std::string& dataset, const std::string& format, const std::string& calib,
-        const std::string& out_dir, const std::string& config_path, const std::string& device_text,
-        int64_t max_frames, int stride, bool refine) {
+        const std::string& out_dir, const std::vector<std::string>& config_paths,
+        const std::string& device_text,
+        int64_t max_frames, int stride, bool refine, bool mesh, bool gt_poses, bool gt_depth) {
   RunConfig config;
-  if (!config_path.empty()) {
+  for (const std::string& config_path : config_paths) {  // later files override earlier ones
     if (absl::Status status = LoadConfig(config_path, &config); !status.ok()) return Fail(status);
   }
   absl::StatusOr<torch::Device> device = ParseDevice(device_text);
@@ -131,7 +278,14 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   dataset_options.calibration_path = calib;
   dataset_options.max_frames = max_frames;
   dataset_options.stride = stride;
-  dataset_options.load_depth = false;  // monocular
+  // Monocular tracking; the depth is read only for the map's ground-truth input and its evaluation.
+  dataset_options.load_depth = mesh;
+  if ((gt_poses || gt_depth) && !mesh) {
+    return Fail(absl::InvalidArgumentError("--poses gt / --depth gt feed the map: they need --mesh"));
+  }
+  config.mapping.ground_truth_poses = gt_poses;
+  config.mapping.ground_truth_depth = gt_depth;
+  config.mapping.flow_threshold = config.frontend.motion_filter.flow_threshold;
   auto reader_or = CreateDatasetReader(format, dataset, dataset_options);
   if (!reader_or.ok()) return Fail(reader_or.status());
   DatasetReader& reader = **reader_or;
@@ -162,6 +316,31 @@ int Run(const std::string& dataset, const std::string& format, const std::string
     }
     return ApplyResize(image, *geometry);
   };
+  auto prepare_depth =
+      [&](const std::optional<DepthImage>& depth) -> absl::StatusOr<std::optional<DepthImage>> {
+    if (!depth.has_value() || depth->empty()) return std::optional<DepthImage>();
+    DepthImage image = *depth;
+    if (undistortion) {
+      absl::StatusOr<DepthImage> undistorted = RemapDepthNearest(image, *undistortion);
+      if (!undistorted.ok()) return undistorted.status();
+      image = *std::move(undistorted);
+    }
+    absl::StatusOr<DepthImage> resized = ApplyResize(image, *geometry);
+    if (!resized.ok()) return resized.status();
+    return std::optional<DepthImage>(*std::move(resized));
+  };
+
+  std::unique_ptr<RunMapping> mapping;
+  if (mesh) {
+    absl::StatusOr<std::unique_ptr<RunMapping>> mapping_or =
+        RunMapping::Create(config.mapping, *tracking_calibration, *device);
+    if (!mapping_or.ok()) return Fail(mapping_or.status());
+    mapping = *std::move(mapping_or);
+  }
+  if (mapping != nullptr && !mapping->needs_tracker()) {
+    return RunGroundTruthMapping(reader, prepare, prepare_depth, *mapping, dataset, out_dir, *device,
+                                 *tracking_calibration);
+  }
 
   auto frontend_or = Frontend::Create(config.frontend, *tracking_calibration);
   if (!frontend_or.ok()) return Fail(frontend_or.status());
@@ -186,6 +365,15 @@ int Run(const std::string& dataset, const std::string& format, const std::string
     if (!result.ok()) {
       return Fail(
           absl::Status(result.status().code(), absl::StrCat(frame.source, ": ", result.status().message())));
+    }
+    if (mapping != nullptr) {
+      absl::StatusOr<std::optional<DepthImage>> depth = prepare_depth(frame.depth);
+      if (!depth.ok()) return Fail(depth.status());
+      if (absl::Status s =
+              mapping->OnTrackedFrame(frontend, *result, frame.timestamp_ns, *depth, frame.world_from_camera);
+          !s.ok()) {
+        return Fail(absl::Status(s.code(), absl::StrCat(frame.source, ": ", s.message())));
+      }
     }
     frame_log << absl::StrFormat("%d\t%d\t%d\t%.3f\t%.1f\t%s\t%d\t%.1f\n", result->frame_index,
                                  frame.timestamp_ns, result->is_keyframe ? 1 : 0, result->mean_flow,
@@ -233,16 +421,22 @@ int Run(const std::string& dataset, const std::string& format, const std::string
     const std::string path = absl::StrFormat("%s/depth/kf%06d.png", out_dir, keyframe.id);
     if (absl::Status s = WriteDepthPng(path, depth, 6553.5); !s.ok()) return Fail(s);
   }
+  std::string mapping_json;
+  if (mapping != nullptr) {
+    absl::StatusOr<std::string> written = WriteMappingOutputs(*mapping, &frontend, out_dir);
+    if (!written.ok()) return Fail(written.status());
+    mapping_json = *written;
+  }
   const FrontendStats& stats = frontend.stats();
   std::ofstream summary(out_dir + "/summary.json");
   summary << absl::StrFormat(
       "{\n  \"dataset\": \"%s\",\n  \"device\": \"%s\",\n  \"width\": %d,\n  \"height\": %d,\n"
       "  \"frames\": %d,\n  \"keyframes\": %d,\n  \"seconds\": %.3f,\n  \"fps\": %.3f,\n"
       "  \"refine_seconds\": %.3f,\n  \"motion_filter_ms\": %.1f,\n  \"matcher_ms\": %.1f,\n  \"ba_ms\": "
-      "%.1f,\n  \"total_ms\": %.1f\n}\n",
+      "%.1f,\n  \"total_ms\": %.1f%s\n}\n",
       dataset, device->str(), tracking_calibration->width, tracking_calibration->height, frames,
       frontend.num_keyframes(), seconds, frames / seconds, refine_seconds, stats.motion_filter_ms,
-      stats.matcher_ms, stats.ba_ms, stats.total_ms);
+      stats.matcher_ms, stats.ba_ms, stats.total_ms, mapping_json);
   std::printf("run_frames %lld keyframes %lld seconds %.3f fps %.3f out %s\n", static_cast<long long>(frames),
               static_cast<long long>(frontend.num_keyframes()), seconds, frames / seconds, out_dir.c_str());
   return 0;
@@ -253,21 +447,32 @@ int Run(const std::string& dataset, const std::string& format, const std::string
 
 int main(int argc, char** argv) {
   CLI::App app{"Tracks a dataset with the HI-SLAM frontend and writes trajectories and keyframe depths"};
-  std::string dataset, format = "auto", calib, out_dir, config, device = "cpu";
+  std::string dataset, format = "auto", calib, out_dir, device = "cpu";
+  std::vector<std::string> config;
   int64_t max_frames = -1;
   int stride = 1;
-  bool no_refine = false;
+  bool no_refine = false, mesh = false;
+  std::string poses = "tracker", depth = "tracker";
   app.add_option("--dataset", dataset, "dataset folder or video file")->required();
   app.add_option("--format", format, "auto|replica|tum|scannet|folder|video")->capture_default_str();
   app.add_option("--calib", calib, "calib.txt overriding the dataset's intrinsics");
   app.add_option("--out", out_dir, "output folder")->required();
-  app.add_option("--config", config, "YAML configuration (deploy/config/tracker_default.yaml)");
+  app.add_option("--config", config,
+                 "YAML configuration, repeatable (deploy/config/tracker_default.yaml, mapper_default.yaml)");
   app.add_option("--device", device, "cpu, cuda or cuda:N")->capture_default_str();
   app.add_option("--max-frames", max_frames, "stop after this many frames (-1: all)")->capture_default_str();
   app.add_flag("--no-refine", no_refine, "skip the second pass that re-tracks non-keyframes");
+  app.add_flag("--mesh", mesh, "train the neural map online and write mesh.ply");
+  app.add_option("--poses", poses, "map input poses: tracker|gt (gt: evaluation only)")
+      ->check(CLI::IsMember({"tracker", "gt"}))
+      ->capture_default_str();
+  app.add_option("--depth", depth, "map input depths: tracker|gt (gt: evaluation only)")
+      ->check(CLI::IsMember({"tracker", "gt"}))
+      ->capture_default_str();
   app.add_option("--stride", stride, "use every n-th frame")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
-  return hislam::Run(dataset, format, calib, out_dir, config, device, max_frames, stride, !no_refine);
+  return hislam::Run(dataset, format, calib, out_dir, config, device, max_frames, stride, !no_refine, mesh,
+                     poses == "gt", depth == "gt");
 }

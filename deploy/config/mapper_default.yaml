@@ -1,0 +1,48 @@
+# Neural map (hislam_run --mesh) configuration: pass it with --config (repeatable, later files override).
+# Every key is optional; the values below are the built-in defaults (paper Sec. III-C and IV-A).
+mapper:
+  # Rays (pixels) per iteration, half drawn in proportion to the depth certainty 1/variance (paper: 2048, 0.5).
+  rays_per_iteration: 2048
+  certainty_fraction: 0.5
+  # Online schedule: iterations per new keyframe and after a global update (paper: 10 and 50); extra
+  # iterations over all keyframes before meshing (0: online only).
+  iterations_per_keyframe: 10
+  iterations_after_global_update: 50
+  final_iterations: 0
+  # Adam learning rates of the hash table and of the SDF / colour MLPs (Co-SLAM's Replica settings).
+  hash_grid_learning_rate: 0.01
+  network_learning_rate: 0.01
+  # Hash encoding (Instant-NGP): 16 levels x 2 features, base resolution 16, finest cell 4 cm, table 2^16
+  # rows per level for rooms (the paper uses 2^19 for its apartment).
+  hash_levels: 16
+  hash_features_per_level: 2
+  log2_table_size: 16
+  base_resolution: 16
+  finest_cell_size_m: 0.04
+  # Truncation tr (band half width of the depth-guided samples, SDF target of free space; paper 10 cm) and
+  # the bell width of Eq. (4) (see common/mapping/volume_rendering.h for why it is not tr).
+  truncation_m: 0.10
+  bell_width_m: 0.01
+  # Samples per ray: in the truncation band around the depth, and uniform in [near, far] (paper: 11 + 32).
+  # far grows with the deepest keyframe depth.
+  band_samples: 11
+  uniform_samples: 32
+  near_m: 0.1
+  far_m: 5.0
+  # Loss weights of Eq. (10): colour, depth, normal, SDF, free space (paper: 10, 0.1, 1, 1000, 2).
+  colour_weight: 10
+  depth_weight: 0.1
+  normal_weight: 1
+  sdf_weight: 1000
+  free_space_weight: 2
+  # Depths beyond this are ignored; scene bounds = keyframe depth bounds + margin, grown (with extra room)
+  # when the camera explores beyond them.
+  max_depth_m: 10
+  bounds_margin_m: 0.2
+  bounds_growth_m: 1.0
+  # Mesh: marching cubes voxel (paper evaluation: 2 cm) and culling of faces no keyframe saw.
+  voxel_size_m: 0.02
+  cull_mesh: true
+  # Monocular input (tracker poses and depths): map units fixed so that the first keyframes' median depth is
+  # this many "metres" (the field's metric settings assume a room-sized scene).
+  nominal_median_depth_m: 2.0

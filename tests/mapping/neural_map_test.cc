@@ -1,0 +1,201 @@
+#include "common/mapping/neural_map.h"
+
+#include <gtest/gtest.h>
+#include <torch/types.h>
+
+#include <cmath>
+#include <limits>
+
+#include "common/eval/mesh_metrics.h"
+#include "common/meshing/mesh_culling.h"
+#include "common/synth/sequence.h"
+
+namespace hislam {
+namespace {
+
+CameraCalibration SmallCamera(int width = 64, int height = 48) {
+  CameraCalibration c;
+  c.width = width;
+  c.height = height;
+  c.intrinsics = {0.8 * width, 0.8 * width, (width - 1) / 2.0, (height - 1) / 2.0};
+  return c;
+}
+
+// A cheap field for CPU tests: 8 levels, 2^12 rows, 8 cm finest cells.
+NeuralMapOptions SmallOptions() {
+  NeuralMapOptions options;
+  options.field.hash_grid.num_levels = 8;
+  options.field.hash_grid.log2_table_size = 12;
+  options.field.hash_grid.finest_cell_size_m = 0.08;
+  options.rays_per_iteration = 256;
+  return options;
+}
+
+// A keyframe looking down +z at a fronto-parallel plane at `depth` metres, random texture.
+MapKeyframe PlaneKeyframe(int64_t id, const CameraCalibration& c, double depth, const Se3d& pose = Se3d()) {
+  MapKeyframe k;
+  k.id = id;
+  k.world_from_camera = pose;
+  k.image = torch::randint(0, 256, {3, c.height, c.width}, torch::kInt64).to(torch::kUInt8);
+  k.depth = torch::full({c.height / 4, c.width / 4}, static_cast<float>(depth));
+  return k;
+}
+
+TEST(NeuralMapTest, RejectsBadKeyframesAndKeepsState) {
+  const CameraCalibration c = SmallCamera();
+  auto map = NeuralMap::Create(SmallOptions(), c);
+  ASSERT_TRUE(map.ok()) << map.status();
+  ASSERT_TRUE((*map)->UpsertKeyframe(PlaneKeyframe(0, c, 2.0)).ok());
+
+  MapKeyframe wrong_size = PlaneKeyframe(1, c, 2.0);
+  wrong_size.image = torch::zeros({3, c.height, c.width + 8}, torch::kUInt8);
+  EXPECT_EQ((*map)->UpsertKeyframe(wrong_size).code(), absl::StatusCode::kInvalidArgument);
+
+  MapKeyframe nan_pose = PlaneKeyframe(1, c, 2.0);
+  nan_pose.world_from_camera = Se3d(So3d(), Eigen::Vector3d(std::nan(""), 0.0, 0.0));
+  EXPECT_EQ((*map)->UpsertKeyframe(nan_pose).code(), absl::StatusCode::kInvalidArgument);
+
+  MapKeyframe other_grid = PlaneKeyframe(1, c, 2.0);
+  other_grid.depth = torch::full({c.height / 8, c.width / 8}, 2.0f);
+  EXPECT_EQ((*map)->UpsertKeyframe(other_grid).code(), absl::StatusCode::kInvalidArgument);
+
+  EXPECT_EQ((*map)->RemoveKeyframe(42).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ((*map)->SetPoses({{42, Se3d()}}).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ((*map)->num_keyframes(), 1);
+  EXPECT_EQ((*map)->pending_iterations(), 10);
+}
+
+TEST(NeuralMapTest, OwesTenIterationsPerKeyframeAndFiftyAfterGlobalUpdate) {
+  const CameraCalibration c = SmallCamera();
+  auto map = NeuralMap::Create(SmallOptions(), c);
+  ASSERT_TRUE(map.ok());
+  ASSERT_TRUE((*map)->UpsertKeyframe(PlaneKeyframe(0, c, 2.0)).ok());
+  ASSERT_TRUE((*map)->UpsertKeyframe(PlaneKeyframe(1, c, 2.0)).ok());
+  // Re-feeding a known keyframe (new image or depth from the tracker, inside the box) owes nothing.
+  ASSERT_TRUE((*map)->UpsertKeyframe(PlaneKeyframe(1, c, 1.9)).ok());
+  EXPECT_EQ((*map)->stats().field_rebuilds, 0);
+  EXPECT_EQ((*map)->pending_iterations(), 20);
+  auto run = (*map)->RunPendingIterations(5);
+  ASSERT_TRUE(run.ok()) << run.status();
+  EXPECT_EQ(run->iterations, 5);
+  EXPECT_EQ((*map)->pending_iterations(), 15);
+  ASSERT_TRUE((*map)->SetPoses({{0, Se3d()}, {1, Se3d()}}).ok());
+  EXPECT_EQ((*map)->pending_iterations(), 65);
+  EXPECT_EQ((*map)->stats().global_updates, 1);
+}
+
+TEST(NeuralMapTest, GrowsFieldWhenKeyframesLeaveItsBox) {
+  const CameraCalibration c = SmallCamera();
+  auto map = NeuralMap::Create(SmallOptions(), c);
+  ASSERT_TRUE(map.ok());
+  ASSERT_TRUE((*map)->UpsertKeyframe(PlaneKeyframe(0, c, 2.0)).ok());
+  const AxisAlignedBox first = (*map)->field_box();
+  EXPECT_LE(first.min.z(), 0.0);
+  EXPECT_GE(first.max.z(), 2.0);
+  EXPECT_EQ((*map)->stats().field_rebuilds, 0);
+  // A camera 3 m to the side sees a plane outside the first box.
+  ASSERT_TRUE(
+      (*map)->UpsertKeyframe(PlaneKeyframe(1, c, 2.0, Se3d(So3d(), Eigen::Vector3d(3.0, 0, 0)))).ok());
+  const AxisAlignedBox grown = (*map)->field_box();
+  EXPECT_EQ((*map)->stats().field_rebuilds, 1);
+  EXPECT_GE(grown.max.x(), (*map)->observed_bounds().max().x());
+  EXPECT_LE(grown.min.x(), first.min.x());
+  EXPECT_GE((*map)->pending_iterations(), 20 + 50);
+
+  NeuralMapOptions fixed = SmallOptions();
+  fixed.fixed_bounds = true;
+  fixed.bounds = AxisAlignedBox{Eigen::Vector3d(-2, -2, -1), Eigen::Vector3d(2, 2, 3)};
+  auto fixed_map = NeuralMap::Create(fixed, c);
+  ASSERT_TRUE(fixed_map.ok());
+  ASSERT_TRUE(
+      (*fixed_map)->UpsertKeyframe(PlaneKeyframe(1, c, 2.0, Se3d(So3d(), Eigen::Vector3d(3.0, 0, 0)))).ok());
+  EXPECT_EQ((*fixed_map)->stats().field_rebuilds, 0);
+  EXPECT_EQ((*fixed_map)->field_box().max.x(), 2.0);
+}
+
+TEST(NeuralMapTest, DepthFromInverseDepthPropagatesVariance) {
+  const torch::Tensor inverse = torch::tensor({0.5f, 0.0f, 2.0f});
+  const torch::Tensor variance = torch::tensor({0.01f, 0.01f, 0.04f});
+  const DepthFromInverse d = DepthFromInverseDepth(inverse, variance, 3.0);
+  EXPECT_FLOAT_EQ(d.depth[0].item<float>(), 6.0f);
+  EXPECT_FLOAT_EQ(d.depth[1].item<float>(), 0.0f);  // invalid inverse depth
+  EXPECT_FLOAT_EQ(d.depth[2].item<float>(), 1.5f);
+  // var(1/x) ~ var(x) / x^4 (relative: the scale is not applied).
+  EXPECT_NEAR(d.variance[0].item<float>(), 0.01f / 0.0625f, 1e-5);
+  EXPECT_TRUE(std::isinf(d.variance[1].item<float>()));
+  EXPECT_NEAR(d.variance[2].item<float>(), 0.04f / 16.0f, 1e-7);
+}
+
+TEST(NeuralMapTest, LearnsPlaneDepthFromOneKeyframe) {
+  torch::manual_seed(3);
+  const CameraCalibration c = SmallCamera();
+  NeuralMapOptions options = SmallOptions();
+  options.sampling.far_m = 3.0;
+  auto map = NeuralMap::Create(options, c);
+  ASSERT_TRUE(map.ok());
+  ASSERT_TRUE((*map)->UpsertKeyframe(PlaneKeyframe(0, c, 1.5)).ok());
+  auto summary = (*map)->Optimize(150);
+  ASSERT_TRUE(summary.ok()) << summary.status();
+  auto depth = (*map)->RenderDepth(Se3d(), /*stride=*/8);
+  ASSERT_TRUE(depth.ok()) << depth.status();
+  double error = 0.0;
+  int count = 0;
+  for (float d : depth->meters) {
+    ASSERT_GT(d, 0.0f);
+    error += std::abs(d - 1.5);
+    ++count;
+  }
+  EXPECT_LT(error / count, 0.03);
+}
+
+// Ground-truth poses and depths of a generated room: the culled mesh lies on the true surfaces and covers
+// most of what the keyframes saw. (Looser than the 2 cm: a small CPU-sized field, 96 x 72 images.)
+TEST(NeuralMapTest, ReconstructsGeneratedRoomFromGroundTruth) {
+  torch::manual_seed(5);
+  SynthOptions synth;
+  synth.seed = 3;
+  synth.num_frames = 120;
+  synth.camera.width = 96;
+  synth.camera.height = 72;
+  auto sequence = SyntheticSequence::Create(synth);
+  ASSERT_TRUE(sequence.ok()) << sequence.status();
+  NeuralMapOptions options = SmallOptions();
+  options.meshing.voxel_size = 0.05f;
+  auto map = NeuralMap::Create(options, (*sequence)->calibration());
+  ASSERT_TRUE(map.ok());
+  std::vector<SynthFrame> keyframes;
+  for (int i = 0; i < synth.num_frames; i += 12) {
+    auto frame = (*sequence)->RenderFrame(i);
+    ASSERT_TRUE(frame.ok());
+    MapKeyframe k;
+    k.id = i;
+    k.world_from_camera = frame->world_from_camera;
+    k.image = ImageTensorFromRgb(frame->rgb);
+    k.depth = DepthTensorFromImage(frame->depth);
+    ASSERT_TRUE((*map)->UpsertKeyframe(k).ok());
+    ASSERT_TRUE((*map)->RunPendingIterations().ok());
+    keyframes.push_back(*std::move(frame));
+  }
+  ASSERT_TRUE((*map)->Optimize(100).ok());
+  auto mesh = (*map)->ExtractMesh();
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  ASSERT_GT(mesh->faces.size(), 1000u);
+
+  // The ground truth restricted to what the keyframes saw.
+  std::vector<CullingKeyframe> seen;
+  for (const SynthFrame& f : keyframes) seen.push_back({f.world_from_camera, &f.depth});
+  auto truth = CullMesh((*sequence)->GroundTruthMesh(), seen, (*sequence)->calibration());
+  ASSERT_TRUE(truth.ok()) << truth.status();
+  MeshMetricsOptions metrics_options;
+  metrics_options.num_samples = 20000;
+  auto metrics = EvaluateMesh(*mesh, *truth, metrics_options);
+  ASSERT_TRUE(metrics.ok()) << metrics.status();
+  EXPECT_LT(metrics->accuracy_cm, 5.0);
+  EXPECT_LT(metrics->completion_cm, 8.0);
+  EXPECT_GT(metrics->completion_ratio_pct, 60.0);
+  std::printf("room: accuracy %.2f cm completion %.2f cm ratio %.1f %%\n", metrics->accuracy_cm,
+              metrics->completion_cm, metrics->completion_ratio_pct);
+}
+
+}  // namespace
+}  // namespace hislam

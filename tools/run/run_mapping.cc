@@ -1,0 +1,241 @@
+#include "tools/run/run_mapping.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <set>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "common/core/status_macros.h"
+#include "common/core/timer.h"
+#include "common/geometry/umeyama.h"
+
+namespace hislam {
+namespace {
+
+// A world_from_camera pose carried by a similarity: rotation and translation move, the scale multiplies
+// the translation (depths scale by the same factor).
+Se3d Transform(const Sim3d& s, const Se3d& pose) {
+  return Se3d(s.rotation() * pose.rotation(), s * pose.translation());
+}
+
+double MedianPositive(const std::vector<float>& values) {
+  std::vector<float> v;
+  for (const float x : values)
+    if (x > 0.0f && std::isfinite(x)) v.push_back(x);
+  if (v.empty()) return 0.0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<RunMapping>> RunMapping::Create(const RunMappingOptions& options,
+                                                               const CameraCalibration& calibration,
+                                                               torch::Device device) {
+  if (!(options.nominal_median_depth_m > 0.0) || !(options.flow_threshold > 0.0) ||
+      options.final_iterations < 0)
+    return absl::InvalidArgumentError("mapping: nominal depth and flow threshold must be positive");
+  std::unique_ptr<RunMapping> run(new RunMapping(options, calibration));
+  ASSIGN_OR_RETURN(run->map_, NeuralMap::Create(options.map, calibration, device));
+  return run;
+}
+
+absl::Status RunMapping::RunSchedule() {
+  if (map_->num_keyframes() == 0) return absl::OkStatus();
+  Timer timer;
+  absl::StatusOr<MapIterationSummary> summary = map_->RunPendingIterations();
+  mapping_seconds_ += timer.ElapsedSeconds();
+  return summary.status();
+}
+
+absl::Status RunMapping::OnTrackedFrame(const Frontend& frontend, const TrackResult& result,
+                                        int64_t timestamp_ns, const std::optional<DepthImage>& gt_depth,
+                                        const std::optional<Se3d>& gt_pose) {
+  if (result.is_keyframe) {
+    if (options_.ground_truth_depth && (!gt_depth.has_value() || gt_depth->empty()))
+      return absl::FailedPreconditionError("--depth gt: the dataset has no depth for this keyframe");
+    if (options_.ground_truth_poses && !gt_pose.has_value())
+      return absl::FailedPreconditionError("--poses gt: the dataset has no pose for this keyframe");
+    GroundTruth& truth = ground_truth_[timestamp_ns];
+    if (gt_depth.has_value()) truth.depth = *gt_depth;
+    truth.world_from_camera = gt_pose;
+  }
+  if (!result.is_keyframe || frontend.state() != TrackingState::kTracking) return absl::OkStatus();
+  RETURN_IF_ERROR(SyncFromFrontend(frontend));
+  return RunSchedule();
+}
+
+absl::Status RunMapping::SyncFromFrontend(const Frontend& frontend) {
+  ASSIGN_OR_RETURN(std::vector<KeyframeState> states, frontend.buffer().ToKeyframeStates());
+  if (states.empty()) return absl::OkStatus();
+  const bool mixed = options_.ground_truth_poses || options_.ground_truth_depth;
+  if (mixed) {
+    // Similarity from the tracker's world to the ground truth over the keyframes (needs three).
+    std::vector<Eigen::Vector3d> source, target;
+    for (const KeyframeState& s : states) {
+      auto it = ground_truth_.find(s.timestamp_ns);
+      if (it == ground_truth_.end() || !it->second.world_from_camera.has_value()) continue;
+      source.push_back(s.world_from_camera.translation());
+      target.push_back(it->second.world_from_camera->translation());
+    }
+    if (source.size() < 3) return absl::OkStatus();
+    absl::StatusOr<Sim3d> alignment = UmeyamaAlignment(source, target, /*with_scale=*/true);
+    if (!alignment.ok()) return absl::OkStatus();  // degenerate (collinear) so far: wait for more keyframes
+    gt_from_tracker_ = *alignment;
+  } else if (!tracker_scale_.has_value()) {
+    std::vector<float> depths;
+    for (const KeyframeState& s : states)
+      for (const float inverse : s.inverse_depth) depths.push_back(inverse > 1e-3f ? 1.0f / inverse : 0.0f);
+    const double median = MedianPositive(depths);
+    if (!(median > 0.0)) return absl::OkStatus();
+    tracker_scale_ = options_.nominal_median_depth_m / median;
+  }
+  const Sim3d to_map = mixed ? *gt_from_tracker_ : Sim3d(So3d(), Eigen::Vector3d::Zero(), *tracker_scale_);
+
+  std::set<int64_t> current;
+  for (const KeyframeState& s : states) {
+    current.insert(s.id);
+    id_to_timestamp_[s.id] = s.timestamp_ns;
+    MapKeyframe keyframe;
+    keyframe.id = s.id;
+    const GroundTruth* truth = nullptr;
+    if (auto it = ground_truth_.find(s.timestamp_ns); it != ground_truth_.end()) truth = &it->second;
+    keyframe.world_from_camera = options_.ground_truth_poses && truth != nullptr && truth->world_from_camera
+                                     ? *truth->world_from_camera
+                                     : Transform(to_map, s.world_from_camera);
+    keyframe.image = ImageTensorFromRgb(s.image);
+    if (options_.ground_truth_depth && truth != nullptr && !truth->depth.empty()) {
+      keyframe.depth = DepthTensorFromImage(truth->depth);
+    } else {
+      const torch::Tensor inverse = torch::from_blob(const_cast<float*>(s.inverse_depth.data()),
+                                                     {s.depth_height, s.depth_width}, torch::kFloat32)
+                                        .clone();
+      torch::Tensor variance;
+      if (s.depth_variance.size() == s.inverse_depth.size()) {
+        variance = torch::from_blob(const_cast<float*>(s.depth_variance.data()),
+                                    {s.depth_height, s.depth_width}, torch::kFloat32)
+                       .clone();
+      }
+      const DepthFromInverse depth = DepthFromInverseDepth(inverse, variance, to_map.scale());
+      keyframe.depth = depth.depth;
+      keyframe.depth_variance = depth.variance;
+    }
+    RETURN_IF_ERROR(map_->UpsertKeyframe(keyframe));
+  }
+  for (const int64_t id : map_->keyframe_ids()) {
+    if (current.count(id) == 0) RETURN_IF_ERROR(map_->RemoveKeyframe(id));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<double> RunMapping::GroundTruthInducedFlow(const DepthImage& last_depth, const Se3d& last_pose,
+                                                          const Se3d& pose) const {
+  // Mean displacement of the last keyframe's pixels (1/8 grid, valid depth) moved to the new camera.
+  const int step = kKeyframeDepthDownsampling;
+  const PinholeIntrinsics& k = calibration_.intrinsics;
+  const Se3d camera_from_last = pose.Inverse() * last_pose;
+  double sum = 0.0;
+  int64_t count = 0;
+  for (int y = step / 2; y < last_depth.height; y += step) {
+    for (int x = step / 2; x < last_depth.width; x += step) {
+      const double z = last_depth.at(x, y);
+      if (!(z > 0.0) || !std::isfinite(z)) continue;
+      const Eigen::Vector3d p((x - k.cx) / k.fx * z, (y - k.cy) / k.fy * z, z);
+      const Eigen::Vector3d q = camera_from_last * p;
+      if (q.z() <= 1e-6) continue;
+      const double u = k.fx * q.x() / q.z() + k.cx, v = k.fy * q.y() / q.z() + k.cy;
+      sum += std::hypot(u - x, v - y) / step;
+      ++count;
+    }
+  }
+  // No valid depth: move on as if the flow were large (the frame is new information).
+  return count > 0 ? sum / count : std::numeric_limits<double>::infinity();
+}
+
+absl::Status RunMapping::OnGroundTruthFrame(int64_t timestamp_ns, const RgbImage& image,
+                                            const DepthImage& depth, const Se3d& world_from_camera) {
+  if (image.width != calibration_.width || image.height != calibration_.height ||
+      depth.width != image.width || depth.height != image.height) {
+    return absl::InvalidArgumentError("mapping: ground-truth frame and depth must be at tracking resolution");
+  }
+  if (last_gt_keyframe_.has_value()) {
+    ASSIGN_OR_RETURN(double flow, GroundTruthInducedFlow(last_gt_keyframe_->first, last_gt_keyframe_->second,
+                                                         world_from_camera));
+    if (!(flow > options_.flow_threshold)) return absl::OkStatus();
+  }
+  MapKeyframe keyframe;
+  keyframe.id = gt_keyframes_++;
+  keyframe.world_from_camera = world_from_camera;
+  keyframe.image = ImageTensorFromRgb(image);
+  keyframe.depth = DepthTensorFromImage(depth);
+  RETURN_IF_ERROR(map_->UpsertKeyframe(keyframe));
+  ground_truth_[timestamp_ns] = GroundTruth{depth, world_from_camera};
+  id_to_timestamp_[keyframe.id] = timestamp_ns;
+  last_gt_keyframe_ = std::make_pair(depth, world_from_camera);
+  return RunSchedule();
+}
+
+absl::StatusOr<TriangleMesh> RunMapping::Finish(const Frontend* frontend, RunMappingSummary* summary) {
+  if (frontend != nullptr && needs_tracker()) {
+    RETURN_IF_ERROR(SyncFromFrontend(*frontend));
+    RETURN_IF_ERROR(RunSchedule());
+  }
+  if (map_->num_keyframes() == 0) return absl::FailedPreconditionError("mapping: no keyframe was mapped");
+  if (options_.final_iterations > 0) {
+    Timer timer;
+    RETURN_IF_ERROR(map_->Optimize(options_.final_iterations).status());
+    mapping_seconds_ += timer.ElapsedSeconds();
+  }
+  Timer mesh_timer;
+  ASSIGN_OR_RETURN(TriangleMesh mesh, map_->ExtractMesh());
+  summary->mesh_seconds = mesh_timer.ElapsedSeconds();
+  summary->keyframes = map_->num_keyframes();
+  summary->iterations = map_->stats().iterations;
+  summary->mapping_seconds = mapping_seconds_;
+
+  // Map -> ground truth: identity for ground-truth poses, the keyframes' Sim(3) alignment otherwise.
+  std::vector<Eigen::Vector3d> source, target;
+  std::vector<std::pair<Se3d, const DepthImage*>> evaluated;
+  for (const int64_t id : map_->keyframe_ids()) {
+    auto it = ground_truth_.find(id_to_timestamp_[id]);
+    if (it == ground_truth_.end() || !it->second.world_from_camera.has_value()) continue;
+    ASSIGN_OR_RETURN(const Se3d pose, map_->KeyframePose(id));
+    source.push_back(pose.translation());
+    target.push_back(it->second.world_from_camera->translation());
+    if (!it->second.depth.empty()) evaluated.push_back({pose, &it->second.depth});
+  }
+  if (options_.ground_truth_poses) {
+    summary->gt_from_map = Sim3d();
+  } else if (source.size() >= 3) {
+    absl::StatusOr<Sim3d> alignment = UmeyamaAlignment(source, target, /*with_scale=*/true);
+    if (alignment.ok()) summary->gt_from_map = *alignment;
+  }
+  // Rendered depth L1 at the keyframes (stride 4), in metres.
+  if (!evaluated.empty() && summary->gt_from_map.has_value()) {
+    const double scale = summary->gt_from_map->scale();
+    const int stride = 4;
+    double sum = 0.0;
+    int64_t count = 0;
+    for (const auto& [pose, depth] : evaluated) {
+      ASSIGN_OR_RETURN(DepthImage rendered, map_->RenderDepth(pose, stride));
+      for (int y = 0; y < rendered.height; ++y) {
+        for (int x = 0; x < rendered.width; ++x) {
+          const int gx = x * stride + (stride - 1) / 2, gy = y * stride + (stride - 1) / 2;
+          if (gx >= depth->width || gy >= depth->height) continue;
+          const double r = rendered.at(x, y) * scale, g = depth->at(gx, gy);
+          if (r > 0.0 && g > 0.0) {
+            sum += std::abs(r - g);
+            ++count;
+          }
+        }
+      }
+    }
+    if (count > 0) summary->rendered_depth_l1_m = sum / count;
+    summary->rendered_depth_pixels = count;
+  }
+  return mesh;
+}
+
+}  // namespace hislam
