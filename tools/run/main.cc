@@ -91,6 +91,8 @@ absl::Status LoadMapperConfig(const std::string& path, const YAML::Node& node, R
       {"bounds_growth_m", [&](const YAML::Node& v) { m.bounds_growth_m = v.as<double>(); }},
       {"voxel_size_m", [&](const YAML::Node& v) { m.meshing.voxel_size = v.as<float>(); }},
       {"cull_mesh", [&](const YAML::Node& v) { m.cull_mesh = v.as<bool>(); }},
+      {"max_relative_depth_variance",
+       [&](const YAML::Node& v) { mapping->max_relative_depth_variance = v.as<double>(); }},
       {"nominal_median_depth_m",
        [&](const YAML::Node& v) { mapping->nominal_median_depth_m = v.as<double>(); }},
   };
@@ -264,8 +266,8 @@ int RunGroundTruthMapping(DatasetReader& reader, const Prepare& prepare, const P
 
 int Run(const std::string& dataset, const std::string& format, const std::string& calib,
         const std::string& out_dir, const std::vector<std::string>& config_paths,
-        const std::string& device_text,
-        int64_t max_frames, int stride, bool refine, bool mesh, bool gt_poses, bool gt_depth) {
+        const std::string& device_text, int64_t max_frames, int stride, bool refine, bool mesh, bool gt_poses,
+        bool gt_depth) {
   RunConfig config;
   for (const std::string& config_path : config_paths) {  // later files override earlier ones
     if (absl::Status status = LoadConfig(config_path, &config); !status.ok()) return Fail(status);

@@ -118,7 +118,16 @@ absl::Status RunMapping::SyncFromFrontend(const Frontend& frontend) {
                                     {s.depth_height, s.depth_width}, torch::kFloat32)
                        .clone();
       }
-      const DepthFromInverse depth = DepthFromInverseDepth(inverse, variance, to_map.scale());
+      DepthFromInverse depth = DepthFromInverseDepth(inverse, variance, to_map.scale());
+      if (variance.defined() && options_.max_relative_depth_variance > 0.0) {
+        const torch::Tensor finite = torch::isfinite(variance) & (variance > 0);
+        if (finite.any().item<bool>()) {
+          const double median = variance.masked_select(finite).median().item<double>();
+          const torch::Tensor uncertain =
+              finite.logical_not() | (variance > options_.max_relative_depth_variance * median);
+          depth.depth.masked_fill_(uncertain, 0.0f);
+        }
+      }
       keyframe.depth = depth.depth;
       keyframe.depth_variance = depth.variance;
     }

@@ -42,6 +42,9 @@ struct RunMappingOptions {
   double nominal_median_depth_m = 2.0;
   // Keyframe rule for ground-truth input: mean induced flow at 1/8 resolution, pixels (the tracker's d_flow).
   double flow_threshold = 2.4;
+  // Tracker depths whose BA variance exceeds this multiple of the keyframe's median variance are not mapped
+  // (texture-less or barely observed pixels, whose inverse depth the BA leaves near its start). 0: keep all.
+  double max_relative_depth_variance = 4.0;
   // Extra iterations over all keyframes after the last frame, before meshing. Default 0 (online only).
   int final_iterations = 0;
 };
