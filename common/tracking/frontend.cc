@@ -391,7 +391,16 @@ absl::Status Frontend::RefineFramePose(int64_t timestamp_ns, const RgbImage& ima
   int64_t second = std::clamp<int64_t>(after - stamps.begin(), 1, buffer_.size() - 1);
   const int64_t first = second - 1;
   const size_t record = static_cast<size_t>(it - frames_.begin());
-  const Se3d world_from_camera = FrameWorldFromCamera(*it, KeyframeTrajectory());
+  const Trajectory keyframes = KeyframeTrajectory();
+  Se3d world_from_camera = FrameWorldFromCamera(*it, keyframes);
+  if (options_.refine_from_interpolation && stamps[first] < timestamp_ns && timestamp_ns < stamps[second]) {
+    // Start between the two final keyframes: the online estimate may hang on a chain of removed keyframes
+    // whose relative poses were immature (frames just after the initialisation were 0.1-0.9 m off).
+    const double alpha = static_cast<double>(timestamp_ns - stamps[first]) /
+                         static_cast<double>(stamps[second] - stamps[first]);
+    world_from_camera =
+        Interpolate(keyframes[first].world_from_camera, keyframes[second].world_from_camera, alpha);
+  }
   try {
     const torch::Tensor pixels = ImageToTensor(image, options_.device);
     ASSIGN_OR_RETURN(FrameFeatures features, matcher_->ComputeFeatures(pixels));

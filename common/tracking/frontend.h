@@ -65,6 +65,9 @@ struct FrontendOptions {
   // keyframe (its depth) instead of the matcher's confidence-weighted flow from the pixel grid; the
   // threshold is motion_filter.flow_threshold either way (1/8 pixels). Default true (see Track()).
   bool keyframe_by_induced_flow = true;
+  // RefineFramePose starts a frame between two keyframes from the interpolation of their final poses
+  // instead of its online estimate. Default true.
+  bool refine_from_interpolation = true;
   // Keyframes collected before the joint initialisation. Default 8 (DROID: 8-12).
   int warmup_keyframes = 8;
   // Update steps (match + BA) of the initialisation. Default 8.

@@ -126,6 +126,7 @@ absl::Status LoadConfig(const std::string& path, RunConfig* config) {
       {"flow_threshold", [&](const YAML::Node& v) { f.motion_filter.flow_threshold = v.as<double>(); }},
       {"warmup_keyframes", [&](const YAML::Node& v) { f.warmup_keyframes = v.as<int>(); }},
       {"init_iterations", [&](const YAML::Node& v) { f.init_iterations = v.as<int>(); }},
+      {"refine_from_interpolation", [&](const YAML::Node& v) { f.refine_from_interpolation = v.as<bool>(); }},
       {"iterations", [&](const YAML::Node& v) { f.iterations = v.as<int>(); }},
       {"keyframe_removal_threshold",
        [&](const YAML::Node& v) { f.keyframe_removal_threshold = v.as<double>(); }},
