@@ -42,6 +42,9 @@ robust_loss_scale: 0.2
 pose_only_iterations: 4
 pose_only_rematches: 1
 retrack_passes: 1
+# hislam_run's second pass (RefineFramePose): start a frame between two keyframes from the interpolation of
+# their final poses rather than its online estimate (which may hang on removed keyframes).
+refine_from_interpolation: true
 
 # Matcher search: weight of the quadratic penalty on the distance from the current reprojection.
 motion_prior_weight: 0.3
