@@ -6,5 +6,5 @@ hislam_add_library(NAME hislam_camera
 # Batched projection on torch tensors for dense bundle adjustment. Shared so that torch stays out of the
 # static libraries; torch is PUBLIC because the API takes and returns tensors.
 hislam_add_library(NAME hislam_camera_tensor SHARED
-  SRCS projection_tensor.cc
+  SRCS projection_tensor.cc image_tensor.cc
   DEPS hislam_camera ${TORCH_LIBRARIES})

@@ -5,5 +5,5 @@ file(GLOB HISLAM_MAPPING_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*
 if(HISLAM_MAPPING_SOURCES)
 hislam_add_library(NAME hislam_mapping SHARED
   SRCS ${HISLAM_MAPPING_SOURCES}
-  DEPS hislam_core hislam_camera hislam_geometry hislam_meshing hislam_io Eigen3::Eigen absl::status absl::statusor absl::strings absl::str_format ${TORCH_LIBRARIES})
+  DEPS hislam_core hislam_camera hislam_camera_tensor hislam_geometry hislam_meshing hislam_io Eigen3::Eigen absl::status absl::statusor absl::strings absl::str_format ${TORCH_LIBRARIES})
 endif()

@@ -105,18 +105,6 @@ absl::Status NeuralMapOptions::Validate() const {
   return absl::OkStatus();
 }
 
-torch::Tensor ImageTensorFromRgb(const RgbImage& image) {
-  torch::Tensor hwc = torch::empty({image.height, image.width, 3}, torch::kUInt8);
-  std::copy(image.pixels.begin(), image.pixels.end(), hwc.data_ptr<uint8_t>());
-  return hwc.permute({2, 0, 1}).contiguous();
-}
-
-torch::Tensor DepthTensorFromImage(const DepthImage& depth) {
-  torch::Tensor t = torch::empty({depth.height, depth.width}, torch::kFloat32);
-  std::copy(depth.meters.begin(), depth.meters.end(), t.data_ptr<float>());
-  return t;
-}
-
 DepthFromInverse DepthFromInverseDepth(const torch::Tensor& inverse_depth, const torch::Tensor& variance,
                                        double scale, double min_inverse_depth) {
   DepthFromInverse out;

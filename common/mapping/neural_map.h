@@ -111,10 +111,6 @@ struct MapKeyframe {
   torch::Tensor depth_variance;  // [h, w] relative variance of the depth, optional (undefined: uniform)
 };
 
-// A keyframe image [3, H, W] uint8 from an RgbImage, and a depth tensor [h, w] from a DepthImage (CPU).
-torch::Tensor ImageTensorFromRgb(const RgbImage& image);
-torch::Tensor DepthTensorFromImage(const DepthImage& depth);
-
 // The tracker's inverse depth [h, w] and its variance (optional) as a map depth in metres of the map:
 // depth = scale / inverse_depth where inverse_depth > min_inverse_depth, else 0; variance by first-order
 // propagation, var(d) = var(1/d) / inverse_depth^4 (relative, so the scale factor is dropped).

@@ -6,6 +6,8 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "common/camera/image_tensor.h"
+#include "common/camera/image_tensor.h"
 #include "common/camera/projection_tensor.h"
 #include "common/core/allocator.h"
 #include "common/core/status_macros.h"
@@ -20,13 +22,6 @@ absl::Status Positive(int value, const char* name) {
     return absl::InvalidArgumentError(absl::StrCat("FrontendOptions.", name, " must be > 0, got ", value));
   }
   return absl::OkStatus();
-}
-
-torch::Tensor ImageToTensor(const RgbImage& image, torch::Device device) {
-  // from_blob does not own the pixels: clone before they can go away.
-  torch::Tensor hwc = torch::from_blob(const_cast<uint8_t*>(image.pixels.data()),
-                                       {image.height, image.width, 3}, torch::kUInt8);
-  return hwc.permute({2, 0, 1}).contiguous().to(device).clone();
 }
 
 bool IsFinite(const torch::Tensor& t) { return torch::isfinite(t).all().item<bool>(); }
@@ -169,7 +164,7 @@ absl::StatusOr<TrackResult> Frontend::Track(int64_t timestamp_ns, const RgbImage
   }
   Timer total;
   try {
-    absl::StatusOr<TrackResult> result = TrackImpl(timestamp_ns, ImageToTensor(image, options_.device));
+    absl::StatusOr<TrackResult> result = TrackImpl(timestamp_ns, RgbImageToTensor(image, options_.device));
     stats_.total_ms += total.ElapsedMilliseconds();
     return result;
   } catch (const c10::Error& e) {
@@ -402,7 +397,7 @@ absl::Status Frontend::RefineFramePose(int64_t timestamp_ns, const RgbImage& ima
         Interpolate(keyframes[first].world_from_camera, keyframes[second].world_from_camera, alpha);
   }
   try {
-    const torch::Tensor pixels = ImageToTensor(image, options_.device);
+    const torch::Tensor pixels = RgbImageToTensor(image, options_.device);
     ASSIGN_OR_RETURN(FrameFeatures features, matcher_->ComputeFeatures(pixels));
     std::vector<PendingFrame> frames;
     frames.push_back(

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 
+#include "common/camera/image_tensor.h"
 #include "common/eval/mesh_metrics.h"
 #include "common/meshing/mesh_culling.h"
 #include "common/synth/sequence.h"
@@ -170,8 +171,8 @@ TEST(NeuralMapTest, ReconstructsGeneratedRoomFromGroundTruth) {
     MapKeyframe k;
     k.id = i;
     k.world_from_camera = frame->world_from_camera;
-    k.image = ImageTensorFromRgb(frame->rgb);
-    k.depth = DepthTensorFromImage(frame->depth);
+    k.image = RgbImageToTensor(frame->rgb);
+    k.depth = DepthImageToTensor(frame->depth);
     ASSERT_TRUE((*map)->UpsertKeyframe(k).ok());
     ASSERT_TRUE((*map)->RunPendingIterations().ok());
     keyframes.push_back(*std::move(frame));

@@ -22,6 +22,7 @@
 #include <string>
 #include <vector>
 
+#include "common/camera/image_tensor.h"
 #include "common/core/allocator.h"
 #include "common/core/timer.h"
 #include "common/eval/mesh_metrics.h"
@@ -110,8 +111,8 @@ int Run(const BenchArgs& args) {
     MapKeyframe keyframe;
     keyframe.id = static_cast<int64_t>(k);
     keyframe.world_from_camera = keyframes[k].world_from_camera;
-    keyframe.image = ImageTensorFromRgb(keyframes[k].rgb);
-    keyframe.depth = DepthTensorFromImage(keyframes[k].depth);
+    keyframe.image = RgbImageToTensor(keyframes[k].rgb);
+    keyframe.depth = DepthImageToTensor(keyframes[k].depth);
     if (absl::Status s = map.UpsertKeyframe(keyframe); !s.ok()) return Fail(s);
     Sync(device);
     Timer timer;

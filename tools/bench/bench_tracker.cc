@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "common/camera/image_tensor.h"
 #include "common/camera/projection_tensor.h"
 #include "common/core/allocator.h"
 #include "common/core/timer.h"
@@ -33,14 +34,6 @@
 
 namespace hislam {
 namespace {
-
-torch::Tensor ImageTensor(const RgbImage& image, torch::Device device) {
-  return torch::from_blob(const_cast<uint8_t*>(image.pixels.data()), {image.height, image.width, 3},
-                          torch::kUInt8)
-      .permute({2, 0, 1})
-      .contiguous()
-      .to(device);
-}
 
 void Sync(torch::Device device) {
   if (device.is_cuda()) torch::cuda::synchronize();
@@ -88,8 +81,8 @@ int Run(const BenchArgs& args) {
     matcher_options.forward_backward = forward_backward;
     auto matcher = CorrelationMatcher::Create(matcher_options);
     if (!matcher.ok()) return Fail(matcher.status());
-    const torch::Tensor a = ImageTensor(frames[0].rgb, device);
-    const torch::Tensor b = ImageTensor(frames[std::min(3, args.frames - 1)].rgb, device);
+    const torch::Tensor a = RgbImageToTensor(frames[0].rgb, device);
+    const torch::Tensor b = RgbImageToTensor(frames[std::min(3, args.frames - 1)].rgb, device);
     auto fa = (*matcher)->ComputeFeatures(a);
     auto fb = (*matcher)->ComputeFeatures(b);
     if (!fa.ok() || !fb.ok()) return Fail(fa.ok() ? fb.status() : fa.status());

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "common/camera/image_tensor.h"
 #include "common/core/status_macros.h"
 #include "common/core/timer.h"
 #include "common/geometry/umeyama.h"
@@ -105,9 +106,9 @@ absl::Status RunMapping::SyncFromFrontend(const Frontend& frontend) {
     keyframe.world_from_camera = options_.ground_truth_poses && truth != nullptr && truth->world_from_camera
                                      ? *truth->world_from_camera
                                      : Transform(to_map, s.world_from_camera);
-    keyframe.image = ImageTensorFromRgb(s.image);
+    keyframe.image = RgbImageToTensor(s.image);
     if (options_.ground_truth_depth && truth != nullptr && !truth->depth.empty()) {
-      keyframe.depth = DepthTensorFromImage(truth->depth);
+      keyframe.depth = DepthImageToTensor(truth->depth);
     } else {
       const torch::Tensor inverse = torch::from_blob(const_cast<float*>(s.inverse_depth.data()),
                                                      {s.depth_height, s.depth_width}, torch::kFloat32)
@@ -177,8 +178,8 @@ absl::Status RunMapping::OnGroundTruthFrame(int64_t timestamp_ns, const RgbImage
   MapKeyframe keyframe;
   keyframe.id = gt_keyframes_++;
   keyframe.world_from_camera = world_from_camera;
-  keyframe.image = ImageTensorFromRgb(image);
-  keyframe.depth = DepthTensorFromImage(depth);
+  keyframe.image = RgbImageToTensor(image);
+  keyframe.depth = DepthImageToTensor(depth);
   RETURN_IF_ERROR(map_->UpsertKeyframe(keyframe));
   ground_truth_[timestamp_ns] = GroundTruth{depth, world_from_camera};
   id_to_timestamp_[keyframe.id] = timestamp_ns;
