@@ -532,6 +532,29 @@ absl::StatusOr<TriangleMesh> NeuralMap::ExtractMesh() const {
   return mesh;
 }
 
+absl::StatusOr<RenderedDepthError> EvaluateRenderedDepth(
+    const NeuralMap& map, const std::vector<std::pair<Se3d, const DepthImage*>>& views, double scale,
+    int stride) {
+  RenderedDepthError error;
+  double sum = 0.0;
+  for (const auto& [pose, reference] : views) {
+    ASSIGN_OR_RETURN(DepthImage rendered, map.RenderDepth(pose, stride));
+    for (int y = 0; y < rendered.height; ++y) {
+      for (int x = 0; x < rendered.width; ++x) {
+        const int rx = x * stride + (stride - 1) / 2, ry = y * stride + (stride - 1) / 2;
+        if (rx >= reference->width || ry >= reference->height) continue;
+        const double r = rendered.at(x, y) * scale, g = reference->at(rx, ry);
+        if (r > 0.0 && g > 0.0) {
+          sum += std::abs(r - g);
+          ++error.pixels;
+        }
+      }
+    }
+  }
+  if (error.pixels > 0) error.l1_m = sum / error.pixels;
+  return error;
+}
+
 absl::StatusOr<DepthImage> NeuralMap::RenderDepth(const Se3d& world_from_camera, int stride,
                                                   int64_t samples) const {
   if (field_ == nullptr) return absl::FailedPreconditionError("NeuralMap::RenderDepth: no field yet");

@@ -230,4 +230,15 @@ class NeuralMap {
   at::Generator generator_;
 };
 
+// Mean |scale * rendered - reference| (metres) over the pixels where both are valid, rendering at each pose
+// with NeuralMap::RenderDepth(pose, stride) and reading the reference depth (any image at the map's
+// calibration) at the rendered pixel centres. scale brings map units into the reference's (1 when metric).
+struct RenderedDepthError {
+  double l1_m = 0.0;
+  int64_t pixels = 0;
+};
+absl::StatusOr<RenderedDepthError> EvaluateRenderedDepth(
+    const NeuralMap& map, const std::vector<std::pair<Se3d, const DepthImage*>>& views, double scale = 1.0,
+    int stride = 4);
+
 }  // namespace hislam

@@ -53,28 +53,6 @@ struct BenchArgs {
   std::string mesh_out;
 };
 
-// Mean |rendered - ground truth| over pixels where both are valid (rendered at stride 4).
-double RenderedDepthL1(const NeuralMap& map, const std::vector<SynthFrame>& keyframes, int64_t* count) {
-  double sum = 0.0;
-  *count = 0;
-  const int stride = 4;
-  for (const SynthFrame& frame : keyframes) {
-    absl::StatusOr<DepthImage> rendered = map.RenderDepth(frame.world_from_camera, stride);
-    if (!rendered.ok()) continue;
-    for (int y = 0; y < rendered->height; ++y) {
-      for (int x = 0; x < rendered->width; ++x) {
-        const float r = rendered->at(x, y);
-        const float g = frame.depth.at(x * stride + (stride - 1) / 2, y * stride + (stride - 1) / 2);
-        if (r > 0.0f && g > 0.0f) {
-          sum += std::abs(r - g);
-          ++*count;
-        }
-      }
-    }
-  }
-  return *count > 0 ? sum / *count : 0.0;
-}
-
 int Run(const BenchArgs& args) {
   TuneAllocatorForLargeTensors();
   const torch::Device device(args.device);
@@ -154,10 +132,12 @@ int Run(const BenchArgs& args) {
   std::printf("mesh_extraction_ms %.1f\n", mesh_ms);
   std::printf("mesh_vertices %zu\n", mesh->vertices.size());
   std::printf("mesh_faces %zu\n", mesh->faces.size());
-  int64_t depth_pixels = 0;
-  const double depth_l1 = RenderedDepthL1(map, keyframes, &depth_pixels);
-  std::printf("rendered_depth_l1_m %.4f\n", depth_l1);
-  std::printf("rendered_depth_pixels %lld\n", static_cast<long long>(depth_pixels));
+  std::vector<std::pair<Se3d, const DepthImage*>> views;
+  for (const SynthFrame& frame : keyframes) views.push_back({frame.world_from_camera, &frame.depth});
+  absl::StatusOr<RenderedDepthError> depth_error = EvaluateRenderedDepth(map, views);
+  if (!depth_error.ok()) return Fail(depth_error.status());
+  std::printf("rendered_depth_l1_m %.4f\n", depth_error->l1_m);
+  std::printf("rendered_depth_pixels %lld\n", static_cast<long long>(depth_error->pixels));
   if (args.eval_samples > 0 && !mesh->faces.empty()) {
     MeshMetricsOptions metrics_options;
     metrics_options.num_samples = args.eval_samples;

@@ -224,26 +224,10 @@ absl::StatusOr<TriangleMesh> RunMapping::Finish(const Frontend* frontend, RunMap
   }
   // Rendered depth L1 at the keyframes (stride 4), in metres.
   if (!evaluated.empty() && summary->gt_from_map.has_value()) {
-    const double scale = summary->gt_from_map->scale();
-    const int stride = 4;
-    double sum = 0.0;
-    int64_t count = 0;
-    for (const auto& [pose, depth] : evaluated) {
-      ASSIGN_OR_RETURN(DepthImage rendered, map_->RenderDepth(pose, stride));
-      for (int y = 0; y < rendered.height; ++y) {
-        for (int x = 0; x < rendered.width; ++x) {
-          const int gx = x * stride + (stride - 1) / 2, gy = y * stride + (stride - 1) / 2;
-          if (gx >= depth->width || gy >= depth->height) continue;
-          const double r = rendered.at(x, y) * scale, g = depth->at(gx, gy);
-          if (r > 0.0 && g > 0.0) {
-            sum += std::abs(r - g);
-            ++count;
-          }
-        }
-      }
-    }
-    if (count > 0) summary->rendered_depth_l1_m = sum / count;
-    summary->rendered_depth_pixels = count;
+    ASSIGN_OR_RETURN(const RenderedDepthError error,
+                     EvaluateRenderedDepth(*map_, evaluated, summary->gt_from_map->scale()));
+    if (error.pixels > 0) summary->rendered_depth_l1_m = error.l1_m;
+    summary->rendered_depth_pixels = error.pixels;
   }
   return mesh;
 }
