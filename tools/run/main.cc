@@ -370,7 +370,9 @@ int Run(const std::string& dataset, const std::string& format, const std::string
           absl::Status(result.status().code(), absl::StrCat(frame.source, ": ", result.status().message())));
     }
     if (mapping != nullptr) {
-      absl::StatusOr<std::optional<DepthImage>> depth = prepare_depth(frame.depth);
+      // Only keyframes keep their ground-truth depth: undistort and resize just those.
+      absl::StatusOr<std::optional<DepthImage>> depth =
+          result->is_keyframe ? prepare_depth(frame.depth) : std::optional<DepthImage>();
       if (!depth.ok()) return Fail(depth.status());
       if (absl::Status s =
               mapping->OnTrackedFrame(frontend, *result, frame.timestamp_ns, *depth, frame.world_from_camera);
