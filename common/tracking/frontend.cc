@@ -7,7 +7,6 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/camera/image_tensor.h"
-#include "common/camera/image_tensor.h"
 #include "common/camera/projection_tensor.h"
 #include "common/core/allocator.h"
 #include "common/core/status_macros.h"
@@ -422,6 +421,7 @@ absl::Status Frontend::AddKeyframe(int64_t timestamp_ns, const torch::Tensor& im
     input.inverse_depth = median.expand({buffer_.options().depth_height(), buffer_.options().depth_width()});
   }
   ASSIGN_OR_RETURN(int64_t index, buffer_.Append(input));
+  if (!initialized_) warmup_matches_.push_back(check.match);
   previous_match_ = MatchResult();
   (void)index;
   keyframe_features_.push_back(std::move(check.features));
@@ -441,10 +441,110 @@ absl::Status Frontend::Initialize() {
     }
   }
   RETURN_IF_ERROR(graph_.AddEdges(ii, jj).status());
-  // All poses start equal: only the first is the gauge (a second fixed pose would pin a zero baseline).
+  if (options_.two_view_init) {
+    const absl::Status two_view = InitializeFromTwoViews();
+    stats_.two_view_init_used = two_view.ok();
+    if (!two_view.ok()) stats_.two_view_init_message = std::string(two_view.message());
+    if (!two_view.ok() && !absl::IsFailedPrecondition(two_view)) return two_view;
+  }
+  warmup_matches_.clear();
+  // Without the two-view start all poses start equal: only the first is the gauge (a second fixed pose would pin a zero baseline).
   RETURN_IF_ERROR(UpdateLoop(0, options_.init_iterations, /*num_fixed_poses=*/1));
   RETURN_IF_ERROR(NormalizeScale());
   initialized_ = true;
+  return absl::OkStatus();
+}
+
+absl::Status Frontend::InitializeFromTwoViews() {
+  const int64_t n = buffer_.size();
+  if (n < 2 || static_cast<int64_t>(warmup_matches_.size()) != n) {
+    return absl::FailedPreconditionError("two-view init: warm-up matches missing");
+  }
+  const int64_t h = buffer_.options().depth_height(), w = buffer_.options().depth_width();
+  // Chain the consecutive matches: where keyframe 0's pixels land in keyframe k (the matches' confidences
+  // are sparse, so they only start the direct rematch below, which gives the confidences used).
+  ASSIGN_OR_RETURN(torch::Tensor grid, PixelGrid(h, w, options_.device, options_.dtype));
+  torch::Tensor location = grid.clone();
+  torch::Tensor inside = torch::ones({h, w}, grid.options().dtype(torch::kBool));
+  std::vector<torch::Tensor> locations, insides;
+  const double sx = 2.0 / static_cast<double>(std::max<int64_t>(w - 1, 1));
+  const double sy = 2.0 / static_cast<double>(std::max<int64_t>(h - 1, 1));
+  for (int64_t k = 1; k < n; ++k) {
+    const MatchResult& match = warmup_matches_[k];
+    if (!match.targets.defined()) return absl::FailedPreconditionError("two-view init: a warm-up match is empty");
+    const torch::Tensor map = match.targets[0].to(options_.dtype).permute({2, 0, 1}).unsqueeze(0);
+    const torch::Tensor sample_grid =
+        torch::stack({location.select(-1, 0) * sx - 1.0, location.select(-1, 1) * sy - 1.0}, -1).unsqueeze(0);
+    inside = inside & (location.select(-1, 0) >= 0) & (location.select(-1, 0) <= w - 1) &
+             (location.select(-1, 1) >= 0) & (location.select(-1, 1) <= h - 1);
+    location = at::grid_sampler(map, sample_grid, /*bilinear*/ 0, /*border*/ 1, /*align_corners=*/true)[0]
+                   .permute({1, 2, 0});
+    locations.push_back(location);
+    insides.push_back(inside);
+  }
+  // Rematch keyframe 0 -> k directly from the chained locations (removes the chain's drift), all k at once.
+  std::vector<const FrameFeatures*> features;
+  for (int64_t k = 0; k < n; ++k) features.push_back(&keyframe_features_[k]);
+  const auto longs = torch::TensorOptions().dtype(torch::kInt64).device(options_.device);
+  Timer timer;
+  ASSIGN_OR_RETURN(MatchResult direct,
+                   matcher_->Match(MatchRequest{torch::zeros({n - 1}, longs), torch::arange(1, n, longs),
+                                                torch::stack(locations), torch::Tensor()},
+                                   features));
+  stats_.matcher_ms += timer.ElapsedMilliseconds();
+  stats_.matched_edges += n - 1;
+  // The pair with the most parallax among those whose geometry is well determined.
+  int64_t best = -1;
+  TwoViewGeometry geometry;
+  absl::Status last_error = absl::FailedPreconditionError("two-view init: no pair");
+  for (int64_t k = 1; k < n; ++k) {
+    const torch::Tensor weights =
+        direct.weights[k - 1].to(options_.dtype) * insides[k - 1].unsqueeze(-1).to(options_.dtype);
+    absl::StatusOr<TwoViewGeometry> pair =
+        EstimateTwoViewGeometry(direct.targets[k - 1], weights, intrinsics8_, options_.two_view);
+    if (!pair.ok()) {
+      if (!absl::IsFailedPrecondition(pair.status())) return pair.status();
+      last_error = pair.status();
+      continue;
+    }
+    // Wrong solutions of a short baseline explain the flow by rotation and so leave less parallax.
+    if (best < 0 || pair->median_parallax_pixels > geometry.median_parallax_pixels) {
+      best = k;
+      geometry = *std::move(pair);
+    }
+  }
+  if (best < 0) return last_error;
+  stats_.two_view_init_message =
+      absl::StrCat("keyframes 0-", best, ": ", geometry.inliers, " inliers of ", geometry.correspondences,
+                   ", median parallax ", geometry.median_parallax_pixels, " px at 1/8");
+
+  // Keyframe 0 is the world frame and keyframe `best` sits at the two-view pose; the others start from the
+  // inter- or extrapolation and are tracked against keyframe 0 with its triangulated depth.
+  const Se3d best_from_first = geometry.second_from_first;
+  torch::Tensor poses = buffer_.camera_from_world();
+  torch::Tensor disps = buffer_.inverse_depths();
+  const torch::Tensor median = geometry.inverse_depth.median();
+  std::vector<int64_t> free_poses, ii, jj;
+  for (int64_t k = 1; k < n; ++k) {
+    const double alpha = static_cast<double>(k) / static_cast<double>(best);
+    poses[k].copy_(lie::Se3ToTensor(Interpolate(Se3d(), best_from_first, alpha), FloatOptions()));
+    disps[k].fill_(median);
+    if (k != best) {
+      free_poses.push_back(k);
+      ii.push_back(0);
+      jj.push_back(k);
+    }
+  }
+  disps[0].copy_(geometry.inverse_depth);
+  if (!free_poses.empty()) {
+    DenseBaState state{poses.clone(), disps.clone()};
+    DenseBaProblem problem;
+    problem.intrinsics = intrinsics8_;
+    problem.ii = torch::tensor(ii, torch::TensorOptions().dtype(torch::kInt64)).to(options_.device);
+    problem.jj = torch::tensor(jj, torch::TensorOptions().dtype(torch::kInt64)).to(options_.device);
+    RETURN_IF_ERROR(PoseOnlyPasses(features, free_poses, 2, /*match_first=*/true, &problem, &state));
+    if (IsFinite(state.poses)) poses.copy_(state.poses);
+  }
   return absl::OkStatus();
 }
 

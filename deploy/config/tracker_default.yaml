@@ -14,6 +14,12 @@ flow_threshold: 2.4
 # Keyframes collected before the joint initialisation (DROID: 8-12) and its update steps.
 warmup_keyframes: 8
 init_iterations: 8
+# The initialisation starts from the two-view geometry (essential matrix) of the first warm-up keyframe and
+# the later one with the most parallax instead of identity poses and unit depth; it falls back to the latter
+# when no pair has a median parallax after removing the rotation of at least two_view_min_parallax (1/8
+# pixels; rotation only or too short a baseline).
+two_view_init: true
+two_view_min_parallax: 1.0
 # Update steps (match + 2 BA iterations) per new keyframe.
 iterations: 4
 # Redundant keyframe removal: keyframe N-2 is dropped when the frame distance between its neighbours is

@@ -170,6 +170,8 @@ TEST(FrontendTest, TracksShortSyntheticArcWithSmallAte) {
   // the closing note of the tracker issue).
   EXPECT_LT(evaluation->ate_m.rmse, 0.02);
   EXPECT_LT(kf_evaluation->ate_m.rmse, 0.02);
+  // The arc translates while it turns: the warm-up must have found its two-view start.
+  EXPECT_TRUE(stats.two_view_init_used) << stats.two_view_init_message;
 }
 
 // On CPU, and on CUDA when available (device-agnostic frontend).

@@ -29,6 +29,7 @@
 #include <vector>
 
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_replace.h"
 #include "common/camera/distortion.h"
 #include "common/camera/image_resize.h"
 #include "common/core/status_macros.h"
@@ -126,6 +127,9 @@ absl::Status LoadConfig(const std::string& path, RunConfig* config) {
       {"flow_threshold", [&](const YAML::Node& v) { f.motion_filter.flow_threshold = v.as<double>(); }},
       {"warmup_keyframes", [&](const YAML::Node& v) { f.warmup_keyframes = v.as<int>(); }},
       {"init_iterations", [&](const YAML::Node& v) { f.init_iterations = v.as<int>(); }},
+      {"two_view_init", [&](const YAML::Node& v) { f.two_view_init = v.as<bool>(); }},
+      {"two_view_min_parallax",
+       [&](const YAML::Node& v) { f.two_view.min_parallax_pixels = v.as<double>(); }},
       {"refine_from_interpolation", [&](const YAML::Node& v) { f.refine_from_interpolation = v.as<bool>(); }},
       {"iterations", [&](const YAML::Node& v) { f.iterations = v.as<int>(); }},
       {"keyframe_removal_threshold",
@@ -438,10 +442,11 @@ int Run(const std::string& dataset, const std::string& format, const std::string
       "{\n  \"dataset\": \"%s\",\n  \"device\": \"%s\",\n  \"width\": %d,\n  \"height\": %d,\n"
       "  \"frames\": %d,\n  \"keyframes\": %d,\n  \"seconds\": %.3f,\n  \"fps\": %.3f,\n"
       "  \"refine_seconds\": %.3f,\n  \"motion_filter_ms\": %.1f,\n  \"matcher_ms\": %.1f,\n  \"ba_ms\": "
-      "%.1f,\n  \"total_ms\": %.1f%s\n}\n",
+      "%.1f,\n  \"total_ms\": %.1f,\n  \"two_view_init\": %s,\n  \"two_view_init_message\": \"%s\"%s\n}\n",
       dataset, device->str(), tracking_calibration->width, tracking_calibration->height, frames,
       frontend.num_keyframes(), seconds, frames / seconds, refine_seconds, stats.motion_filter_ms,
-      stats.matcher_ms, stats.ba_ms, stats.total_ms, mapping_json);
+      stats.matcher_ms, stats.ba_ms, stats.total_ms, stats.two_view_init_used ? "true" : "false",
+      absl::StrReplaceAll(stats.two_view_init_message, {{"\"", "'"}, {"\\", "/"}}), mapping_json);
   std::printf("run_frames %lld keyframes %lld seconds %.3f fps %.3f out %s\n", static_cast<long long>(frames),
               static_cast<long long>(frontend.num_keyframes()), seconds, frames / seconds, out_dir.c_str());
   return 0;
