@@ -578,9 +578,36 @@ absl::Status Frontend::AddEdgesForNewKeyframe() {
   return absl::OkStatus();
 }
 
-absl::Status Frontend::UpdateLoop(int64_t begin, int steps, int num_fixed_poses) {
+absl::Status Frontend::GlobalBundleAdjust() {
   const int64_t n = buffer_.size();
-  ASSIGN_OR_RETURN(KeyframeEdgeSelection active, graph_.ActiveEdgesInWindow(begin, n));
+  if (!initialized_ || n < 3 || options_.global_ba_steps <= 0) return absl::OkStatus();
+  try {
+    KeyframeGraphOptions graph_options = graph_.options();
+    graph_options.window_size = n;
+    graph_options.max_factors = 0;
+    graph_options.proximity_threshold = options_.global_ba_proximity_threshold;
+    graph_options.nms_radius = options_.global_ba_nms_radius;
+    ASSIGN_OR_RETURN(KeyframeGraph graph, KeyframeGraph::Create(graph_options));
+    for (int64_t k = 1; k < n; ++k) RETURN_IF_ERROR(graph.AddTemporalEdges(k).status());
+    const torch::Tensor all =
+        torch::arange(0, n, torch::TensorOptions().dtype(torch::kInt64).device(options_.device));
+    ASSIGN_OR_RETURN(torch::Tensor distance,
+                     FrameDistanceMatrix(buffer_.camera_from_world(), buffer_.inverse_depths(),
+                                         buffer_.DepthIntrinsics(), all, all, options_.frame_distance));
+    RETURN_IF_ERROR(graph.AddProximityEdges(0, 0, distance).status());
+    return UpdateLoopOnGraph(&graph, 0, options_.global_ba_steps, /*num_fixed_poses=*/1);
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("Frontend::GlobalBundleAdjust: ", e.what_without_backtrace()));
+  }
+}
+
+absl::Status Frontend::UpdateLoop(int64_t begin, int steps, int num_fixed_poses) {
+  return UpdateLoopOnGraph(&graph_, begin, steps, num_fixed_poses);
+}
+
+absl::Status Frontend::UpdateLoopOnGraph(KeyframeGraph* graph, int64_t begin, int steps, int num_fixed_poses) {
+  const int64_t n = buffer_.size();
+  ASSIGN_OR_RETURN(KeyframeEdgeSelection active, graph->ActiveEdgesInWindow(begin, n));
   if (active.ii.numel() == 0) return absl::OkStatus();
   ASSIGN_OR_RETURN(KeyframeWindow window, buffer_.Window(begin, n));
   const torch::Tensor ii = active.ii - begin, jj = active.jj - begin;
@@ -589,7 +616,7 @@ absl::Status Frontend::UpdateLoop(int64_t begin, int steps, int num_fixed_poses)
   KeyframeEdgeSelection inactive;
   bool with_inactive = false;
   if (options_.use_inactive_edges) {
-    ASSIGN_OR_RETURN(inactive, graph_.InactiveEdgesInWindow(begin, n));
+    ASSIGN_OR_RETURN(inactive, graph->InactiveEdgesInWindow(begin, n));
     with_inactive = inactive.ii.numel() > 0;
   }
   DenseBaState state{window.camera_from_world, window.inverse_depths};
@@ -631,12 +658,12 @@ absl::Status Frontend::UpdateLoop(int64_t begin, int steps, int num_fixed_poses)
     window.camera_from_world.copy_(state.poses);
   if (state.disps.data_ptr() != window.inverse_depths.data_ptr()) window.inverse_depths.copy_(state.disps);
 
-  torch::Tensor all_targets = graph_.active().targets.clone();
-  torch::Tensor all_weights = graph_.active().weights.clone();
+  torch::Tensor all_targets = graph->active().targets.clone();
+  torch::Tensor all_weights = graph->active().weights.clone();
   const torch::Tensor index = active.indices.to(all_targets.device());
   all_targets.index_copy_(0, index, targets.to(all_targets.scalar_type()));
   all_weights.index_copy_(0, index, weights.to(all_weights.scalar_type()));
-  return graph_.UpdateMeasurements(all_targets, all_weights);
+  return graph->UpdateMeasurements(all_targets, all_weights);
 }
 
 absl::Status Frontend::MaybeRemoveKeyframe() {

@@ -71,6 +71,13 @@ struct FrontendOptions {
   // RefineFramePose starts a frame between two keyframes from the interpolation of their final poses
   // instead of its online estimate. Default true.
   bool refine_from_interpolation = true;
+  // Final global BA (GlobalBundleAdjust; DROID runs its backend over all keyframes before filling in the
+  // trajectory): update steps over every keyframe with the first fixed, edges from the temporal radius and
+  // from frame distances below global_ba_proximity_threshold (1/8 pixels; DROID's backend 22) with NMS
+  // radius global_ba_nms_radius (DROID 3), no factor cap. 0 steps disables. Default 8.
+  int global_ba_steps = 8;
+  double global_ba_proximity_threshold = 22.0;
+  int64_t global_ba_nms_radius = 3;
   // Keyframes collected before the joint initialisation. Default 8 (DROID: 8-12).
   int warmup_keyframes = 8;
   // Start the warm-up BA from a two-view solution (EstimateTwoViewGeometry) of the first warm-up keyframe
@@ -152,6 +159,12 @@ class Frontend {
   // passed on (the frontend stays usable: the frame is then not recorded).
   absl::StatusOr<TrackResult> Track(int64_t timestamp_ns, const RgbImage& image);
 
+  // Bundle adjustment over all current keyframes (FrontendOptions::global_ba_*), for the end of a sequence
+  // (hislam_run calls it before RefineFramePose unless disabled): the sliding window only ever optimised 25
+  // keyframes together. Frames keep their poses relative to their keyframes. OK without effect before the
+  // initialisation or with fewer than 3 keyframes.
+  absl::Status GlobalBundleAdjust();
+
   // Second pass (DROID's trajectory filler): tracks an already tracked frame again against the two current
   // keyframes around it in time, with their final depths, starting from its current pose. Call it for the
   // frames after the whole sequence has been tracked (hislam_run does, unless --no-refine); it replaces the
@@ -208,6 +221,8 @@ class Frontend {
   absl::Status AddEdgesForNewKeyframe();
   // `steps` update steps over the keyframes [begin, size()), the first num_fixed_poses of them fixed.
   absl::Status UpdateLoop(int64_t begin, int steps, int num_fixed_poses);
+  // The same on the edges of `graph` (the frontend's own, or GlobalBundleAdjust's).
+  absl::Status UpdateLoopOnGraph(KeyframeGraph* graph, int64_t begin, int steps, int num_fixed_poses);
   absl::Status MaybeRemoveKeyframe();
   // Tracks the pending frames against the last two keyframes and clears them.
   absl::Status RetrackPendingFrames();

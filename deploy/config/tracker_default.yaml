@@ -20,6 +20,10 @@ init_iterations: 8
 # pixels; rotation only or too short a baseline).
 two_view_init: true
 two_view_min_parallax: 1.0
+# Final global BA over all keyframes at the end of the sequence (before the trajectory filler): update
+# steps (0 disables) and the frame distance below which keyframes get proximity edges (DROID's backend: 22).
+global_ba_steps: 8
+global_ba_proximity_threshold: 22.0
 # Update steps (match + 2 BA iterations) per new keyframe.
 iterations: 4
 # Redundant keyframe removal: keyframe N-2 is dropped when the frame distance between its neighbours is

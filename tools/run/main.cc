@@ -127,6 +127,9 @@ absl::Status LoadConfig(const std::string& path, RunConfig* config) {
       {"flow_threshold", [&](const YAML::Node& v) { f.motion_filter.flow_threshold = v.as<double>(); }},
       {"warmup_keyframes", [&](const YAML::Node& v) { f.warmup_keyframes = v.as<int>(); }},
       {"init_iterations", [&](const YAML::Node& v) { f.init_iterations = v.as<int>(); }},
+      {"global_ba_steps", [&](const YAML::Node& v) { f.global_ba_steps = v.as<int>(); }},
+      {"global_ba_proximity_threshold",
+       [&](const YAML::Node& v) { f.global_ba_proximity_threshold = v.as<double>(); }},
       {"two_view_init", [&](const YAML::Node& v) { f.two_view_init = v.as<bool>(); }},
       {"two_view_min_parallax",
        [&](const YAML::Node& v) { f.two_view.min_parallax_pixels = v.as<double>(); }},
@@ -393,8 +396,12 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   const double seconds = timer.ElapsedSeconds();
   if (frames == 0) return Fail(absl::InvalidArgumentError("the dataset yielded no frames"));
 
-  // Second pass over the frames (DROID's trajectory filler): every non-keyframe is tracked again against the
-  // final keyframes around it. Not counted in fps (the online poses were already produced).
+  // Global BA over all keyframes, then a second pass over the frames (DROID's trajectory filler): every
+  // non-keyframe is tracked again against the final keyframes around it. Not counted in fps (the online
+  // poses were already produced).
+  Timer global_ba_timer;
+  if (absl::Status s = frontend.GlobalBundleAdjust(); !s.ok()) return Fail(s);
+  const double global_ba_seconds = global_ba_timer.ElapsedSeconds();
   double refine_seconds = 0.0;
   if (refine) {
     Timer refine_timer;
@@ -441,10 +448,10 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   summary << absl::StrFormat(
       "{\n  \"dataset\": \"%s\",\n  \"device\": \"%s\",\n  \"width\": %d,\n  \"height\": %d,\n"
       "  \"frames\": %d,\n  \"keyframes\": %d,\n  \"seconds\": %.3f,\n  \"fps\": %.3f,\n"
-      "  \"refine_seconds\": %.3f,\n  \"motion_filter_ms\": %.1f,\n  \"matcher_ms\": %.1f,\n  \"ba_ms\": "
+      "  \"global_ba_seconds\": %.3f,\n  \"refine_seconds\": %.3f,\n  \"motion_filter_ms\": %.1f,\n  \"matcher_ms\": %.1f,\n  \"ba_ms\": "
       "%.1f,\n  \"total_ms\": %.1f,\n  \"two_view_init\": %s,\n  \"two_view_init_message\": \"%s\"%s\n}\n",
       dataset, device->str(), tracking_calibration->width, tracking_calibration->height, frames,
-      frontend.num_keyframes(), seconds, frames / seconds, refine_seconds, stats.motion_filter_ms,
+      frontend.num_keyframes(), seconds, frames / seconds, global_ba_seconds, refine_seconds, stats.motion_filter_ms,
       stats.matcher_ms, stats.ba_ms, stats.total_ms, stats.two_view_init_used ? "true" : "false",
       absl::StrReplaceAll(stats.two_view_init_message, {{"\"", "'"}, {"\\", "/"}}), mapping_json);
   std::printf("run_frames %lld keyframes %lld seconds %.3f fps %.3f out %s\n", static_cast<long long>(frames),
