@@ -179,6 +179,74 @@ absl::StatusOr<Trajectory> ReadTumTrajectory(const std::string& path) {
   return trajectory;
 }
 
+absl::StatusOr<Trajectory> ReadRedwoodLogTrajectory(const std::string& path, double fps) {
+  if (!(fps > 0.0) || !std::isfinite(fps)) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": fps must be positive, got ", fps));
+  }
+  ASSIGN_OR_RETURN(const std::vector<uint8_t> bytes, ReadFileBytes(path));
+  const absl::string_view content(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+  // Non-empty lines with their numbers.
+  std::vector<std::pair<int, std::vector<absl::string_view>>> lines;
+  size_t line_start = 0;
+  int line_number = 0;
+  while (line_start < content.size()) {
+    size_t line_end = content.find('\n', line_start);
+    if (line_end == absl::string_view::npos) line_end = content.size();
+    const absl::string_view line = Trim(content.substr(line_start, line_end - line_start));
+    line_start = line_end + 1;
+    ++line_number;
+    if (line.empty() || line.front() == '#') continue;
+    std::vector<absl::string_view> fields;
+    size_t i = 0;
+    while (i < line.size()) {
+      while (i < line.size() && IsSpace(line[i])) ++i;
+      const size_t start = i;
+      while (i < line.size() && !IsSpace(line[i])) ++i;
+      if (i > start) fields.push_back(line.substr(start, i - start));
+    }
+    lines.push_back({line_number, std::move(fields)});
+  }
+  if (lines.size() % 5 != 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": ", lines.size(), " non-empty lines, expected blocks of 5 (header + 4x4 matrix)"));
+  }
+  Trajectory trajectory;
+  for (size_t block = 0; block < lines.size(); block += 5) {
+    const std::string where = absl::StrCat(path, ":", lines[block].first, ": ");
+    double index = 0.0;
+    if (lines[block].second.empty() || !ParseDouble(lines[block].second[0], &index) || index < 0.0 ||
+        index != std::floor(index)) {
+      return absl::InvalidArgumentError(absl::StrCat(where, "expected a header starting with the frame index"));
+    }
+    Eigen::Matrix4d m;
+    for (int r = 0; r < 4; ++r) {
+      const auto& [number, fields] = lines[block + 1 + r];
+      if (fields.size() != 4) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ":", number, ": expected 4 matrix values, got ", fields.size()));
+      }
+      for (int c = 0; c < 4; ++c) {
+        if (!ParseDouble(fields[c], &m(r, c))) {
+          return absl::InvalidArgumentError(absl::StrCat(path, ":", number, ": '", fields[c],
+                                                         "' is not a finite number"));
+        }
+      }
+    }
+    const Eigen::Matrix3d rotation = m.topLeftCorner<3, 3>();
+    if (std::abs(rotation.determinant() - 1.0) > 1e-2) {
+      return absl::InvalidArgumentError(absl::StrCat(where, "the matrix is not a rotation (determinant ",
+                                                     rotation.determinant(), ")"));
+    }
+    Eigen::Quaterniond q(rotation);
+    q.normalize();
+    StampedPose pose;
+    pose.timestamp_ns = static_cast<int64_t>(std::llround(index / fps * 1e9));
+    pose.world_from_camera = Se3d(q, m.topRightCorner<3, 1>());
+    trajectory.push_back(pose);
+  }
+  return trajectory;
+}
+
 absl::Status WriteTumTrajectory(const std::string& path, const Trajectory& trajectory) {
   std::string text = "# timestamp tx ty tz qx qy qz qw\n";
   text.reserve(text.size() + trajectory.size() * 160);

@@ -18,4 +18,10 @@ std::string FormatNanosecondsAsSeconds(int64_t timestamp_ns);  // "%d.%09d"
 absl::StatusOr<Trajectory> ReadTumTrajectory(const std::string& path);
 absl::Status WriteTumTrajectory(const std::string& path, const Trajectory& trajectory);
 
+// Redwood / Open3D `.log` trajectories (Augmented ICL-NUIM, Redwood): per pose a header line whose first
+// value is the frame index N, then the 4x4 world-from-camera matrix in four rows. Timestamps are N / fps (as
+// the image-folder reader assigns them to frames numbered N). The rotation block is orthonormalised (the
+// files carry about 6 digits); a bad block is an error naming path:line.
+absl::StatusOr<Trajectory> ReadRedwoodLogTrajectory(const std::string& path, double fps);
+
 }  // namespace hislam

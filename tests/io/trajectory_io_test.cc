@@ -239,3 +239,35 @@ TEST(TrajectoryIoTest, RefusesToWriteNonFinitePoses) {
 
 }  // namespace
 }  // namespace hislam
+
+namespace hislam {
+namespace {
+
+TEST(TrajectoryIoTest, ReadsRedwoodLogWithFrameIndexTimestamps) {
+  // Frame 0 at the identity, frame 3 turned 90 degrees about z and moved.
+  const std::string path = WriteText("traj.log",
+                                     "0 0 1\n1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n"
+                                     "3 3 4\n0 -1 0 0.5\n1 0 0 -0.25\n0 0 1 2\n0 0 0 1\n");
+  absl::StatusOr<Trajectory> trajectory = ReadRedwoodLogTrajectory(path, 30.0);
+  ASSERT_TRUE(trajectory.ok()) << trajectory.status();
+  ASSERT_EQ(trajectory->size(), 2u);
+  EXPECT_EQ((*trajectory)[0].timestamp_ns, 0);
+  EXPECT_EQ((*trajectory)[1].timestamp_ns, 100000000);  // 3 / 30 s
+  const Se3d& pose = (*trajectory)[1].world_from_camera;
+  EXPECT_NEAR((pose.translation() - Eigen::Vector3d(0.5, -0.25, 2.0)).norm(), 0.0, 1e-12);
+  EXPECT_NEAR((pose * Eigen::Vector3d::UnitX() - pose.translation() - Eigen::Vector3d::UnitY()).norm(), 0.0,
+              1e-12);
+}
+
+TEST(TrajectoryIoTest, RejectsBadRedwoodLogs) {
+  const std::string truncated = WriteText("short.log", "0 0 1\n1 0 0 0\n0 1 0 0\n");
+  EXPECT_TRUE(absl::IsInvalidArgument(ReadRedwoodLogTrajectory(truncated, 30.0).status()));
+  const std::string scaled = WriteText("scaled.log", "0 0 1\n2 0 0 0\n0 2 0 0\n0 0 2 0\n0 0 0 1\n");
+  const absl::Status status = ReadRedwoodLogTrajectory(scaled, 30.0).status();
+  EXPECT_TRUE(absl::IsInvalidArgument(status));
+  EXPECT_TRUE(absl::StrContains(status.message(), "scaled.log:1")) << status;
+  EXPECT_TRUE(absl::IsInvalidArgument(ReadRedwoodLogTrajectory(scaled, 0.0).status()));
+}
+
+}  // namespace
+}  // namespace hislam

@@ -2,7 +2,8 @@
 // protocols of the papers HI-SLAM compares against. Results go to stdout as `key value` lines (and optionally
 // JSON); errors go to stderr with a non-zero exit code.
 //
-//   hislam_eval ate   --gt GT.txt --est EST.txt [--align sim3|se3|none] [--max-dt 0.01] [--json FILE]
+//   hislam_eval ate   --gt GT.txt|GT.log --est EST.txt [--align sim3|se3|none] [--max-dt 0.01]
+//                     [--gt-fps 30] [--json FILE]
 //   hislam_eval mesh  --est EST.ply --gt GT.ply [--samples 200000] [--threshold 0.05] [--transform T.txt]
 //                     [--seed 0] [--json FILE]
 //   hislam_eval depth --est DIR --gt DIR [--est-scale 6553.5] [--gt-scale 6553.5] [--per-file] [--json FILE]
@@ -15,8 +16,10 @@
 #include <string>
 
 #include "absl/status/status.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "common/io/trajectory_io.h"
 #include "common/core/timer.h"
 #include "common/eval/depth_metrics.h"
 #include "common/eval/mesh_metrics.h"
@@ -77,7 +80,13 @@ struct AteArgs {
   std::string gt, est, align = "sim3", json;
   double max_dt = 0.01;
   double t_offset = 0.0;
+  double gt_fps = 30.0;  // timestamps of a Redwood .log reference: frame index / fps
 };
+
+absl::StatusOr<Trajectory> ReadReference(const AteArgs& args) {
+  if (absl::EndsWith(args.gt, ".log")) return ReadRedwoodLogTrajectory(args.gt, args.gt_fps);
+  return ReadTumTrajectory(args.gt);
+}
 
 int RunAte(const AteArgs& args) {
   absl::StatusOr<TrajectoryAlignment> alignment = ParseTrajectoryAlignment(args.align);
@@ -86,7 +95,11 @@ int RunAte(const AteArgs& args) {
   options.alignment = *alignment;
   options.association.max_time_difference_s = args.max_dt;
   options.association.time_offset_s = args.t_offset;
-  absl::StatusOr<TrajectoryEvaluation> result = EvaluateTumFiles(args.gt, args.est, options);
+  absl::StatusOr<Trajectory> reference = ReadReference(args);
+  if (!reference.ok()) return Fail("ate", reference.status());
+  absl::StatusOr<Trajectory> estimate = ReadTumTrajectory(args.est);
+  if (!estimate.ok()) return Fail("ate", estimate.status());
+  absl::StatusOr<TrajectoryEvaluation> result = EvaluateTrajectory(*reference, *estimate, options);
   if (!result.ok()) return Fail("ate", result.status());
   const ErrorStatistics& ate = result->ate_m;
   const ErrorStatistics& rpe = result->rpe_translation_m;
@@ -218,8 +231,12 @@ int main(int argc, char** argv) {
   AteArgs ate;
   CLI::App* ate_cmd = app.add_subcommand(
       "ate", "ATE like `evo_ape tum GT EST -as` (and RPE like `evo_rpe tum GT EST -as`, delta 1 frame)");
-  ate_cmd->add_option("--gt", ate.gt, "reference TUM trajectory (timestamp tx ty tz qx qy qz qw)")
+  ate_cmd
+      ->add_option("--gt", ate.gt,
+                   "reference TUM trajectory (timestamp tx ty tz qx qy qz qw), or a Redwood/Open3D .log")
       ->required();
+  ate_cmd->add_option("--gt-fps", ate.gt_fps, "frame rate of a .log reference: timestamp = frame index / fps")
+      ->capture_default_str();
   ate_cmd->add_option("--est", ate.est, "estimated TUM trajectory")->required();
   ate_cmd->add_option("--align", ate.align, "alignment: sim3 (evo -as), se3 (evo -a) or none")
       ->capture_default_str();
