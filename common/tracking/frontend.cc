@@ -220,14 +220,7 @@ absl::StatusOr<TrackResult> Frontend::TrackImpl(int64_t timestamp_ns, const torc
       check.is_candidate = induced > options_.motion_filter.flow_threshold;
     }
     if (check.is_candidate) {
-      RETURN_IF_ERROR(AddKeyframe(timestamp_ns, image, std::move(check), pose));
-      const int64_t id = buffer_.ids().back();
-      RETURN_IF_ERROR(AddEdgesForNewKeyframe());
-      RETURN_IF_ERROR(UpdateLoop(std::max<int64_t>(0, buffer_.size() - options_.graph.window_size),
-                                 options_.iterations, options_.ba.num_fixed_poses));
-      RETURN_IF_ERROR(RetrackPendingFrames());
-      RETURN_IF_ERROR(MaybeRemoveKeyframe());
-      record.reference_id = id;
+      ASSIGN_OR_RETURN(record.reference_id, InsertKeyframe(timestamp_ns, image, std::move(check), pose));
       result.is_keyframe = true;
     } else {
       const int64_t last_index = buffer_.size() - 1;
@@ -252,6 +245,18 @@ absl::StatusOr<TrackResult> Frontend::TrackImpl(int64_t timestamp_ns, const torc
   result.world_from_camera = camera_from_world.Inverse();
   last_camera_from_world_ = lie::Se3ToTensor(camera_from_world, FloatOptions());
   return result;
+}
+
+absl::StatusOr<int64_t> Frontend::InsertKeyframe(int64_t timestamp_ns, const torch::Tensor& image,
+                                                 MotionCheck check, const torch::Tensor& camera_from_world) {
+  RETURN_IF_ERROR(AddKeyframe(timestamp_ns, image, std::move(check), camera_from_world));
+  const int64_t id = buffer_.ids().back();
+  RETURN_IF_ERROR(AddEdgesForNewKeyframe());
+  RETURN_IF_ERROR(UpdateLoop(std::max<int64_t>(0, buffer_.size() - options_.graph.window_size),
+                             options_.iterations, options_.ba.num_fixed_poses));
+  RETURN_IF_ERROR(RetrackPendingFrames());
+  RETURN_IF_ERROR(MaybeRemoveKeyframe());
+  return id;
 }
 
 absl::StatusOr<double> Frontend::InducedFlow(const torch::Tensor& camera_from_world) const {
@@ -575,6 +580,53 @@ absl::Status Frontend::AddEdgesForNewKeyframe() {
                    FrameDistanceMatrix(buffer_.camera_from_world(), buffer_.inverse_depths(),
                                        buffer_.DepthIntrinsics(), window, window, options_.frame_distance));
   RETURN_IF_ERROR(graph_.AddProximityEdges(begin, begin, distance).status());
+  return absl::OkStatus();
+}
+
+absl::Status Frontend::Finish(const RgbImage* last_frame) {
+  try {
+    if (last_frame != nullptr) RETURN_IF_ERROR(PromoteLastFrame(*last_frame));
+    if (!initialized_ && buffer_.size() >= 3) RETURN_IF_ERROR(Initialize());
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("Frontend::Finish: ", e.what_without_backtrace()));
+  }
+  return GlobalBundleAdjust();
+}
+
+absl::Status Frontend::PromoteLastFrame(const RgbImage& image) {
+  if (frames_.empty() || buffer_.size() == 0 || options_.final_keyframe_flow <= 0.0) return absl::OkStatus();
+  FrameRecord& record = frames_.back();
+  if (record.timestamp_ns == buffer_.timestamps_ns().back()) return absl::OkStatus();  // already one
+  if (image.width != calibration_.width || image.height != calibration_.height ||
+      image.pixels.size() != static_cast<size_t>(image.width) * image.height * 3) {
+    return absl::InvalidArgumentError("Frontend::Finish: the last frame's image has the wrong size");
+  }
+  const torch::Tensor pixels = RgbImageToTensor(image, options_.device);
+  ASSIGN_OR_RETURN(MotionCheck check, filter_.Check(pixels, &keyframe_features_.back(), nullptr));
+  if (!initialized_) {
+    // Warm-up: the motion filter's flow decides, as it would have for a keyframe.
+    if (!(check.mean_flow > options_.final_keyframe_flow)) return absl::OkStatus();
+    RETURN_IF_ERROR(AddKeyframe(record.timestamp_ns, pixels, std::move(check),
+                                buffer_.camera_from_world()[buffer_.size() - 1].clone()));
+    record.reference_id = buffer_.ids().back();
+    record.camera_from_reference = Se3d();
+    return absl::OkStatus();
+  }
+  ASSIGN_OR_RETURN(Se3d camera_from_world, [&]() -> absl::StatusOr<Se3d> {
+    ASSIGN_OR_RETURN(Se3d reference, KeyframeCameraFromWorld(record.reference_id));
+    return record.camera_from_reference * reference;
+  }());
+  const torch::Tensor pose = lie::Se3ToTensor(camera_from_world, FloatOptions());
+  ASSIGN_OR_RETURN(double induced, InducedFlow(pose));
+  if (!(induced > options_.final_keyframe_flow)) return absl::OkStatus();
+  // The frame is the keyframe now: it leaves the frames waiting to be re-tracked.
+  pending_.erase(std::remove_if(pending_.begin(), pending_.end(),
+                                [&](const PendingFrame& p) { return p.record + 1 == frames_.size(); }),
+                 pending_.end());
+  ASSIGN_OR_RETURN(const int64_t id, InsertKeyframe(record.timestamp_ns, pixels, std::move(check), pose));
+  FrameRecord& promoted = frames_.back();
+  promoted.reference_id = id;
+  promoted.camera_from_reference = Se3d();
   return absl::OkStatus();
 }
 

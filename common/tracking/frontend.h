@@ -78,6 +78,9 @@ struct FrontendOptions {
   int global_ba_steps = 8;
   double global_ba_proximity_threshold = 22.0;
   int64_t global_ba_nms_radius = 3;
+  // Finish(last_frame) makes the last frame a keyframe when its flow to the last keyframe (1/8 pixels) is
+  // above this. 0 disables. Default 1.0.
+  double final_keyframe_flow = 1.0;
   // Keyframes collected before the joint initialisation. Default 8 (DROID: 8-12).
   int warmup_keyframes = 8;
   // Start the warm-up BA from a two-view solution (EstimateTwoViewGeometry) of the first warm-up keyframe
@@ -165,6 +168,15 @@ class Frontend {
   // initialisation or with fewer than 3 keyframes.
   absl::Status GlobalBundleAdjust();
 
+  // End of the sequence. last_frame (optional) is the image of the last tracked frame: when it is not a
+  // keyframe and its flow to the last keyframe exceeds FrontendOptions::final_keyframe_flow it becomes one,
+  // so that the frames after the last keyframe are not left to extrapolation (measured on Augmented
+  // ICL-NUIM, 100 frames at 320x240: the frames after the last keyframe drifted to 15 cm). Then a warm-up
+  // that never completed (fewer than warmup_keyframes keyframes, at least 3) is initialised from the
+  // keyframes there are, so that a short clip still gets poses, and GlobalBundleAdjust() runs.
+  // hislam_run calls it after the last frame.
+  absl::Status Finish(const RgbImage* last_frame = nullptr);
+
   // Second pass (DROID's trajectory filler): tracks an already tracked frame again against the two current
   // keyframes around it in time, with their final depths, starting from its current pose. Call it for the
   // frames after the whole sequence has been tracked (hislam_run does, unless --no-refine); it replaces the
@@ -215,6 +227,11 @@ class Frontend {
   absl::Status AddKeyframe(int64_t timestamp_ns, const torch::Tensor& image, MotionCheck check,
                            const torch::Tensor& camera_from_world);
   absl::Status Initialize();
+  // A tracked frame becomes a keyframe: appended, connected, the window updated, the frames since the
+  // previous keyframe re-tracked, a redundant keyframe removed. Returns the new keyframe's id.
+  absl::StatusOr<int64_t> InsertKeyframe(int64_t timestamp_ns, const torch::Tensor& image, MotionCheck check,
+                                         const torch::Tensor& camera_from_world);
+  absl::Status PromoteLastFrame(const RgbImage& image);
   // Poses and depths of the warm-up keyframes from the two-view geometry of the first and last (see
   // FrontendOptions::two_view_init); FailedPrecondition leaves them untouched.
   absl::Status InitializeFromTwoViews();

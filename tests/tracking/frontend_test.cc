@@ -134,7 +134,9 @@ TEST(FrontendTest, TracksShortSyntheticArcWithSmallAte) {
   EXPECT_EQ((*frontend)->state(), TrackingState::kTracking);
   auto online = EvaluateTrajectory(reference, (*frontend)->FullTrajectory());
   ASSERT_TRUE(online.ok()) << online.status();
-  // Second pass: every frame tracked again against the final keyframes around it.
+  // End of the sequence (last frame promoted if it moved, global BA), then the second pass: every frame
+  // tracked again against the final keyframes around it.
+  ASSERT_TRUE((*frontend)->Finish(&images.back()).ok());
   for (int i = 0; i < kFrames; ++i) {
     ASSERT_TRUE((*frontend)->RefineFramePose(reference[i].timestamp_ns, images[i]).ok()) << "frame " << i;
   }
@@ -172,6 +174,33 @@ TEST(FrontendTest, TracksShortSyntheticArcWithSmallAte) {
   EXPECT_LT(kf_evaluation->ate_m.rmse, 0.02);
   // The arc translates while it turns: the warm-up must have found its two-view start.
   EXPECT_TRUE(stats.two_view_init_used) << stats.two_view_init_message;
+}
+
+TEST(FrontendTest, FinishInitialisesAClipShorterThanTheWarmUp) {
+  auto sequence = MakeSequence(300);
+  ASSERT_NE(sequence, nullptr);
+  FrontendOptions options = FastOptions();
+  options.warmup_keyframes = 12;  // more keyframes than the clip yields
+  auto frontend = Frontend::Create(options, sequence->calibration());
+  ASSERT_TRUE(frontend.ok()) << frontend.status();
+  Trajectory reference;
+  RgbImage last;
+  for (int i = 0; i < 24; ++i) {
+    auto frame = sequence->RenderFrame(i);
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    ASSERT_TRUE((*frontend)->Track(frame->timestamp_ns, frame->rgb).ok()) << "frame " << i;
+    reference.push_back({frame->timestamp_ns, frame->world_from_camera});
+    last = frame->rgb;
+  }
+  ASSERT_EQ((*frontend)->state(), TrackingState::kInitializing);
+  ASSERT_GE((*frontend)->num_keyframes(), 3);
+  ASSERT_TRUE((*frontend)->Finish(&last).ok());
+  EXPECT_EQ((*frontend)->state(), TrackingState::kTracking);
+  auto evaluation = EvaluateTrajectory(reference, (*frontend)->KeyframeTrajectory());
+  ASSERT_TRUE(evaluation.ok()) << evaluation.status();
+  std::printf("short clip: %lld keyframes, keyframe ATE %.4f m\n",
+              static_cast<long long>((*frontend)->num_keyframes()), evaluation->ate_m.rmse);
+  EXPECT_LT(evaluation->ate_m.rmse, 0.02);
 }
 
 // On CPU, and on CUDA when available (device-agnostic frontend).

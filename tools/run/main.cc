@@ -363,6 +363,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
 
   Timer timer;
   int64_t frames = 0;
+  RgbImage last_image;  // the last tracked frame (Frontend::Finish may make it a keyframe)
   while (true) {
     auto next = reader.Next();
     if (!next.ok()) return Fail(next.status());
@@ -387,6 +388,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
         return Fail(absl::Status(s.code(), absl::StrCat(frame.source, ": ", s.message())));
       }
     }
+    last_image = *std::move(resized);
     frame_log << absl::StrFormat("%d\t%d\t%d\t%.3f\t%.1f\t%s\t%d\t%.1f\n", result->frame_index,
                                  frame.timestamp_ns, result->is_keyframe ? 1 : 0, result->mean_flow,
                                  result->flow_weight, TrackingStateName(result->state),
@@ -396,11 +398,11 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   const double seconds = timer.ElapsedSeconds();
   if (frames == 0) return Fail(absl::InvalidArgumentError("the dataset yielded no frames"));
 
-  // Global BA over all keyframes, then a second pass over the frames (DROID's trajectory filler): every
+  // Finish (a warm-up cut short is initialised; global BA over all keyframes), then a second pass over the frames (DROID's trajectory filler): every
   // non-keyframe is tracked again against the final keyframes around it. Not counted in fps (the online
   // poses were already produced).
   Timer global_ba_timer;
-  if (absl::Status s = frontend.GlobalBundleAdjust(); !s.ok()) return Fail(s);
+  if (absl::Status s = frontend.Finish(&last_image); !s.ok()) return Fail(s);
   const double global_ba_seconds = global_ba_timer.ElapsedSeconds();
   double refine_seconds = 0.0;
   if (refine) {
