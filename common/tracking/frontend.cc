@@ -74,9 +74,22 @@ absl::Status FrontendOptions::Validate() const {
   RETURN_IF_ERROR(Positive(iterations, "iterations"));
   RETURN_IF_ERROR(Positive(pose_only_iterations, "pose_only_iterations"));
   RETURN_IF_ERROR(Positive(max_edge_age, "max_edge_age"));
+  RETURN_IF_ERROR(Positive(refine_passes, "refine_passes"));
   if (retrack_passes < 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("FrontendOptions.retrack_passes must be >= 0, got ", retrack_passes));
+  }
+  RETURN_IF_ERROR(two_view.Validate());
+  if (global_ba_steps < 0 || global_ba_nms_radius < 0 || !(global_ba_proximity_threshold > 0.0) ||
+      !std::isfinite(global_ba_proximity_threshold)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "FrontendOptions: global_ba_steps and global_ba_nms_radius must be >= 0 and "
+        "global_ba_proximity_threshold finite and > 0, got ",
+        global_ba_steps, ", ", global_ba_nms_radius, ", ", global_ba_proximity_threshold));
+  }
+  if (!(final_keyframe_flow >= 0.0) || !std::isfinite(final_keyframe_flow)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FrontendOptions.final_keyframe_flow must be finite and >= 0, got ", final_keyframe_flow));
   }
   if (pose_only_rematches < 0) {
     return absl::InvalidArgumentError(
@@ -406,8 +419,7 @@ absl::Status Frontend::RefineFramePose(int64_t timestamp_ns, const RgbImage& ima
     std::vector<PendingFrame> frames;
     frames.push_back(
         {record, std::move(features), lie::Se3ToTensor(world_from_camera.Inverse(), FloatOptions())});
-    return TrackAgainstKeyframes(first, second, options_.retrack_passes > 0 ? options_.retrack_passes : 1,
-                                 &frames);
+    return TrackAgainstKeyframes(first, second, options_.refine_passes, &frames);
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("Frontend::RefineFramePose: ", e.what_without_backtrace()));
   }

@@ -71,6 +71,11 @@ struct FrontendOptions {
   // RefineFramePose starts a frame between two keyframes from the interpolation of their final poses
   // instead of its online estimate. Default true.
   bool refine_from_interpolation = true;
+  // Passes (rematch from the current estimate + pose_only_iterations) of RefineFramePose. Default 3.
+  // Measured (Augmented ICL-NUIM living room 1, 211 frames, 512x384, CPU): full ATE 18.2 mm with 1 pass
+  // (frames between two keyframes 27 frames apart were 5-9 cm off: one match from the interpolated start
+  // was not enough), 9.7 mm with 3; the pass costs about 0.3 s per frame on 2 CPU cores.
+  int refine_passes = 3;
   // Final global BA (GlobalBundleAdjust; DROID runs its backend over all keyframes before filling in the
   // trajectory): update steps over every keyframe with the first fixed, edges from the temporal radius and
   // from frame distances below global_ba_proximity_threshold (1/8 pixels; DROID's backend 22) with NMS

@@ -24,6 +24,9 @@ two_view_min_parallax: 1.0
 # steps (0 disables) and the frame distance below which keyframes get proximity edges (DROID's backend: 22).
 global_ba_steps: 8
 global_ba_proximity_threshold: 22.0
+# At the end of the sequence the last frame becomes a keyframe when its flow to the last keyframe exceeds
+# this (1/8 pixels), so the frames after the last keyframe are not extrapolated. 0 disables.
+final_keyframe_flow: 1.0
 # Update steps (match + 2 BA iterations) per new keyframe.
 iterations: 4
 # Redundant keyframe removal: keyframe N-2 is dropped when the frame distance between its neighbours is
@@ -55,6 +58,9 @@ retrack_passes: 1
 # hislam_run's second pass (RefineFramePose): start a frame between two keyframes from the interpolation of
 # their final poses rather than its online estimate (which may hang on removed keyframes).
 refine_from_interpolation: true
+# Passes (rematch + pose-only BA) of that second pass per frame (1 pass left frames between keyframes far
+# apart 5-9 cm off on Augmented ICL-NUIM).
+refine_passes: 3
 
 # Matcher search: weight of the quadratic penalty on the distance from the current reprojection.
 motion_prior_weight: 0.3

@@ -97,6 +97,15 @@ TEST(FrontendTest, RejectsBadOptionsCalibrationAndImages) {
   options = FrontendOptions();
   options.iterations = 0;
   EXPECT_FALSE(options.Validate().ok());
+  options = FrontendOptions();
+  options.global_ba_steps = -1;
+  EXPECT_FALSE(options.Validate().ok());
+  options = FrontendOptions();
+  options.final_keyframe_flow = std::nan("");
+  EXPECT_FALSE(options.Validate().ok());
+  options = FrontendOptions();
+  options.two_view.min_correspondences = 4;
+  EXPECT_FALSE(options.Validate().ok());
   CameraCalibration odd = Calibration();
   odd.width = 250;
   EXPECT_FALSE(Frontend::Create(FrontendOptions(), odd).ok());
