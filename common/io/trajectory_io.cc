@@ -42,6 +42,39 @@ absl::Status BadTimestamp(absl::string_view text, absl::string_view why) {
   return absl::InvalidArgumentError(absl::StrCat("invalid timestamp '", text, "': ", why));
 }
 
+// A non-empty, non-comment ('#') line of a text file: its 1-based number and its fields, split at white
+// space (and at commas where requested).
+struct TextLine {
+  int number = 0;
+  std::vector<absl::string_view> fields;
+};
+
+std::vector<TextLine> SplitTextLines(absl::string_view content, bool commas) {
+  const auto separator = [commas](char c) { return IsSpace(c) || (commas && c == ','); };
+  std::vector<TextLine> lines;
+  size_t line_start = 0;
+  int line_number = 0;
+  while (line_start < content.size()) {
+    size_t line_end = content.find('\n', line_start);
+    if (line_end == absl::string_view::npos) line_end = content.size();
+    const absl::string_view line = Trim(content.substr(line_start, line_end - line_start));
+    line_start = line_end + 1;
+    ++line_number;
+    if (line.empty() || line.front() == '#') continue;
+    TextLine split;
+    split.number = line_number;
+    size_t i = 0;
+    while (i < line.size()) {
+      while (i < line.size() && separator(line[i])) ++i;
+      const size_t start = i;
+      while (i < line.size() && !separator(line[i])) ++i;
+      if (i > start) split.fields.push_back(line.substr(start, i - start));
+    }
+    lines.push_back(std::move(split));
+  }
+  return lines;
+}
+
 }  // namespace
 
 // The number is taken apart into its decimal digits and the position of the decimal point (moved by the
@@ -132,26 +165,9 @@ absl::StatusOr<Trajectory> ReadTumTrajectory(const std::string& path) {
   const absl::string_view content(reinterpret_cast<const char*>(bytes.data()), bytes.size());
   Trajectory trajectory;
   trajectory.reserve(bytes.size() / 64);
-  size_t line_start = 0;
-  int line_number = 0;
-  std::vector<absl::string_view> fields;
-  while (line_start < content.size()) {
-    size_t line_end = content.find('\n', line_start);
-    if (line_end == absl::string_view::npos) line_end = content.size();
-    const absl::string_view line = Trim(content.substr(line_start, line_end - line_start));
-    line_start = line_end + 1;
-    ++line_number;
-    if (line.empty() || line.front() == '#') continue;
-
-    fields.clear();
-    size_t i = 0;
-    while (i < line.size()) {
-      while (i < line.size() && (IsSpace(line[i]) || line[i] == ',')) ++i;
-      const size_t start = i;
-      while (i < line.size() && !IsSpace(line[i]) && line[i] != ',') ++i;
-      if (i > start) fields.push_back(line.substr(start, i - start));
-    }
-    const std::string where = absl::StrCat(path, ":", line_number, ": ");
+  for (const TextLine& line : SplitTextLines(content, /*commas=*/true)) {
+    const std::vector<absl::string_view>& fields = line.fields;
+    const std::string where = absl::StrCat(path, ":", line.number, ": ");
     if (fields.size() != 8) {
       return absl::InvalidArgumentError(absl::StrCat(where, "expected 8 values, got ", fields.size()));
     }
@@ -185,42 +201,23 @@ absl::StatusOr<Trajectory> ReadRedwoodLogTrajectory(const std::string& path, dou
   }
   ASSIGN_OR_RETURN(const std::vector<uint8_t> bytes, ReadFileBytes(path));
   const absl::string_view content(reinterpret_cast<const char*>(bytes.data()), bytes.size());
-  // Non-empty lines with their numbers.
-  std::vector<std::pair<int, std::vector<absl::string_view>>> lines;
-  size_t line_start = 0;
-  int line_number = 0;
-  while (line_start < content.size()) {
-    size_t line_end = content.find('\n', line_start);
-    if (line_end == absl::string_view::npos) line_end = content.size();
-    const absl::string_view line = Trim(content.substr(line_start, line_end - line_start));
-    line_start = line_end + 1;
-    ++line_number;
-    if (line.empty() || line.front() == '#') continue;
-    std::vector<absl::string_view> fields;
-    size_t i = 0;
-    while (i < line.size()) {
-      while (i < line.size() && IsSpace(line[i])) ++i;
-      const size_t start = i;
-      while (i < line.size() && !IsSpace(line[i])) ++i;
-      if (i > start) fields.push_back(line.substr(start, i - start));
-    }
-    lines.push_back({line_number, std::move(fields)});
-  }
+  const std::vector<TextLine> lines = SplitTextLines(content, /*commas=*/false);
   if (lines.size() % 5 != 0) {
     return absl::InvalidArgumentError(
         absl::StrCat(path, ": ", lines.size(), " non-empty lines, expected blocks of 5 (header + 4x4 matrix)"));
   }
   Trajectory trajectory;
   for (size_t block = 0; block < lines.size(); block += 5) {
-    const std::string where = absl::StrCat(path, ":", lines[block].first, ": ");
+    const std::string where = absl::StrCat(path, ":", lines[block].number, ": ");
     double index = 0.0;
-    if (lines[block].second.empty() || !ParseDouble(lines[block].second[0], &index) || index < 0.0 ||
+    if (lines[block].fields.empty() || !ParseDouble(lines[block].fields[0], &index) || index < 0.0 ||
         index != std::floor(index)) {
       return absl::InvalidArgumentError(absl::StrCat(where, "expected a header starting with the frame index"));
     }
     Eigen::Matrix4d m;
     for (int r = 0; r < 4; ++r) {
-      const auto& [number, fields] = lines[block + 1 + r];
+      const int number = lines[block + 1 + r].number;
+      const std::vector<absl::string_view>& fields = lines[block + 1 + r].fields;
       if (fields.size() != 4) {
         return absl::InvalidArgumentError(
             absl::StrCat(path, ":", number, ": expected 4 matrix values, got ", fields.size()));
