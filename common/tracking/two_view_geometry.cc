@@ -46,19 +46,16 @@ Matrix3 ClosestEssential(const Eigen::Matrix<double, 9, 1>& e) {
   return svd.matrixU() * Vector3(1.0, 1.0, 0.0).asDiagonal() * svd.matrixV().transpose();
 }
 
-// Sampson distance (normalised units) of x1^T E x0 = 0 and the squared gradient norm that normalises it.
-struct SampsonTerms {
-  torch::Tensor distance;     // [N]
-  torch::Tensor denominator;  // [N]
-};
-
-SampsonTerms Sampson(const torch::Tensor& essential, const torch::Tensor& x0, const torch::Tensor& x1) {
-  const torch::Tensor e_x0 = torch::matmul(x0, essential.t());  // rows: E x0
-  const torch::Tensor et_x1 = torch::matmul(x1, essential);     // rows: E^T x1
+// Signed Sampson distance (normalised units) of x1^T E x0 = 0: the algebraic residual over the norm of its
+// gradient in the four image coordinates. essential [..., 3, 3] (a batch of hypotheses broadcasts),
+// x0 and x1 [N, 3] -> [..., N].
+torch::Tensor SampsonResidual(const torch::Tensor& essential, const torch::Tensor& x0, const torch::Tensor& x1) {
+  const torch::Tensor e_x0 = torch::matmul(x0, essential.transpose(-1, -2));  // rows: E x0
+  const torch::Tensor et_x1 = torch::matmul(x1, essential);                    // rows: E^T x1
   const torch::Tensor algebraic = (x1 * e_x0).sum(-1);
   const torch::Tensor denominator = (e_x0.narrow(-1, 0, 2).pow(2).sum(-1) + et_x1.narrow(-1, 0, 2).pow(2).sum(-1))
                                         .clamp_min(1e-18);
-  return {algebraic.abs() / denominator.sqrt(), denominator};
+  return algebraic / denominator.sqrt();
 }
 
 // Depth along x0 in the first view of the point seen at x1 in the second (x1 ~ R x0 z + t, least squares
@@ -186,13 +183,8 @@ absl::StatusOr<TwoViewGeometry> EstimateTwoViewGeometry(const torch::Tensor& tar
         torch::tensor(hypotheses, torch::TensorOptions().dtype(torch::kFloat64)).reshape({-1, 3, 3}).to(f64);
     // Sampson distances of every hypothesis on every correspondence, [K, N]; MSAC cost (confidence-weighted
     // truncated squares).
-    const torch::Tensor e_x0 = torch::matmul(x0.unsqueeze(0), candidates.transpose(1, 2));
-    const torch::Tensor et_x1 = torch::matmul(x1.unsqueeze(0), candidates);
-    const torch::Tensor algebraic = (x1.unsqueeze(0) * e_x0).sum(-1);
-    const torch::Tensor denominator =
-        (e_x0.narrow(-1, 0, 2).pow(2).sum(-1) + et_x1.narrow(-1, 0, 2).pow(2).sum(-1)).clamp_min(1e-18);
     const torch::Tensor cost =
-        (c.unsqueeze(0) * (algebraic.pow(2) / denominator).clamp_max(threshold * threshold)).sum(-1);
+        (c * SampsonResidual(candidates, x0, x1).pow(2).clamp_max(threshold * threshold)).sum(-1);
     const int64_t best = cost.argmin().item<int64_t>();
     for (int r = 0; r < 3; ++r) {
       for (int col = 0; col < 3; ++col) hypothesis(r, col) = hypotheses[best * 9 + r * 3 + col];
@@ -204,7 +196,7 @@ absl::StatusOr<TwoViewGeometry> EstimateTwoViewGeometry(const torch::Tensor& tar
   Vector3 best_translation = Vector3::UnitX();
   {
     const torch::Tensor start_inliers =
-        (Sampson(MatrixTensor(hypothesis, f64), x0, x1).distance < threshold).nonzero().squeeze(-1);
+        (SampsonResidual(MatrixTensor(hypothesis, f64), x0, x1).abs() < threshold).nonzero().squeeze(-1);
     const torch::Tensor in_x0 = x0.index_select(0, start_inliers), in_x1 = x1.index_select(0, start_inliers);
     Eigen::JacobiSVD<Matrix3> svd(hypothesis, Eigen::ComputeFullU | Eigen::ComputeFullV);
     Matrix3 u = svd.matrixU(), v = svd.matrixV();
@@ -234,13 +226,7 @@ absl::StatusOr<TwoViewGeometry> EstimateTwoViewGeometry(const torch::Tensor& tar
   // residual the signed Sampson distance, Cauchy weights. Why not the linear reweighted 8-point: its
   // relaxation drifts in the near null space above.
   const auto residuals = [&](const Matrix3& r, const Vector3& t) {
-    const Matrix3 essential = So3<double>::Hat(t) * r;
-    const torch::Tensor e = MatrixTensor(essential, f64);
-    const torch::Tensor e_x0 = torch::matmul(x0, e.t());
-    const torch::Tensor et_x1 = torch::matmul(x1, e);
-    const torch::Tensor denominator =
-        (e_x0.narrow(-1, 0, 2).pow(2).sum(-1) + et_x1.narrow(-1, 0, 2).pow(2).sum(-1)).clamp_min(1e-18);
-    return ((x1 * e_x0).sum(-1) / denominator.sqrt()).contiguous();
+    return SampsonResidual(MatrixTensor(So3<double>::Hat(t) * r, f64), x0, x1);
   };
   // Cauchy first (wide basin), then truncated least squares: the Cauchy tails of the mismatches just
   // outside the inlier band still biased the pose (5 % depth error on exact inliers with 10 % outliers).
@@ -319,7 +305,7 @@ absl::StatusOr<TwoViewGeometry> EstimateTwoViewGeometry(const torch::Tensor& tar
   const torch::Tensor rotation = MatrixTensor(best_rotation, f64);
   const torch::Tensor translation = VectorTensor(best_translation, f64);
   const torch::Tensor essential_tensor = MatrixTensor(So3<double>::Hat(best_translation) * best_rotation, f64);
-  const torch::Tensor inlier = usable & (Sampson(essential_tensor, all_x0, all_x1).distance < threshold);
+  const torch::Tensor inlier = usable & (SampsonResidual(essential_tensor, all_x0, all_x1).abs() < threshold);
   const torch::Tensor inlier_index = inlier.nonzero().squeeze(-1);
   result.inliers = inlier_index.numel();
   if (result.inliers < options.min_correspondences) {
