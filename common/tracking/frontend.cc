@@ -162,13 +162,18 @@ absl::StatusOr<std::unique_ptr<Frontend>> Frontend::Create(const FrontendOptions
   }
 }
 
-absl::StatusOr<TrackResult> Frontend::Track(int64_t timestamp_ns, const RgbImage& image) {
+absl::Status Frontend::CheckImage(const RgbImage& image, const char* caller) const {
   if (image.width != calibration_.width || image.height != calibration_.height ||
       image.pixels.size() != static_cast<size_t>(image.width) * image.height * 3) {
-    return absl::InvalidArgumentError(absl::StrCat("Frontend::Track: image is ", image.width, "x",
-                                                   image.height, ", expected the tracking resolution ",
-                                                   calibration_.width, "x", calibration_.height));
+    return absl::InvalidArgumentError(absl::StrCat(caller, ": image is ", image.width, "x", image.height,
+                                                   ", expected the tracking resolution ", calibration_.width,
+                                                   "x", calibration_.height));
   }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<TrackResult> Frontend::Track(int64_t timestamp_ns, const RgbImage& image) {
+  RETURN_IF_ERROR(CheckImage(image, "Frontend::Track"));
   if (!frames_.empty() && timestamp_ns <= frames_.back().timestamp_ns) {
     return absl::InvalidArgumentError(absl::StrCat("Frontend::Track: timestamp ", timestamp_ns,
                                                    " ns is not after the previous ",
@@ -385,11 +390,7 @@ absl::Status Frontend::TrackAgainstKeyframes(int64_t first, int64_t second, int 
 }
 
 absl::Status Frontend::RefineFramePose(int64_t timestamp_ns, const RgbImage& image) {
-  if (image.width != calibration_.width || image.height != calibration_.height) {
-    return absl::InvalidArgumentError(absl::StrCat("Frontend::RefineFramePose: image is ", image.width, "x",
-                                                   image.height, ", expected ", calibration_.width, "x",
-                                                   calibration_.height));
-  }
+  RETURN_IF_ERROR(CheckImage(image, "Frontend::RefineFramePose"));
   auto it = std::lower_bound(frames_.begin(), frames_.end(), timestamp_ns,
                              [](const FrameRecord& r, int64_t t) { return r.timestamp_ns < t; });
   if (it == frames_.end() || it->timestamp_ns != timestamp_ns) {
@@ -609,10 +610,7 @@ absl::Status Frontend::PromoteLastFrame(const RgbImage& image) {
   if (frames_.empty() || buffer_.size() == 0 || options_.final_keyframe_flow <= 0.0) return absl::OkStatus();
   FrameRecord& record = frames_.back();
   if (record.timestamp_ns == buffer_.timestamps_ns().back()) return absl::OkStatus();  // already one
-  if (image.width != calibration_.width || image.height != calibration_.height ||
-      image.pixels.size() != static_cast<size_t>(image.width) * image.height * 3) {
-    return absl::InvalidArgumentError("Frontend::Finish: the last frame's image has the wrong size");
-  }
+  RETURN_IF_ERROR(CheckImage(image, "Frontend::Finish (last frame)"));
   const torch::Tensor pixels = RgbImageToTensor(image, options_.device);
   ASSIGN_OR_RETURN(MotionCheck check, filter_.Check(pixels, &keyframe_features_.back(), nullptr));
   if (!initialized_) {
@@ -624,11 +622,8 @@ absl::Status Frontend::PromoteLastFrame(const RgbImage& image) {
     record.camera_from_reference = Se3d();
     return absl::OkStatus();
   }
-  ASSIGN_OR_RETURN(Se3d camera_from_world, [&]() -> absl::StatusOr<Se3d> {
-    ASSIGN_OR_RETURN(Se3d reference, KeyframeCameraFromWorld(record.reference_id));
-    return record.camera_from_reference * reference;
-  }());
-  const torch::Tensor pose = lie::Se3ToTensor(camera_from_world, FloatOptions());
+  ASSIGN_OR_RETURN(const Se3d reference, KeyframeCameraFromWorld(record.reference_id));
+  const torch::Tensor pose = lie::Se3ToTensor(record.camera_from_reference * reference, FloatOptions());
   ASSIGN_OR_RETURN(double induced, InducedFlow(pose));
   if (!(induced > options_.final_keyframe_flow)) return absl::OkStatus();
   // The frame is the keyframe now: it leaves the frames waiting to be re-tracked.

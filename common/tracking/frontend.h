@@ -218,6 +218,8 @@ class Frontend {
   Frontend(const FrontendOptions& options, const CameraCalibration& calibration, KeyframeBuffer buffer,
            KeyframeGraph graph, std::unique_ptr<CorrelationMatcher> matcher, MotionFilter filter);
 
+  // InvalidArgument unless the image has the calibration's size and a matching RGB buffer.
+  absl::Status CheckImage(const RgbImage& image, const char* caller) const;
   absl::StatusOr<TrackResult> TrackImpl(int64_t timestamp_ns, const torch::Tensor& image);
   // Mean flow (1/8 pixels) that moving from the last keyframe to camera_from_world [7] induces on the
   // keyframe's pixels with its depth.
