@@ -179,15 +179,16 @@ absl::Status NeuralMap::CheckKeyframe(const MapKeyframe& keyframe) const {
   if (keyframe.depth_variance.defined() && keyframe.depth_variance.sizes() != depth.sizes()) {
     return absl::InvalidArgumentError(where + "depth_variance must have the depth's shape");
   }
-  if (!keyframes_.empty()) {
+  // Replacing the only keyframe may change the grid and the variance convention.
+  const bool replaces_only_keyframe = keyframes_.size() == 1 && keyframes_.count(keyframe.id) == 1;
+  if (!keyframes_.empty() && !replaces_only_keyframe) {
     const Entry& other = keyframes_.begin()->second;
-    if (other.depth.sizes() != depth.sizes() && !(keyframes_.size() == 1 && keyframes_.count(keyframe.id))) {
+    if (other.depth.sizes() != depth.sizes()) {
       return absl::InvalidArgumentError(absl::StrCat(where, "depth grid ", depth.size(1), "x", depth.size(0),
                                                      " differs from the map's ", other.depth.size(1), "x",
                                                      other.depth.size(0)));
     }
-    if (other.variance.defined() != keyframe.depth_variance.defined() &&
-        !(keyframes_.size() == 1 && keyframes_.count(keyframe.id))) {
+    if (other.variance.defined() != keyframe.depth_variance.defined()) {
       return absl::InvalidArgumentError(where + "either every keyframe has a depth variance or none has");
     }
   }
