@@ -108,6 +108,48 @@ torch::Tensor LookupWindow(const torch::Tensor& volume, const torch::Tensor& cen
   return (rows.narrow(3, 0, side) * (1.0 - fx) + rows.narrow(3, 1, side) * fx).reshape({e, n, side * side});
 }
 
+// Best whole-image shift of the search start per edge, at one pyramid level (DROID's correlation pyramid
+// reaches about 3 * 8 1/8 pixels, but the motion prior confines this matcher to a few pixels around the
+// current reprojection, which is the identity for a new frame: frames 7 degrees apart, e.g. sparse keyframes
+// of a handheld sequence, move 10+ 1/8 pixels). Every level pixel q of i is correlated with the level pixel
+// round(start(q)) + t of j for all integer shifts |t| <= radius; a shift's score is the mean correlation
+// over the pixels that stay inside j (at least `min_overlap` of them). Returns [E,1,2] (1/8 pixels): the best
+// shift where it has at least `min_shift` level pixels and beats the zero shift by `margin`, else 0, so small
+// motions keep the reprojection as the start.
+torch::Tensor GlobalShift(const torch::Tensor& src, const torch::Tensor& dst, const torch::Tensor& start_eighth,
+                          int level, int radius, int min_shift, double margin, double min_overlap) {
+  const int64_t e = src.size(0), k = src.size(1), hl = src.size(2), wl = src.size(3);
+  const int64_t n = hl * wl;
+  const auto opts = start_eighth.options();
+  const auto longs = opts.dtype(torch::kLong);
+  const torch::Tensor volume =
+      torch::bmm(src.reshape({e, k, n}).transpose(1, 2), dst.reshape({e, k, n}));  // [E,N,N]
+  // The start at the level grid: the mean of the 1/8 start over each level pixel's block, in level units.
+  const int64_t s = int64_t{1} << level;
+  torch::Tensor block = start_eighth.permute({0, 3, 1, 2});  // [E,2,h,w]
+  if (s > 1) block = at::avg_pool2d(block.narrow(2, 0, hl * s).narrow(3, 0, wl * s), {s, s}, {s, s});
+  const torch::Tensor centre = ToLevel(block.permute({0, 2, 3, 1}).reshape({e, n, 2}), level).round();
+  const torch::Tensor r = torch::arange(-radius, radius + 1, longs);
+  const int64_t side = 2 * radius + 1;
+  const torch::Tensor tx = r.repeat({side}), ty = r.repeat_interleave(side);  // [S]
+  const torch::Tensor cx = centre.select(-1, 0).to(torch::kLong).unsqueeze(-1) + tx;  // [E,N,S]
+  const torch::Tensor cy = centre.select(-1, 1).to(torch::kLong).unsqueeze(-1) + ty;
+  const torch::Tensor inside = (cx >= 0) & (cx < wl) & (cy >= 0) & (cy < hl);
+  const torch::Tensor index = cy.clamp(0, hl - 1) * wl + cx.clamp(0, wl - 1);
+  const torch::Tensor valid = inside.to(volume.scalar_type());
+  const torch::Tensor corr = volume.gather(-1, index) * valid;  // [E,N,S]
+  const torch::Tensor count = valid.sum(1);                      // [E,S]
+  torch::Tensor score = corr.sum(1) / count.clamp_min(1.0);
+  score = torch::where(count >= min_overlap * static_cast<double>(n), score, torch::full_like(score, -2.0));
+  const torch::Tensor best = score.argmax(-1);  // [E]
+  const torch::Tensor best_score = score.gather(-1, best.unsqueeze(-1)).squeeze(-1);
+  const torch::Tensor zero_score = score.select(-1, radius * side + radius);
+  const torch::Tensor bx = tx.index_select(0, best), by = ty.index_select(0, best);
+  const torch::Tensor use = (best_score > zero_score + margin) & (torch::max(bx.abs(), by.abs()) >= min_shift);
+  const torch::Tensor shift = torch::stack({bx, by}, -1).to(opts.dtype()) * static_cast<double>(s);
+  return torch::where(use.unsqueeze(-1), shift, torch::zeros_like(shift)).view({e, 1, 2});
+}
+
 // Coarse-to-fine correlation search. src/dst: per level [E,K,hl,wl]; src_pts: 1/8 coordinates [E,N,2] where
 // the source descriptor is taken; centre: start of the search in the destination (1/8 coordinates).
 SearchResult Search(const std::vector<torch::Tensor>& src, const std::vector<torch::Tensor>& dst,
@@ -242,6 +284,12 @@ absl::Status CorrelationMatcherOptions::Validate() const {
   if (refine_iterations < 0 || refine_iterations > 50) return bad("refine_iterations must be in [0, 50]");
   if (patch_size < 2 || patch_size > 32) return bad("patch_size must be in [2, 32]");
   if (edge_batch < 1) return bad("edge_batch must be >= 1");
+  if (global_shift_level < -1 || global_shift_level > 5) return bad("global_shift_level must be in [-1, 5]");
+  if (global_shift_radius < 1 || global_shift_radius > 32) return bad("global_shift_radius must be in [1, 32]");
+  if (global_shift_min < 1) return bad("global_shift_min must be >= 1");
+  if (!(global_shift_margin >= 0.0)) return bad("global_shift_margin must be >= 0");
+  if (!(global_shift_min_overlap > 0.0 && global_shift_min_overlap <= 1.0))
+    return bad("global_shift_min_overlap must be in (0, 1]");
   if (!(motion_prior_weight >= 0.0)) return bad("motion_prior_weight must be >= 0");
   if (!(motion_prior_scale > 0.0)) return bad("motion_prior_scale must be > 0");
   if (!(max_step_px > 0.0)) return bad("max_step_px must be > 0");
@@ -395,8 +443,15 @@ absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& reques
       const torch::Tensor p = grid.expand({count, n, 2});
       const torch::Tensor start = coords.narrow(0, begin, count).to(fopts).reshape({count, n, 2});
 
+      torch::Tensor search_start = start;
+      if (options_.global_shift_level >= 0) {
+        const int level = std::min(options_.global_shift_level, levels - 1);
+        search_start = start + GlobalShift(di[level], dj[level], start.view({count, h, w, 2}), level,
+                                           options_.global_shift_radius, options_.global_shift_min,
+                                           options_.global_shift_margin, options_.global_shift_min_overlap);
+      }
       // Forward: coarse-to-fine correlation search, then sub-pixel LK at full resolution.
-      const SearchResult fwd = Search(di, dj, p, start, levels - 1, options_.search_radius,
+      const SearchResult fwd = Search(di, dj, p, search_start, levels - 1, options_.search_radius,
                                       options_.motion_prior_weight, options_.motion_prior_scale);
       const torch::Tensor p_full = EighthToFull(p);
       const RefineResult ref = Refine(gi, gj, p_full, EighthToFull(fwd.best), options_);

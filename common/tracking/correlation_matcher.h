@@ -29,6 +29,15 @@ struct CorrelationMatcherOptions {
   // (EPE p75 4.7 px at 1/8), with it p75 is 0.05 px. Set the weight to 0 for a pure argmax search.
   double motion_prior_weight = 0.3;
   double motion_prior_scale = 4.0;  // (1/8 pixels)
+  // Whole-image shift of the search start (see GlobalShift in the .cc): searched at this pyramid level
+  // (-1 disables) within +-radius level pixels, applied when it has at least `min` level pixels, beats the
+  // zero shift's mean correlation by `margin` and keeps `min_overlap` of the pixels inside j. Level 2 (1/32
+  // resolution) with radius 6 covers +-192 full-resolution pixels.
+  int global_shift_level = 2;
+  int global_shift_radius = 6;
+  int global_shift_min = 2;
+  double global_shift_margin = 0.05;
+  double global_shift_min_overlap = 0.3;
   int centre_window = 17;     // window (full-res pixels, odd) of the local mean removed from the gray channel
   int refine_stages = 3;      // Lucas-Kanade stages, coarse (2^(stages-1) downsampled) to fine (full res)
   int refine_iterations = 4;  // Gauss-Newton iterations per stage

@@ -322,6 +322,56 @@ TEST(CorrelationMatcherTest, IsFiniteAndDeterministicOnBlackAndIdenticalFrames) 
   EXPECT_LT(err.max().item<float>(), 0.05f);
 }
 
+// An image moved by (72, 24) full-resolution pixels (9, 3 at 1/8), far beyond what the motion prior lets the
+// local search reach from the identity: the whole-image shift at the 1/32 level finds it; without it the
+// matches stay near the start.
+TEST(CorrelationMatcherTest, FindsLargeImageShiftsFromTheIdentityWithTheGlobalShift) {
+  Fixture& fx = Fixture::Get();
+  const int dx = 72, dy = 24;
+  const torch::Tensor source = fx.Image(0);
+  torch::Tensor moved = torch::zeros_like(source);
+  moved.narrow(1, dy, kHeight - dy).narrow(2, dx, kWidth - dx)
+      .copy_(source.narrow(1, 0, kHeight - dy).narrow(2, 0, kWidth - dx));
+  const EdgeTruth truth = fx.Truth(0, 0);  // textured flags of frame 0's pixels
+  auto median_error = [&](const CorrelationMatcherOptions& options, int64_t* confident) {
+    auto m = CorrelationMatcher::Create(options);
+    EXPECT_TRUE(m.ok());
+    auto a = (*m)->ComputeFeatures(source);
+    auto b = (*m)->ComputeFeatures(moved);
+    EXPECT_TRUE(a.ok() && b.ok());
+    std::vector<const FrameFeatures*> table = {&*a, &*b};
+    MatchRequest req;
+    req.ii = torch::tensor(std::vector<int64_t>{0}, torch::kLong);
+    req.jj = torch::tensor(std::vector<int64_t>{1}, torch::kLong);
+    req.coords = PixelGrid(1, torch::kCPU);
+    auto res = (*m)->Match(req, table);
+    EXPECT_TRUE(res.ok()) << res.status();
+    const torch::Tensor targets = res->targets[0].contiguous(), weights = res->weights[0].amin(-1);
+    std::vector<double> errors;
+    *confident = 0;
+    for (int y = 0; y + dy / 8 < kH8 - 1; ++y) {
+      for (int x = 0; x + dx / 8 < kW8 - 1; ++x) {
+        if (!truth.textured[y * kW8 + x]) continue;
+        const double ex = targets[y][x][0].item<double>() - (x + dx / 8);
+        const double ey = targets[y][x][1].item<double>() - (y + dy / 8);
+        errors.push_back(std::hypot(ex, ey));
+        if (weights[y][x].item<float>() > 0.5f) ++*confident;
+      }
+    }
+    std::printf("[matcher] shift (%d, %d) px, global shift level %d: EPE median %.3f, %lld confident of %zu\n",
+                dx, dy, options.global_shift_level, Quantile(errors, 0.5), static_cast<long long>(*confident),
+                errors.size());
+    return std::make_pair(Quantile(errors, 0.5), errors.size());
+  };
+  int64_t confident = 0;
+  const auto [with_shift, textured] = median_error(CorrelationMatcherOptions{}, &confident);
+  EXPECT_LT(with_shift, 0.3);
+  EXPECT_GT(confident, static_cast<int64_t>(textured) / 3);
+  CorrelationMatcherOptions local_only;
+  local_only.global_shift_level = -1;
+  EXPECT_GT(median_error(local_only, &confident).first, 2.0);
+}
+
 TEST(CorrelationMatcherTest, MatchesInFloat64LikeFloat32) {
   auto m = MakeMatcher();
   Fixture& fx = Fixture::Get();
