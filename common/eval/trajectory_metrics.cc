@@ -1,5 +1,6 @@
 #include "common/eval/trajectory_metrics.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
@@ -96,6 +97,47 @@ absl::StatusOr<TrajectoryEvaluation> EvaluateTrajectory(const Trajectory& refere
   }
   result.rpe_translation_m = ComputeErrorStatistics(result.rpe_errors_m);
   return result;
+}
+
+absl::StatusOr<std::vector<TrajectorySegment>> EvaluateTrajectorySegments(
+    const Trajectory& reference, const Trajectory& estimate, int64_t segment_poses,
+    const TrajectoryEvaluationOptions& options) {
+  if (segment_poses < 3) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("EvaluateTrajectorySegments: segment_poses must be >= 3, got ", segment_poses));
+  }
+  const int64_t n = static_cast<int64_t>(reference.size());
+  std::vector<TrajectorySegment> segments;
+  for (int64_t first = 0; first < n; first += segment_poses) {
+    int64_t last = std::min(first + segment_poses, n) - 1;
+    if (n - 1 - last < 3) last = n - 1;  // a short remainder joins this piece
+    const Trajectory piece(reference.begin() + first, reference.begin() + last + 1);
+    absl::StatusOr<TimeAssociation> association = AssociateTrajectories(piece, estimate, options.association);
+    if (!association.ok() || association->size() < 3) {
+      TrajectoryEvaluation too_few;  // only the association, so that callers can say how many matched
+      if (association.ok()) too_few.association = *std::move(association);
+      segments.push_back({first, last, /*evaluated=*/false, std::move(too_few)});
+      if (last == n - 1) break;
+      continue;
+    }
+    absl::StatusOr<TrajectoryEvaluation> evaluation = EvaluateTrajectory(piece, estimate, options);
+    if (!evaluation.ok()) {
+      return absl::Status(evaluation.status().code(),
+                          absl::StrCat("reference poses ", first, "-", last, ": ", evaluation.status().message()));
+    }
+    segments.push_back({first, last, /*evaluated=*/true, *std::move(evaluation)});
+    if (last == n - 1) break;
+  }
+  return segments;
+}
+
+ErrorStatistics PooledAte(const std::vector<TrajectorySegment>& segments) {
+  std::vector<double> errors;
+  for (const TrajectorySegment& segment : segments) {
+    if (!segment.evaluated) continue;
+    errors.insert(errors.end(), segment.evaluation.ate_errors_m.begin(), segment.evaluation.ate_errors_m.end());
+  }
+  return ComputeErrorStatistics(errors);
 }
 
 absl::StatusOr<TrajectoryEvaluation> EvaluateTumFiles(const std::string& reference_path,

@@ -68,6 +68,30 @@ absl::StatusOr<TrajectoryEvaluation> EvaluateTrajectory(const Trajectory& refere
                                                         const Trajectory& estimate,
                                                         const TrajectoryEvaluationOptions& options = {});
 
+// One piece of a segmented evaluation: reference poses [first, last] (indices into the reference) and the
+// evaluation of the estimate against them alone (its own alignment).
+struct TrajectorySegment {
+  int64_t first_reference = 0;
+  int64_t last_reference = 0;
+  // False when fewer than 3 estimate poses fall in the piece (e.g. keyframes only): no alignment, left out
+  // of PooledAte.
+  bool evaluated = false;
+  TrajectoryEvaluation evaluation;
+};
+
+// The reference cut into consecutive pieces of `segment_poses` poses (a last piece of fewer than 3 joins the
+// one before), each evaluated with its own alignment. Why: a reference assembled from separately
+// registered fragments has seams that no single rigid alignment follows. Open3D's reconstruction system
+// (the Augmented ICL-NUIM pseudo-ground truth in ../shared/data) registers fragments of 100 frames; its
+// livingroom1 trajectory steps 4.3 cm between frames 99 and 100 where its neighbours step 2.0 cm.
+// Errors as EvaluateTrajectory for any piece, and InvalidArgument for segment_poses < 3.
+absl::StatusOr<std::vector<TrajectorySegment>> EvaluateTrajectorySegments(
+    const Trajectory& reference, const Trajectory& estimate, int64_t segment_poses,
+    const TrajectoryEvaluationOptions& options = {});
+
+// The ATE statistics of all evaluated segments' errors together.
+ErrorStatistics PooledAte(const std::vector<TrajectorySegment>& segments);
+
 // Reads both TUM files (errors name path:line) and evaluates them.
 absl::StatusOr<TrajectoryEvaluation> EvaluateTumFiles(const std::string& reference_path,
                                                       const std::string& estimate_path,

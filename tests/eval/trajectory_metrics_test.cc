@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <vector>
@@ -272,6 +273,53 @@ TEST(TrajectoryMetricsTest, ParsesAlignmentNames) {
   EXPECT_EQ(*ParseTrajectoryAlignment("se3"), TrajectoryAlignment::kSe3);
   EXPECT_EQ(*ParseTrajectoryAlignment("none"), TrajectoryAlignment::kNone);
   EXPECT_FALSE(ParseTrajectoryAlignment("Sim3").ok());
+}
+
+// An estimate that is exact piece by piece, each piece of 10 poses in its own similarity frame (a reference
+// assembled from fragments, seen from the estimate): one alignment leaves large errors, the segmented
+// evaluation none.
+TEST(TrajectoryMetricsTest, SegmentedEvaluationAlignsEachPieceAlone) {
+  const Trajectory reference = RandomTrajectory(25, 5);
+  Trajectory estimate;
+  for (int piece = 0; piece < 3; ++piece) {
+    const Sim3d frame(RotZ(0.3 * piece + 0.1), Eigen::Vector3d(piece, -2.0 * piece, 0.5), 0.5 + 0.4 * piece);
+    const Trajectory part(reference.begin() + 10 * piece,
+                          reference.begin() + std::min<size_t>(10 * piece + 10, reference.size()));
+    const Trajectory moved = Transform(frame, part);
+    estimate.insert(estimate.end(), moved.begin(), moved.end());
+  }
+  const absl::StatusOr<TrajectoryEvaluation> whole = EvaluateTrajectory(reference, estimate);
+  ASSERT_TRUE(whole.ok()) << whole.status();
+  EXPECT_GT(whole->ate_m.rmse, 0.1);
+  const absl::StatusOr<std::vector<TrajectorySegment>> segments =
+      EvaluateTrajectorySegments(reference, estimate, 10);
+  ASSERT_TRUE(segments.ok()) << segments.status();
+  ASSERT_EQ(segments->size(), 3u);
+  EXPECT_EQ((*segments)[1].first_reference, 10);
+  EXPECT_EQ((*segments)[1].last_reference, 19);
+  EXPECT_EQ((*segments)[2].last_reference, 24);
+  const ErrorStatistics pooled = PooledAte(*segments);
+  EXPECT_EQ(pooled.count, 25);
+  EXPECT_LT(pooled.rmse, 1e-9);
+
+  // A remainder of fewer than 3 poses joins the piece before it; pieces shorter than 3 are refused.
+  const Trajectory shorter(reference.begin(), reference.begin() + 22);
+  const absl::StatusOr<std::vector<TrajectorySegment>> joined = EvaluateTrajectorySegments(shorter, shorter, 10);
+  ASSERT_TRUE(joined.ok()) << joined.status();
+  ASSERT_EQ(joined->size(), 2u);
+  EXPECT_EQ(joined->back().last_reference, 21);
+  EXPECT_FALSE(EvaluateTrajectorySegments(reference, estimate, 2).ok());
+
+  // A sparse estimate (every 3rd pose, like keyframes) leaves the last piece with 2 poses unevaluated.
+  Trajectory sparse;
+  for (size_t k = 0; k < estimate.size(); k += 3) sparse.push_back(estimate[k]);
+  const absl::StatusOr<std::vector<TrajectorySegment>> few = EvaluateTrajectorySegments(reference, sparse, 10);
+  ASSERT_TRUE(few.ok()) << few.status();
+  ASSERT_EQ(few->size(), 3u);
+  EXPECT_TRUE((*few)[0].evaluated && (*few)[1].evaluated);
+  EXPECT_FALSE((*few)[2].evaluated);
+  EXPECT_EQ((*few)[2].evaluation.matched(), 2);
+  EXPECT_EQ(PooledAte(*few).count, 7);
 }
 
 TEST(TrajectoryMetricsTest, EvaluatesRealTumGroundTruthAgainstItsFrameSubset) {

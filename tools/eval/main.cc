@@ -3,7 +3,7 @@
 // JSON); errors go to stderr with a non-zero exit code.
 //
 //   hislam_eval ate   --gt GT.txt|GT.log --est EST.txt [--align sim3|se3|none] [--max-dt 0.01]
-//                     [--gt-fps 30] [--json FILE]
+//                     [--gt-fps 30] [--segment-frames N] [--json FILE]
 //   hislam_eval mesh  --est EST.ply --gt GT.ply [--samples 200000] [--threshold 0.05] [--transform T.txt]
 //                     [--seed 0] [--json FILE]
 //   hislam_eval depth --est DIR --gt DIR [--est-scale 6553.5] [--gt-scale 6553.5] [--per-file] [--json FILE]
@@ -81,6 +81,7 @@ struct AteArgs {
   double max_dt = 0.01;
   double t_offset = 0.0;
   double gt_fps = 30.0;  // timestamps of a Redwood .log reference: frame index / fps
+  int64_t segment_frames = 0;  // > 0: also the ATE with each piece of this many reference poses aligned alone
 };
 
 absl::StatusOr<Trajectory> ReadReference(const AteArgs& args) {
@@ -117,6 +118,27 @@ int RunAte(const AteArgs& args) {
   std::printf("rpe_trans_mean_m %s\n", Num(rpe.count > 0 ? rpe.mean : nan).c_str());
   std::printf("rpe_pairs %lld\n", static_cast<long long>(rpe.count));
 
+  std::string segments_json;
+  if (args.segment_frames > 0) {
+    absl::StatusOr<std::vector<TrajectorySegment>> segments =
+        EvaluateTrajectorySegments(*reference, *estimate, args.segment_frames, options);
+    if (!segments.ok()) return Fail("ate", segments.status());
+    for (const TrajectorySegment& segment : *segments) {
+      const double rmse = segment.evaluated ? segment.evaluation.ate_m.rmse : std::nan("");
+      std::printf("segment_ate_rmse_m %lld-%lld %s matched %lld\n",
+                  static_cast<long long>(segment.first_reference), static_cast<long long>(segment.last_reference),
+                  Num(rmse).c_str(), static_cast<long long>(segment.evaluation.matched()));
+      absl::StrAppend(&segments_json, segments_json.empty() ? "" : ", ", "{\"first_reference\": ",
+                      segment.first_reference, ", \"last_reference\": ", segment.last_reference,
+                      ", \"matched\": ", segment.evaluation.matched(), ", \"ate_m\": ",
+                      segment.evaluated ? StatsJson(segment.evaluation.ate_m) : std::string("null"), "}");
+    }
+    const ErrorStatistics pooled = PooledAte(*segments);
+    std::printf("segments_ate_rmse_m %s\n", Num(pooled.rmse).c_str());
+    segments_json = absl::StrCat(", \"segment_frames\": ", args.segment_frames, ", \"segments\": [",
+                                 segments_json, "], \"segments_ate_m\": ", StatsJson(pooled));
+  }
+
   const Eigen::Matrix4d t = result->reference_from_estimate.Matrix();
   std::string matrix;
   for (int r = 0; r < 4; ++r) {
@@ -129,7 +151,7 @@ int RunAte(const AteArgs& args) {
                    ", \"reference_poses\": ", result->reference_poses,
                    ", \"estimate_poses\": ", result->estimate_poses, ", \"matched\": ", result->matched(),
                    ", \"scale\": ", JsonNum(result->scale()), ", \"reference_from_estimate\": [", matrix,
-                   "], \"ate_m\": ", StatsJson(ate), ", \"rpe_translation_m\": ", StatsJson(rpe), "}");
+                   "], \"ate_m\": ", StatsJson(ate), ", \"rpe_translation_m\": ", StatsJson(rpe), segments_json, "}");
   if (absl::Status status = WriteJson(args.json, json); !status.ok()) return Fail("ate", status);
   return 0;
 }
@@ -244,6 +266,11 @@ int main(int argc, char** argv) {
       ->add_option("--max-dt", ate.max_dt, "max. timestamp difference for association, s (evo --t_max_diff)")
       ->capture_default_str();
   ate_cmd->add_option("--t-offset", ate.t_offset, "seconds added to the estimate's stamps (evo --t_offset)")
+      ->capture_default_str();
+  ate_cmd
+      ->add_option("--segment-frames", ate.segment_frames,
+                   "also the ATE with the reference cut into pieces of this many poses, each aligned alone "
+                   "(references assembled from fragments, e.g. Open3D's 100-frame fragments); 0: off")
       ->capture_default_str();
   ate_cmd->add_option("--json", ate.json, "also write the results as JSON to this file");
 
