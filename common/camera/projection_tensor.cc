@@ -1,5 +1,7 @@
 #include "common/camera/projection_tensor.h"
 
+#include <ATen/ATen.h>
+
 #include <algorithm>
 #include <cmath>
 #include <vector>
@@ -65,6 +67,21 @@ absl::Status TorchError(const char* function, const c10::Error& error) {
 }
 
 }  // namespace
+
+torch::Tensor SampleBilinear(const torch::Tensor& maps, const torch::Tensor& points, SamplePadding padding) {
+  // grid_sample's normalised coordinates with align_corners: -1 and 1 are the centres of the edge pixels.
+  const double sx = 2.0 / static_cast<double>(std::max<int64_t>(maps.size(3) - 1, 1));
+  const double sy = 2.0 / static_cast<double>(std::max<int64_t>(maps.size(2) - 1, 1));
+  const int64_t batch = points.size(0);
+  const torch::Tensor flat = points.reshape({batch, -1, 1, 2});
+  const torch::Tensor grid = torch::stack({flat.select(-1, 0) * sx - 1.0, flat.select(-1, 1) * sy - 1.0}, -1);
+  const torch::Tensor samples = at::grid_sampler(maps, grid, /*bilinear*/ 0,
+                                                 padding == SamplePadding::kBorder ? 1 : 0,
+                                                 /*align_corners=*/true);  // [B, C, M, 1]
+  std::vector<int64_t> shape = {batch, maps.size(1)};
+  for (int64_t d = 1; d + 1 < points.dim(); ++d) shape.push_back(points.size(d));
+  return samples.reshape(shape);
+}
 
 absl::StatusOr<torch::Tensor> PixelGrid(int64_t height, int64_t width, torch::Device device,
                                         torch::ScalarType dtype) {

@@ -32,6 +32,13 @@ absl::StatusOr<torch::Tensor> PixelGrid(int64_t height, int64_t width, torch::De
 torch::Tensor IntrinsicsTensor(const PinholeIntrinsics& intrinsics, torch::Device device = torch::kCPU,
                                torch::ScalarType dtype = torch::kFloat32);
 
+// Bilinear samples of maps [B, C, H, W] at pixel positions points [B, ..., 2] (u, v in the convention above)
+// -> [B, C, ...]. Outside the map: zeros (kZeros) or the nearest border value (kBorder). The caller keeps
+// shapes, device and dtype consistent (torch checks them; this is a thin wrapper over grid sampling with
+// pixel-centre coordinates, which the matchers and the frontend use on their own tensors).
+enum class SamplePadding { kZeros, kBorder };
+torch::Tensor SampleBilinear(const torch::Tensor& maps, const torch::Tensor& points, SamplePadding padding);
+
 struct BackProjection {
   // [..., 4] = (x, y, 1, inverse_depth) with x = (u - cx) / fx, y = (v - cy) / fy: the point (x, y, 1) / d up
   // to scale, finite also at d = 0 (points at infinity); rigid motions act on it as [R t; 0 1].

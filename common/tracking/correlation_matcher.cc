@@ -19,16 +19,6 @@ torch::Tensor Ramp(const torch::Tensor& x, double low, double high) {
   return ((x - low) / std::max(high - low, 1e-12)).clamp(0.0, 1.0);
 }
 
-// Bilinear samples of map [E,C,Hm,Wm] at pixel coordinates pts [E,N,2] (pixel centres at integers) ->
-// [E,C,N]. padding_mode 0 = zeros, 1 = border.
-torch::Tensor Sample(const torch::Tensor& map, const torch::Tensor& pts, int64_t padding_mode) {
-  const double sx = 2.0 / static_cast<double>(std::max<int64_t>(map.size(3) - 1, 1));
-  const double sy = 2.0 / static_cast<double>(std::max<int64_t>(map.size(2) - 1, 1));
-  const torch::Tensor grid =
-      torch::stack({pts.select(-1, 0) * sx - 1.0, pts.select(-1, 1) * sy - 1.0}, -1).unsqueeze(2);
-  return at::grid_sampler(map, grid, /*bilinear*/ 0, padding_mode, /*align_corners=*/true).squeeze(-1);
-}
-
 // Coordinates of a finer grid -> a grid downsampled 2^level times by average pooling (pixel centres at
 // integers on both): x_coarse = (x_fine - (2^l - 1) / 2) / 2^l.
 torch::Tensor ToLevel(const torch::Tensor& pts, int level) {
@@ -165,7 +155,8 @@ SearchResult Search(const std::vector<torch::Tensor>& src, const std::vector<tor
   SearchResult out;
   for (int level = top_level; level >= 0; --level) {
     const double s = static_cast<double>(1 << level);
-    const torch::Tensor a = Sample(src[level], ToLevel(src_pts, level), 0);  // [E,K,N]
+    const torch::Tensor a =
+        SampleBilinear(src[level], ToLevel(src_pts, level), SamplePadding::kZeros);  // [E,K,N]
     const int64_t hl = dst[level].size(2), wl = dst[level].size(3);
     const torch::Tensor volume = CorrelationVolume(a, dst[level]);
     const torch::Tensor cand = centre.unsqueeze(2) + s * offsets;  // [E,N,M,2]
@@ -228,7 +219,8 @@ RefineResult Refine(const std::vector<torch::Tensor>& tmpl, const std::vector<to
   const int stages = static_cast<int>(std::min(tmpl.size(), target.size()));
   for (int stage = std::min(o.refine_stages, stages) - 1; stage >= 0; --stage) {
     const torch::Tensor t =
-        Sample(tmpl[stage], patch_points(ToLevel(tmpl_pts, stage)), 1).view({e, 3, n, pp});
+        SampleBilinear(tmpl[stage], patch_points(ToLevel(tmpl_pts, stage)), SamplePadding::kBorder)
+            .view({e, 3, n, pp});
     const torch::Tensor t0 = t.select(1, 0) - t.select(1, 0).mean(-1, true);
     const torch::Tensor gx = t.select(1, 1), gy = t.select(1, 2);
     const torch::Tensor a = gx.pow(2).sum(-1), b = (gx * gy).sum(-1), c = gy.pow(2).sum(-1);
@@ -238,7 +230,8 @@ RefineResult Refine(const std::vector<torch::Tensor>& tmpl, const std::vector<to
     torch::Tensor q = ToLevel(pos, stage);
     torch::Tensor i0;
     for (int it = 0; it <= o.refine_iterations; ++it) {
-      const torch::Tensor img = Sample(target[stage].narrow(1, 0, 1), patch_points(q), 1).view({e, n, pp});
+      const torch::Tensor img =
+          SampleBilinear(target[stage].narrow(1, 0, 1), patch_points(q), SamplePadding::kBorder).view({e, n, pp});
       i0 = img - img.mean(-1, true);
       if (it == o.refine_iterations) break;
       // Gain compensation so exposure changes do not bias the step.
@@ -444,7 +437,7 @@ absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& reques
       const torch::Tensor start = coords.narrow(0, begin, count).to(fopts).reshape({count, n, 2});
 
       torch::Tensor search_start = start;
-      if (options_.global_shift_level >= 0) {
+      if (options_.global_shift_level >= 0 && request.search_whole_image) {
         const int level = std::min(options_.global_shift_level, levels - 1);
         search_start = start + GlobalShift(di[level], dj[level], start.view({count, h, w, 2}), level,
                                            options_.global_shift_radius, options_.global_shift_min,

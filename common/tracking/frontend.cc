@@ -485,18 +485,13 @@ absl::Status Frontend::InitializeFromTwoViews() {
   torch::Tensor location = grid.clone();
   torch::Tensor inside = torch::ones({h, w}, grid.options().dtype(torch::kBool));
   std::vector<torch::Tensor> locations, insides;
-  const double sx = 2.0 / static_cast<double>(std::max<int64_t>(w - 1, 1));
-  const double sy = 2.0 / static_cast<double>(std::max<int64_t>(h - 1, 1));
   for (int64_t k = 1; k < n; ++k) {
     const MatchResult& match = warmup_matches_[k];
     if (!match.targets.defined()) return absl::FailedPreconditionError("two-view init: a warm-up match is empty");
     const torch::Tensor map = match.targets[0].to(options_.dtype).permute({2, 0, 1}).unsqueeze(0);
-    const torch::Tensor sample_grid =
-        torch::stack({location.select(-1, 0) * sx - 1.0, location.select(-1, 1) * sy - 1.0}, -1).unsqueeze(0);
     inside = inside & (location.select(-1, 0) >= 0) & (location.select(-1, 0) <= w - 1) &
              (location.select(-1, 1) >= 0) & (location.select(-1, 1) <= h - 1);
-    location = at::grid_sampler(map, sample_grid, /*bilinear*/ 0, /*border*/ 1, /*align_corners=*/true)[0]
-                   .permute({1, 2, 0});
+    location = SampleBilinear(map, location.unsqueeze(0), SamplePadding::kBorder)[0].permute({1, 2, 0});
     locations.push_back(location);
     insides.push_back(inside);
   }

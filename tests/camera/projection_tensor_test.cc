@@ -67,6 +67,32 @@ TEST_P(ProjectionTensorTest, PixelGridHoldsColumnAndRow) {
   EXPECT_FALSE(PixelGrid(3, 5, device(), torch::kInt32).ok());
 }
 
+// A map linear in (u, v) is reproduced exactly at fractional positions inside (bilinear, pixel centres at
+// integers); outside, zeros padding gives 0 and border padding the nearest edge value.
+TEST_P(ProjectionTensorTest, SampleBilinearReadsPixelCentresAndPads) {
+  const int64_t h = 4, w = 6;
+  const torch::Tensor grid = *PixelGrid(h, w, device(), dtype());
+  // Channel 0: 2u + 3v + 1; channel 1: constant 5. maps [1, 2, h, w].
+  const torch::Tensor maps = torch::stack({2.0 * grid.select(-1, 0) + 3.0 * grid.select(-1, 1) + 1.0,
+                                           torch::full({h, w}, 5.0, options())})
+                                 .unsqueeze(0);
+  const torch::Tensor points = torch::tensor({{{0.0, 0.0}, {2.25, 1.5}, {5.0, 3.0}, {-3.0, 1.0}}}, options());
+  const torch::Tensor zeros = SampleBilinear(maps, points, SamplePadding::kZeros).to(torch::kCPU, torch::kFloat64);
+  const torch::Tensor border = SampleBilinear(maps, points, SamplePadding::kBorder).to(torch::kCPU, torch::kFloat64);
+  ASSERT_EQ(zeros.sizes(), torch::IntArrayRef({1, 2, 4}));
+  const double tol = pixel_tolerance();
+  EXPECT_NEAR(zeros[0][0][0].item<double>(), 1.0, tol);
+  EXPECT_NEAR(zeros[0][0][1].item<double>(), 2.0 * 2.25 + 3.0 * 1.5 + 1.0, tol);
+  EXPECT_NEAR(zeros[0][0][2].item<double>(), 2.0 * 5 + 3.0 * 3 + 1.0, tol);
+  EXPECT_NEAR(zeros[0][1][1].item<double>(), 5.0, tol);
+  EXPECT_NEAR(zeros[0][0][3].item<double>(), 0.0, tol);   // 3 pixels left of the map
+  EXPECT_NEAR(border[0][0][3].item<double>(), 4.0, tol);  // the value at (0, 1)
+  EXPECT_NEAR(border[0][1][3].item<double>(), 5.0, tol);
+  // Points of any batch shape: [1, 2, 2, 2] -> [1, 2, 2, 2].
+  EXPECT_EQ(SampleBilinear(maps, points.view({1, 2, 2, 2}), SamplePadding::kZeros).sizes(),
+            torch::IntArrayRef({1, 2, 2, 2}));
+}
+
 TEST_P(ProjectionTensorTest, BackProjectThenProjectRoundTrips) {
   // Grid [H, W, 2] with per-camera inverse depths [N, H, W] and intrinsics [N, 4].
   const int64_t height = 48, width = 64;
