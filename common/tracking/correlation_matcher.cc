@@ -437,7 +437,7 @@ absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& reques
       const torch::Tensor start = coords.narrow(0, begin, count).to(fopts).reshape({count, n, 2});
 
       torch::Tensor search_start = start;
-      if (options_.global_shift_level >= 0 && request.search_whole_image) {
+      if (options_.global_shift_level >= 0) {
         const int level = std::min(options_.global_shift_level, levels - 1);
         search_start = start + GlobalShift(di[level], dj[level], start.view({count, h, w, 2}), level,
                                            options_.global_shift_radius, options_.global_shift_min,

@@ -54,11 +54,6 @@ struct MatchRequest {
   // Optional [E,h,w,2]: the targets of the previous update of these edges (the learned operator's motion
   // features); undefined when there is none. The weight-free matcher ignores it.
   torch::Tensor previous_targets;
-  // True when coords carry no geometric prediction (the pixel grid, or a previous frame's match: the motion
-  // filter); the weight-free matcher may then re-centre its search on a whole-image shift
-  // (CorrelationMatcherOptions::global_shift_level). False for reprojections by the BA's poses and depths,
-  // which the search must stay near. The learned operator ignores it.
-  bool search_whole_image = false;
 };
 
 struct MatchResult {

@@ -51,7 +51,6 @@ absl::StatusOr<MotionCheck> MotionFilter::Check(const torch::Tensor& image,
     request.ii = torch::zeros({1}, longs);
     request.jj = torch::ones({1}, longs);
     request.coords = grid.unsqueeze(0);
-    request.search_whole_image = true;  // no pose yet: frames far apart move beyond the local search
     if (previous != nullptr && previous->targets.defined() &&
         previous->targets.sizes() == request.coords.sizes()) {
       const torch::Tensor targets = previous->targets.to(grid.options());

@@ -64,10 +64,9 @@ refine_passes: 3
 
 # Matcher search: weight of the quadratic penalty on the distance from the current reprojection.
 motion_prior_weight: 0.3
-# Whole-image shift of the motion filter's search start (a new frame, no pose yet), searched at this pyramid
-# level (1/32 resolution; -1 disables) within +-radius level pixels; used where it beats the zero shift's
-# mean correlation by the margin and is at least 2 level pixels (frames far apart, e.g. a new frame 7
-# degrees from the last keyframe).
+# Whole-image shift of the matcher's search start, searched at this pyramid level (1/32 resolution; -1
+# disables) within +-radius level pixels; used where it beats the zero shift's mean correlation by the margin
+# and is at least 2 level pixels (frames far apart, e.g. a new frame 7 degrees from the last keyframe).
 global_shift_level: 2
 global_shift_radius: 6
 global_shift_margin: 0.05

@@ -344,7 +344,6 @@ TEST(CorrelationMatcherTest, FindsLargeImageShiftsFromTheIdentityWithTheGlobalSh
     req.ii = torch::tensor(std::vector<int64_t>{0}, torch::kLong);
     req.jj = torch::tensor(std::vector<int64_t>{1}, torch::kLong);
     req.coords = PixelGrid(1, torch::kCPU);
-    req.search_whole_image = true;
     auto res = (*m)->Match(req, table);
     EXPECT_TRUE(res.ok()) << res.status();
     const torch::Tensor targets = res->targets[0].contiguous(), weights = res->weights[0].amin(-1);

@@ -75,7 +75,6 @@ TEST(RealPairTest, TwoViewGeometryOfMatchedTumPairsAgreesWithMocap) {
     request.ii = torch::tensor({int64_t{i}}, torch::kLong);
     request.jj = torch::tensor({int64_t{j}}, torch::kLong);
     request.coords = PixelGrid(h, w, torch::kCPU, torch::kFloat)->unsqueeze(0).contiguous();
-    request.search_whole_image = true;  // as the motion filter asks (no pose yet)
     auto match = (*matcher)->Match(request, table);
     ASSERT_TRUE(match.ok()) << match.status();
     const torch::Tensor flow = match->targets[0] - request.coords[0];
