@@ -106,26 +106,41 @@ absl::StatusOr<std::vector<TrajectorySegment>> EvaluateTrajectorySegments(
     return absl::InvalidArgumentError(
         absl::StrCat("EvaluateTrajectorySegments: segment_poses must be >= 3, got ", segment_poses));
   }
+  // One association over the whole trajectories (as EvaluateTrajectory makes it), then the matched pairs
+  // split by reference index: associating each piece alone would iterate the other side when the estimate is
+  // the denser one and could count an estimate pose twice.
+  ASSIGN_OR_RETURN(const TimeAssociation association,
+                   AssociateTrajectories(reference, estimate, options.association));
+  TrajectoryEvaluationOptions piece_options = options;
+  piece_options.association.time_offset_s = 0.0;  // the pieces below carry the reference's stamps
   const int64_t n = static_cast<int64_t>(reference.size());
   std::vector<TrajectorySegment> segments;
   for (int64_t first = 0; first < n; first += segment_poses) {
     int64_t last = std::min(first + segment_poses, n) - 1;
     if (n - 1 - last < 3) last = n - 1;  // a short remainder joins this piece
-    const Trajectory piece(reference.begin() + first, reference.begin() + last + 1);
-    absl::StatusOr<TimeAssociation> association = AssociateTrajectories(piece, estimate, options.association);
-    if (!association.ok() || association->size() < 3) {
-      TrajectoryEvaluation too_few;  // only the association, so that callers can say how many matched
-      if (association.ok()) too_few.association = *std::move(association);
-      segments.push_back({first, last, /*evaluated=*/false, std::move(too_few)});
-      if (last == n - 1) break;
-      continue;
+    TrajectorySegment segment{first, last, /*evaluated=*/false, TrajectoryEvaluation()};
+    Trajectory piece_reference, piece_estimate;
+    for (size_t k = 0; k < association.size(); ++k) {
+      const int64_t r = association.reference_indices[k];
+      if (r < first || r > last) continue;
+      piece_reference.push_back(reference[r]);
+      piece_estimate.push_back({reference[r].timestamp_ns, estimate[association.estimate_indices[k]].world_from_camera});
+      segment.evaluation.association.reference_indices.push_back(r);
+      segment.evaluation.association.estimate_indices.push_back(association.estimate_indices[k]);
     }
-    absl::StatusOr<TrajectoryEvaluation> evaluation = EvaluateTrajectory(piece, estimate, options);
-    if (!evaluation.ok()) {
-      return absl::Status(evaluation.status().code(),
-                          absl::StrCat("reference poses ", first, "-", last, ": ", evaluation.status().message()));
+    if (piece_reference.size() >= 3) {
+      absl::StatusOr<TrajectoryEvaluation> evaluation =
+          EvaluateTrajectory(piece_reference, piece_estimate, piece_options);
+      if (!evaluation.ok()) {
+        return absl::Status(evaluation.status().code(), absl::StrCat("reference poses ", first, "-", last, ": ",
+                                                                     evaluation.status().message()));
+      }
+      const TimeAssociation pairs = std::move(segment.evaluation.association);
+      segment.evaluation = *std::move(evaluation);
+      segment.evaluation.association = pairs;  // indices into the whole trajectories
+      segment.evaluated = true;
     }
-    segments.push_back({first, last, /*evaluated=*/true, *std::move(evaluation)});
+    segments.push_back(std::move(segment));
     if (last == n - 1) break;
   }
   return segments;

@@ -279,7 +279,8 @@ absl::Status CorrelationMatcherOptions::Validate() const {
   if (edge_batch < 1) return bad("edge_batch must be >= 1");
   if (global_shift_level < -1 || global_shift_level > 5) return bad("global_shift_level must be in [-1, 5]");
   if (global_shift_radius < 1 || global_shift_radius > 32) return bad("global_shift_radius must be in [1, 32]");
-  if (global_shift_min < 1) return bad("global_shift_min must be >= 1");
+  if (global_shift_min < 1 || global_shift_min > global_shift_radius)
+    return bad("global_shift_min must be in [1, global_shift_radius]");
   if (!(global_shift_margin >= 0.0)) return bad("global_shift_margin must be >= 0");
   if (!(global_shift_min_overlap > 0.0 && global_shift_min_overlap <= 1.0))
     return bad("global_shift_min_overlap must be in (0, 1]");

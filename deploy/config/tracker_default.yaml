@@ -66,7 +66,10 @@ refine_passes: 3
 motion_prior_weight: 0.3
 # Whole-image shift of the matcher's search start, searched at this pyramid level (1/32 resolution; -1
 # disables) within +-radius level pixels; used where it beats the zero shift's mean correlation by the margin
-# and is at least 2 level pixels (frames far apart, e.g. a new frame 7 degrees from the last keyframe).
+# and is at least global_shift_min level pixels with global_shift_min_overlap of the pixels still inside the
+# other image (frames far apart, e.g. a new frame 7 degrees from the last keyframe).
 global_shift_level: 2
 global_shift_radius: 6
 global_shift_margin: 0.05
+global_shift_min: 2
+global_shift_min_overlap: 0.3

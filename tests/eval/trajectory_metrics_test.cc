@@ -320,6 +320,16 @@ TEST(TrajectoryMetricsTest, SegmentedEvaluationAlignsEachPieceAlone) {
   EXPECT_FALSE((*few)[2].evaluated);
   EXPECT_EQ((*few)[2].evaluation.matched(), 2);
   EXPECT_EQ(PooledAte(*few).count, 7);
+
+  // A reference sparser than the estimate (every 3rd pose; mocap is the denser one in practice, either side
+  // may be): the pieces use the pairs of the one whole association, each reference pose once.
+  Trajectory coarse;
+  for (size_t k = 0; k < reference.size(); k += 3) coarse.push_back(reference[k]);
+  const absl::StatusOr<TrajectoryEvaluation> coarse_whole = EvaluateTrajectory(coarse, estimate);
+  const absl::StatusOr<std::vector<TrajectorySegment>> coarse_pieces =
+      EvaluateTrajectorySegments(coarse, estimate, 3);
+  ASSERT_TRUE(coarse_whole.ok() && coarse_pieces.ok()) << coarse_pieces.status();
+  EXPECT_EQ(PooledAte(*coarse_pieces).count, coarse_whole->matched());
 }
 
 TEST(TrajectoryMetricsTest, EvaluatesRealTumGroundTruthAgainstItsFrameSubset) {

@@ -30,7 +30,6 @@ struct RealPairs {
 
 absl::StatusOr<RealPairs> LoadTum() {
   const std::string folder = std::string(HISLAM_SHARED_DATA_DIR) + "/tum_fr3_long_office_17";
-  if (!std::filesystem::exists(folder + "/rgb.txt")) return absl::NotFoundError(folder);
   auto reader = CreateDatasetReader("tum", folder, DatasetOptions());
   if (!reader.ok()) return reader.status();
   auto geometry = ComputeResizeGeometry(640, 480);
@@ -50,8 +49,9 @@ absl::StatusOr<RealPairs> LoadTum() {
 }
 
 TEST(RealPairTest, TwoViewGeometryOfMatchedTumPairsAgreesWithMocap) {
+  const std::string folder = std::string(HISLAM_SHARED_DATA_DIR) + "/tum_fr3_long_office_17";
+  if (!std::filesystem::exists(folder + "/rgb.txt")) GTEST_SKIP() << "shared data absent: " << folder;
   auto data = LoadTum();
-  if (absl::IsNotFound(data.status())) GTEST_SKIP() << "shared data absent: " << data.status();
   ASSERT_TRUE(data.ok()) << data.status();
   auto matcher = CorrelationMatcher::Create(CorrelationMatcherOptions{});
   ASSERT_TRUE(matcher.ok());

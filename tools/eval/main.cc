@@ -134,9 +134,10 @@ int RunAte(const AteArgs& args) {
                       segment.evaluated ? StatsJson(segment.evaluation.ate_m) : std::string("null"), "}");
     }
     const ErrorStatistics pooled = PooledAte(*segments);
-    std::printf("segments_ate_rmse_m %s\n", Num(pooled.rmse).c_str());
+    std::printf("segments_ate_rmse_m %s\n", Num(pooled.count > 0 ? pooled.rmse : std::nan("")).c_str());
     segments_json = absl::StrCat(", \"segment_frames\": ", args.segment_frames, ", \"segments\": [",
-                                 segments_json, "], \"segments_ate_m\": ", StatsJson(pooled));
+                                 segments_json, "], \"segments_ate_m\": ",
+                                 pooled.count > 0 ? StatsJson(pooled) : std::string("null"));
   }
 
   const Eigen::Matrix4d t = result->reference_from_estimate.Matrix();
@@ -271,7 +272,13 @@ int main(int argc, char** argv) {
       ->add_option("--segment-frames", ate.segment_frames,
                    "also the ATE with the reference cut into pieces of this many poses, each aligned alone "
                    "(references assembled from fragments, e.g. Open3D's 100-frame fragments); 0: off")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::Validator(
+          [](std::string& value) {
+            const long long n = std::atoll(value.c_str());
+            return n == 0 || n >= 3 ? std::string() : std::string("must be 0 or at least 3");
+          },
+          "0 or >= 3"));
   ate_cmd->add_option("--json", ate.json, "also write the results as JSON to this file");
 
   MeshArgs mesh;
