@@ -120,26 +120,26 @@ absl::StatusOr<std::vector<TrajectorySegment>> EvaluateTrajectorySegments(
     if (n - 1 - last < 3) last = n - 1;  // a short remainder joins this piece
     TrajectorySegment segment{first, last, /*evaluated=*/false, TrajectoryEvaluation()};
     Trajectory piece_reference, piece_estimate;
+    TimeAssociation pairs;  // indices into the whole trajectories
     for (size_t k = 0; k < association.size(); ++k) {
-      const int64_t r = association.reference_indices[k];
+      const int64_t r = association.reference_indices[k], e = association.estimate_indices[k];
       if (r < first || r > last) continue;
       piece_reference.push_back(reference[r]);
-      piece_estimate.push_back({reference[r].timestamp_ns, estimate[association.estimate_indices[k]].world_from_camera});
-      segment.evaluation.association.reference_indices.push_back(r);
-      segment.evaluation.association.estimate_indices.push_back(association.estimate_indices[k]);
+      piece_estimate.push_back({reference[r].timestamp_ns, estimate[e].world_from_camera});
+      pairs.reference_indices.push_back(r);
+      pairs.estimate_indices.push_back(e);
     }
     if (piece_reference.size() >= 3) {
       absl::StatusOr<TrajectoryEvaluation> evaluation =
           EvaluateTrajectory(piece_reference, piece_estimate, piece_options);
       if (!evaluation.ok()) {
-        return absl::Status(evaluation.status().code(), absl::StrCat("reference poses ", first, "-", last, ": ",
-                                                                     evaluation.status().message()));
+        return absl::Status(evaluation.status().code(), absl::StrCat("reference poses ", first, "-", last,
+                                                                     ": ", evaluation.status().message()));
       }
-      const TimeAssociation pairs = std::move(segment.evaluation.association);
       segment.evaluation = *std::move(evaluation);
-      segment.evaluation.association = pairs;  // indices into the whole trajectories
       segment.evaluated = true;
     }
+    segment.evaluation.association = std::move(pairs);
     segments.push_back(std::move(segment));
     if (last == n - 1) break;
   }

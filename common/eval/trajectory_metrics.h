@@ -81,8 +81,9 @@ struct TrajectorySegment {
 
 // The reference cut into consecutive pieces of `segment_poses` poses (a last piece of fewer than 3 joins the
 // one before), each evaluated with its own alignment on the pairs of one association of the whole
-// trajectories that fall in it (TrajectorySegment::evaluation.association indexes the whole trajectories). Why: a reference assembled from separately
-// registered fragments has seams that no single rigid alignment follows. Open3D's reconstruction system
+// trajectories that fall in it (TrajectorySegment::evaluation.association indexes the whole trajectories).
+// Why: a reference assembled from separately registered fragments has seams that no single rigid alignment
+// follows. Open3D's reconstruction system
 // (the Augmented ICL-NUIM pseudo-ground truth in ../shared/data) registers fragments of 100 frames; its
 // livingroom1 trajectory steps 4.3 cm between frames 99 and 100 where its neighbours step 2.0 cm.
 // Errors as EvaluateTrajectory for any piece, and InvalidArgument for segment_poses < 3.
