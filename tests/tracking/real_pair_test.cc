@@ -28,8 +28,7 @@ struct RealPairs {
   std::vector<torch::Tensor> images;
 };
 
-absl::StatusOr<RealPairs> LoadTum() {
-  const std::string folder = std::string(HISLAM_SHARED_DATA_DIR) + "/tum_fr3_long_office_17";
+absl::StatusOr<RealPairs> LoadTum(const std::string& folder) {
   auto reader = CreateDatasetReader("tum", folder, DatasetOptions());
   if (!reader.ok()) return reader.status();
   auto geometry = ComputeResizeGeometry(640, 480);
@@ -51,7 +50,7 @@ absl::StatusOr<RealPairs> LoadTum() {
 TEST(RealPairTest, TwoViewGeometryOfMatchedTumPairsAgreesWithMocap) {
   const std::string folder = std::string(HISLAM_SHARED_DATA_DIR) + "/tum_fr3_long_office_17";
   if (!std::filesystem::exists(folder + "/rgb.txt")) GTEST_SKIP() << "shared data absent: " << folder;
-  auto data = LoadTum();
+  auto data = LoadTum(folder);
   ASSERT_TRUE(data.ok()) << data.status();
   auto matcher = CorrelationMatcher::Create(CorrelationMatcherOptions{});
   ASSERT_TRUE(matcher.ok());
@@ -65,7 +64,7 @@ TEST(RealPairTest, TwoViewGeometryOfMatchedTumPairsAgreesWithMocap) {
   for (const FrameFeatures& f : features) table.push_back(&f);
   const int64_t h = 384 / 8, w = 512 / 8;
   const PinholeIntrinsics k8 = ScaleIntrinsics(data->intrinsics, 1.0 / 8, 1.0 / 8);
-  const torch::Tensor intrinsics8 = torch::tensor({k8.fx, k8.fy, k8.cx, k8.cy}, torch::kDouble);
+  const torch::Tensor intrinsics8 = IntrinsicsTensor(k8, torch::kCPU, torch::kDouble);
   const std::vector<std::pair<int, int>> pairs = {{1, 2}, {2, 3}, {3, 4}, {1, 3}, {8, 9}, {9, 10}};
   std::vector<double> rotation_errors;
   for (auto [i, j] : pairs) {
