@@ -75,9 +75,9 @@ torch::Tensor SampleBilinear(const torch::Tensor& maps, const torch::Tensor& poi
   const int64_t batch = points.size(0);
   const torch::Tensor flat = points.reshape({batch, -1, 1, 2});
   const torch::Tensor grid = torch::stack({flat.select(-1, 0) * sx - 1.0, flat.select(-1, 1) * sy - 1.0}, -1);
-  const torch::Tensor samples = at::grid_sampler(maps, grid, /*bilinear*/ 0,
-                                                 padding == SamplePadding::kBorder ? 1 : 0,
-                                                 /*align_corners=*/true);  // [B, C, M, 1]
+  const torch::Tensor samples =
+      at::grid_sampler(maps, grid, /*bilinear*/ 0, padding == SamplePadding::kBorder ? 1 : 0,
+                       /*align_corners=*/true);  // [B, C, M, 1]
   std::vector<int64_t> shape = {batch, maps.size(1)};
   for (int64_t d = 1; d + 1 < points.dim(); ++d) shape.push_back(points.size(d));
   return samples.reshape(shape);

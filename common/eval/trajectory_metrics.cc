@@ -150,7 +150,8 @@ ErrorStatistics PooledAte(const std::vector<TrajectorySegment>& segments) {
   std::vector<double> errors;
   for (const TrajectorySegment& segment : segments) {
     if (!segment.evaluated) continue;
-    errors.insert(errors.end(), segment.evaluation.ate_errors_m.begin(), segment.evaluation.ate_errors_m.end());
+    errors.insert(errors.end(), segment.evaluation.ate_errors_m.begin(),
+                  segment.evaluation.ate_errors_m.end());
   }
   return ComputeErrorStatistics(errors);
 }

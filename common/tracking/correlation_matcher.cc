@@ -106,8 +106,9 @@ torch::Tensor LookupWindow(const torch::Tensor& volume, const torch::Tensor& cen
 // over the pixels that stay inside j (at least `min_overlap` of them). Returns [E,1,2] (1/8 pixels): the best
 // shift where it has at least `min_shift` level pixels and beats the zero shift by `margin`, else 0, so small
 // motions keep the reprojection as the start.
-torch::Tensor GlobalShift(const torch::Tensor& src, const torch::Tensor& dst, const torch::Tensor& start_eighth,
-                          int level, int radius, int min_shift, double margin, double min_overlap) {
+torch::Tensor GlobalShift(const torch::Tensor& src, const torch::Tensor& dst,
+                          const torch::Tensor& start_eighth, int level, int radius, int min_shift,
+                          double margin, double min_overlap) {
   const int64_t e = src.size(0), k = src.size(1), hl = src.size(2), wl = src.size(3);
   const int64_t n = hl * wl;
   const auto opts = start_eighth.options();
@@ -121,21 +122,22 @@ torch::Tensor GlobalShift(const torch::Tensor& src, const torch::Tensor& dst, co
   const torch::Tensor centre = ToLevel(block.permute({0, 2, 3, 1}).reshape({e, n, 2}), level).round();
   const torch::Tensor r = torch::arange(-radius, radius + 1, longs);
   const int64_t side = 2 * radius + 1;
-  const torch::Tensor tx = r.repeat({side}), ty = r.repeat_interleave(side);  // [S]
+  const torch::Tensor tx = r.repeat({side}), ty = r.repeat_interleave(side);          // [S]
   const torch::Tensor cx = centre.select(-1, 0).to(torch::kLong).unsqueeze(-1) + tx;  // [E,N,S]
   const torch::Tensor cy = centre.select(-1, 1).to(torch::kLong).unsqueeze(-1) + ty;
   const torch::Tensor inside = (cx >= 0) & (cx < wl) & (cy >= 0) & (cy < hl);
   const torch::Tensor index = cy.clamp(0, hl - 1) * wl + cx.clamp(0, wl - 1);
   const torch::Tensor valid = inside.to(volume.scalar_type());
   const torch::Tensor corr = volume.gather(-1, index) * valid;  // [E,N,S]
-  const torch::Tensor count = valid.sum(1);                      // [E,S]
+  const torch::Tensor count = valid.sum(1);                     // [E,S]
   torch::Tensor score = corr.sum(1) / count.clamp_min(1.0);
   score = torch::where(count >= min_overlap * static_cast<double>(n), score, torch::full_like(score, -2.0));
   const torch::Tensor best = score.argmax(-1);  // [E]
   const torch::Tensor best_score = score.gather(-1, best.unsqueeze(-1)).squeeze(-1);
   const torch::Tensor zero_score = score.select(-1, radius * side + radius);
   const torch::Tensor bx = tx.index_select(0, best), by = ty.index_select(0, best);
-  const torch::Tensor use = (best_score > zero_score + margin) & (torch::max(bx.abs(), by.abs()) >= min_shift);
+  const torch::Tensor use =
+      (best_score > zero_score + margin) & (torch::max(bx.abs(), by.abs()) >= min_shift);
   const torch::Tensor shift = torch::stack({bx, by}, -1).to(opts.dtype()) * static_cast<double>(s);
   return torch::where(use.unsqueeze(-1), shift, torch::zeros_like(shift)).view({e, 1, 2});
 }
@@ -231,7 +233,8 @@ RefineResult Refine(const std::vector<torch::Tensor>& tmpl, const std::vector<to
     torch::Tensor i0;
     for (int it = 0; it <= o.refine_iterations; ++it) {
       const torch::Tensor img =
-          SampleBilinear(target[stage].narrow(1, 0, 1), patch_points(q), SamplePadding::kBorder).view({e, n, pp});
+          SampleBilinear(target[stage].narrow(1, 0, 1), patch_points(q), SamplePadding::kBorder)
+              .view({e, n, pp});
       i0 = img - img.mean(-1, true);
       if (it == o.refine_iterations) break;
       // Gain compensation so exposure changes do not bias the step.
@@ -278,7 +281,8 @@ absl::Status CorrelationMatcherOptions::Validate() const {
   if (patch_size < 2 || patch_size > 32) return bad("patch_size must be in [2, 32]");
   if (edge_batch < 1) return bad("edge_batch must be >= 1");
   if (global_shift_level < -1 || global_shift_level > 5) return bad("global_shift_level must be in [-1, 5]");
-  if (global_shift_radius < 1 || global_shift_radius > 32) return bad("global_shift_radius must be in [1, 32]");
+  if (global_shift_radius < 1 || global_shift_radius > 32)
+    return bad("global_shift_radius must be in [1, 32]");
   if (global_shift_min < 1 || global_shift_min > global_shift_radius)
     return bad("global_shift_min must be in [1, global_shift_radius]");
   if (!(global_shift_margin >= 0.0)) return bad("global_shift_margin must be >= 0");

@@ -30,12 +30,12 @@ struct CorrelationMatcherOptions {
   double motion_prior_weight = 0.3;
   double motion_prior_scale = 4.0;  // (1/8 pixels)
   // Whole-image shift of the search start (see GlobalShift in the .cc), for every edge: searched at this
-  // pyramid level (-1 disables) within +-radius level pixels, applied when it has at least `min` level pixels,
-  // beats the zero shift's mean correlation by `margin` and keeps `min_overlap` of the pixels inside j. Level
-  // 2 (1/32 resolution) with radius 6 covers +-192 full-resolution pixels. Measured (CPU, 512x384): the TUM
-  // fr3 17-frame subset (1 Hz) 64 -> 17 cm ATE; on the motion filter's matches only (the BA's reprojections
-  // kept local) 22 cm, because the BA edges of young keyframes start from poor reprojections too; Augmented
-  // ICL-NUIM 211 frames 9.7 -> 10.0 mm either way.
+  // pyramid level (-1 disables) within +-radius level pixels, applied when it has at least `min` level
+  // pixels, beats the zero shift's mean correlation by `margin` and keeps `min_overlap` of the pixels inside
+  // j. Level 2 (1/32 resolution) with radius 6 covers +-192 full-resolution pixels. Measured (CPU, 512x384):
+  // the TUM fr3 17-frame subset (1 Hz) 64 -> 17 cm ATE; on the motion filter's matches only (the BA's
+  // reprojections kept local) 22 cm, because the BA edges of young keyframes start from poor reprojections
+  // too; Augmented ICL-NUIM 211 frames 9.7 -> 10.0 mm either way.
   int global_shift_level = 2;
   int global_shift_radius = 6;
   int global_shift_min = 2;

@@ -82,14 +82,14 @@ absl::Status FrontendOptions::Validate() const {
   RETURN_IF_ERROR(two_view.Validate());
   if (global_ba_steps < 0 || global_ba_nms_radius < 0 || !(global_ba_proximity_threshold > 0.0) ||
       !std::isfinite(global_ba_proximity_threshold)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "FrontendOptions: global_ba_steps and global_ba_nms_radius must be >= 0 and "
-        "global_ba_proximity_threshold finite and > 0, got ",
-        global_ba_steps, ", ", global_ba_nms_radius, ", ", global_ba_proximity_threshold));
+    return absl::InvalidArgumentError(
+        absl::StrCat("FrontendOptions: global_ba_steps and global_ba_nms_radius must be >= 0 and "
+                     "global_ba_proximity_threshold finite and > 0, got ",
+                     global_ba_steps, ", ", global_ba_nms_radius, ", ", global_ba_proximity_threshold));
   }
   if (!(final_keyframe_flow >= 0.0) || !std::isfinite(final_keyframe_flow)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("FrontendOptions.final_keyframe_flow must be finite and >= 0, got ", final_keyframe_flow));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "FrontendOptions.final_keyframe_flow must be finite and >= 0, got ", final_keyframe_flow));
   }
   if (pose_only_rematches < 0) {
     return absl::InvalidArgumentError(

@@ -49,9 +49,10 @@ Matrix3 ClosestEssential(const Eigen::Matrix<double, 9, 1>& e) {
 // Signed Sampson distance (normalised units) of x1^T E x0 = 0: the algebraic residual over the norm of its
 // gradient in the four image coordinates. essential [..., 3, 3] (a batch of hypotheses broadcasts),
 // x0 and x1 [N, 3] -> [..., N].
-torch::Tensor SampsonResidual(const torch::Tensor& essential, const torch::Tensor& x0, const torch::Tensor& x1) {
+torch::Tensor SampsonResidual(const torch::Tensor& essential, const torch::Tensor& x0,
+                              const torch::Tensor& x1) {
   const torch::Tensor e_x0 = torch::matmul(x0, essential.transpose(-1, -2));  // rows: E x0
-  const torch::Tensor et_x1 = torch::matmul(x1, essential);                    // rows: E^T x1
+  const torch::Tensor et_x1 = torch::matmul(x1, essential);                   // rows: E^T x1
   const torch::Tensor algebraic = (x1 * e_x0).sum(-1);
   const torch::Tensor denominator = (e_x0.narrow(-1, 0, 2).pow(2).sum(-1) + et_x1.narrow(-1, 0, 2).pow(2).sum(-1))
                                         .clamp_min(1e-18);

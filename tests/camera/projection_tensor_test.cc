@@ -77,8 +77,10 @@ TEST_P(ProjectionTensorTest, SampleBilinearReadsPixelCentresAndPads) {
                                            torch::full({h, w}, 5.0, options())})
                                  .unsqueeze(0);
   const torch::Tensor points = torch::tensor({{{0.0, 0.0}, {2.25, 1.5}, {5.0, 3.0}, {-3.0, 1.0}}}, options());
-  const torch::Tensor zeros = SampleBilinear(maps, points, SamplePadding::kZeros).to(torch::kCPU, torch::kFloat64);
-  const torch::Tensor border = SampleBilinear(maps, points, SamplePadding::kBorder).to(torch::kCPU, torch::kFloat64);
+  const torch::Tensor zeros =
+      SampleBilinear(maps, points, SamplePadding::kZeros).to(torch::kCPU, torch::kFloat64);
+  const torch::Tensor border =
+      SampleBilinear(maps, points, SamplePadding::kBorder).to(torch::kCPU, torch::kFloat64);
   ASSERT_EQ(zeros.sizes(), torch::IntArrayRef({1, 2, 4}));
   const double tol = pixel_tolerance();
   EXPECT_NEAR(zeros[0][0][0].item<double>(), 1.0, tol);

@@ -1,12 +1,11 @@
 #include "common/eval/trajectory_metrics.h"
 
-#include <filesystem>
-
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <random>
 #include <vector>
 
@@ -304,7 +303,8 @@ TEST(TrajectoryMetricsTest, SegmentedEvaluationAlignsEachPieceAlone) {
 
   // A remainder of fewer than 3 poses joins the piece before it; pieces shorter than 3 are refused.
   const Trajectory shorter(reference.begin(), reference.begin() + 22);
-  const absl::StatusOr<std::vector<TrajectorySegment>> joined = EvaluateTrajectorySegments(shorter, shorter, 10);
+  const absl::StatusOr<std::vector<TrajectorySegment>> joined =
+      EvaluateTrajectorySegments(shorter, shorter, 10);
   ASSERT_TRUE(joined.ok()) << joined.status();
   ASSERT_EQ(joined->size(), 2u);
   EXPECT_EQ(joined->back().last_reference, 21);
@@ -313,7 +313,8 @@ TEST(TrajectoryMetricsTest, SegmentedEvaluationAlignsEachPieceAlone) {
   // A sparse estimate (every 3rd pose, like keyframes) leaves the last piece with 2 poses unevaluated.
   Trajectory sparse;
   for (size_t k = 0; k < estimate.size(); k += 3) sparse.push_back(estimate[k]);
-  const absl::StatusOr<std::vector<TrajectorySegment>> few = EvaluateTrajectorySegments(reference, sparse, 10);
+  const absl::StatusOr<std::vector<TrajectorySegment>> few =
+      EvaluateTrajectorySegments(reference, sparse, 10);
   ASSERT_TRUE(few.ok()) << few.status();
   ASSERT_EQ(few->size(), 3u);
   EXPECT_TRUE((*few)[0].evaluated && (*few)[1].evaluated);

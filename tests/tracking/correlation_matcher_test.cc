@@ -330,7 +330,8 @@ TEST(CorrelationMatcherTest, FindsLargeImageShiftsFromTheIdentityWithTheGlobalSh
   const int dx = 72, dy = 24;
   const torch::Tensor source = fx.Image(0);
   torch::Tensor moved = torch::zeros_like(source);
-  moved.narrow(1, dy, kHeight - dy).narrow(2, dx, kWidth - dx)
+  moved.narrow(1, dy, kHeight - dy)
+      .narrow(2, dx, kWidth - dx)
       .copy_(source.narrow(1, 0, kHeight - dy).narrow(2, 0, kWidth - dx));
   const EdgeTruth truth = fx.Truth(0, 0);  // textured flags of frame 0's pixels
   auto median_error = [&](const CorrelationMatcherOptions& options, int64_t* confident) {
@@ -358,9 +359,10 @@ TEST(CorrelationMatcherTest, FindsLargeImageShiftsFromTheIdentityWithTheGlobalSh
         if (weights[y][x].item<float>() > 0.5f) ++*confident;
       }
     }
-    std::printf("[matcher] shift (%d, %d) px, global shift level %d: EPE median %.3f, %lld confident of %zu\n",
-                dx, dy, options.global_shift_level, Quantile(errors, 0.5), static_cast<long long>(*confident),
-                errors.size());
+    std::printf(
+        "[matcher] shift (%d, %d) px, global shift level %d: EPE median %.3f, %lld confident of %zu\n", dx,
+        dy, options.global_shift_level, Quantile(errors, 0.5), static_cast<long long>(*confident),
+        errors.size());
     return std::make_pair(Quantile(errors, 0.5), errors.size());
   };
   int64_t confident = 0;

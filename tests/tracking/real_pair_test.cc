@@ -1,6 +1,6 @@
-// The weight-free matcher and the two-view geometry on real images: pairs of the TUM fr3/long_office_household
-// subset in ../shared/data (about 1 s apart, 2-4 degrees and 0.1-0.4 m), checked against the motion-capture
-// relative poses.
+// The weight-free matcher and the two-view geometry on real images: pairs of the TUM
+// fr3/long_office_household subset in ../shared/data (about 1 s apart, 2-4 degrees and 0.1-0.4 m), checked
+// against the motion-capture relative poses.
 #include <gtest/gtest.h>
 #include <torch/types.h>
 
@@ -78,21 +78,25 @@ TEST(RealPairTest, TwoViewGeometryOfMatchedTumPairsAgreesWithMocap) {
     ASSERT_TRUE(match.ok()) << match.status();
     const torch::Tensor flow = match->targets[0] - request.coords[0];
     const torch::Tensor conf = std::get<0>(match->weights[0].min(-1));
-    auto two_view = EstimateTwoViewGeometry(match->targets[0].to(torch::kDouble),
-                                            match->weights[0].to(torch::kDouble), intrinsics8, TwoViewOptions());
+    auto two_view =
+        EstimateTwoViewGeometry(match->targets[0].to(torch::kDouble), match->weights[0].to(torch::kDouble),
+                                intrinsics8, TwoViewOptions());
     double rotation_error = -1, direction_error = -1;
     if (two_view.ok()) {
-      rotation_error = (two_view->second_from_first.rotation().Inverse() * truth.rotation()).Log().norm() * 180 / M_PI;
+      rotation_error =
+          (two_view->second_from_first.rotation().Inverse() * truth.rotation()).Log().norm() * 180 / M_PI;
       const Eigen::Vector3d t = two_view->second_from_first.translation().normalized();
-      direction_error = std::acos(std::clamp(t.dot(truth.translation().normalized()), -1.0, 1.0)) * 180 / M_PI;
+      direction_error =
+          std::acos(std::clamp(t.dot(truth.translation().normalized()), -1.0, 1.0)) * 180 / M_PI;
     }
     std::printf(
-        "[real] pair %d-%d: truth %.1f deg %.2f m; confident %lld, flow median %.2f; two-view %s rot err %.2f deg, "
+        "[real] pair %d-%d: truth %.1f deg %.2f m; confident %lld, flow median %.2f; two-view %s rot err "
+        "%.2f deg, "
         "dir err %.1f deg, inliers %lld, parallax %.2f\n",
         i, j, truth.rotation().Log().norm() * 180 / M_PI, truth.translation().norm(),
         static_cast<long long>((conf > 0.5).sum().item<int64_t>()), flow.norm(2, -1).median().item<float>(),
-        two_view.ok() ? "ok" : std::string(two_view.status().message()).c_str(), rotation_error, direction_error,
-        two_view.ok() ? static_cast<long long>(two_view->inliers) : 0LL,
+        two_view.ok() ? "ok" : std::string(two_view.status().message()).c_str(), rotation_error,
+        direction_error, two_view.ok() ? static_cast<long long>(two_view->inliers) : 0LL,
         two_view.ok() ? two_view->median_parallax_pixels : 0.0);
     // Measured (512x384, defaults): rotation 0.2-1.0 deg off and the direction 1-4 deg off on all pairs but
     // 9-10 (flow median 12 px at 1/8: 2.8 deg, 6.5 deg); without the matcher's global shift pair 3-4 fails

@@ -126,18 +126,20 @@ int RunAte(const AteArgs& args) {
     for (const TrajectorySegment& segment : *segments) {
       const double rmse = segment.evaluated ? segment.evaluation.ate_m.rmse : std::nan("");
       std::printf("segment_ate_rmse_m %lld-%lld %s matched %lld\n",
-                  static_cast<long long>(segment.first_reference), static_cast<long long>(segment.last_reference),
-                  Num(rmse).c_str(), static_cast<long long>(segment.evaluation.matched()));
-      absl::StrAppend(&segments_json, segments_json.empty() ? "" : ", ", "{\"first_reference\": ",
-                      segment.first_reference, ", \"last_reference\": ", segment.last_reference,
+                  static_cast<long long>(segment.first_reference),
+                  static_cast<long long>(segment.last_reference), Num(rmse).c_str(),
+                  static_cast<long long>(segment.evaluation.matched()));
+      absl::StrAppend(&segments_json, segments_json.empty() ? "" : ", ",
+                      "{\"first_reference\": ", segment.first_reference,
+                      ", \"last_reference\": ", segment.last_reference,
                       ", \"matched\": ", segment.evaluation.matched(), ", \"ate_m\": ",
                       segment.evaluated ? StatsJson(segment.evaluation.ate_m) : std::string("null"), "}");
     }
     const ErrorStatistics pooled = PooledAte(*segments);
     std::printf("segments_ate_rmse_m %s\n", Num(pooled.count > 0 ? pooled.rmse : std::nan("")).c_str());
-    segments_json = absl::StrCat(", \"segment_frames\": ", args.segment_frames, ", \"segments\": [",
-                                 segments_json, "], \"segments_ate_m\": ",
-                                 pooled.count > 0 ? StatsJson(pooled) : std::string("null"));
+    segments_json =
+        absl::StrCat(", \"segment_frames\": ", args.segment_frames, ", \"segments\": [", segments_json,
+                     "], \"segments_ate_m\": ", pooled.count > 0 ? StatsJson(pooled) : std::string("null"));
   }
 
   const Eigen::Matrix4d t = result->reference_from_estimate.Matrix();
@@ -145,14 +147,14 @@ int RunAte(const AteArgs& args) {
   for (int r = 0; r < 4; ++r) {
     for (int c = 0; c < 4; ++c) absl::StrAppend(&matrix, (r || c) ? ", " : "", JsonNum(t(r, c)));
   }
-  const std::string json =
-      absl::StrCat("{\"reference\": ", JsonString(args.gt), ", \"estimate\": ", JsonString(args.est),
-                   ", \"alignment\": \"", TrajectoryAlignmentName(options.alignment),
-                   "\", \"max_dt_s\": ", JsonNum(args.max_dt), ", \"t_offset_s\": ", JsonNum(args.t_offset),
-                   ", \"reference_poses\": ", result->reference_poses,
-                   ", \"estimate_poses\": ", result->estimate_poses, ", \"matched\": ", result->matched(),
-                   ", \"scale\": ", JsonNum(result->scale()), ", \"reference_from_estimate\": [", matrix,
-                   "], \"ate_m\": ", StatsJson(ate), ", \"rpe_translation_m\": ", StatsJson(rpe), segments_json, "}");
+  const std::string json = absl::StrCat(
+      "{\"reference\": ", JsonString(args.gt), ", \"estimate\": ", JsonString(args.est),
+      ", \"alignment\": \"", TrajectoryAlignmentName(options.alignment),
+      "\", \"max_dt_s\": ", JsonNum(args.max_dt), ", \"t_offset_s\": ", JsonNum(args.t_offset),
+      ", \"reference_poses\": ", result->reference_poses, ", \"estimate_poses\": ", result->estimate_poses,
+      ", \"matched\": ", result->matched(), ", \"scale\": ", JsonNum(result->scale()),
+      ", \"reference_from_estimate\": [", matrix, "], \"ate_m\": ", StatsJson(ate),
+      ", \"rpe_translation_m\": ", StatsJson(rpe), segments_json, "}");
   if (absl::Status status = WriteJson(args.json, json); !status.ok()) return Fail("ate", status);
   return 0;
 }
