@@ -24,6 +24,12 @@ grep -q '^run_frames 24 keyframes ' "$work/run.log"
 ls "$work/out/depth/"kf*.png > /dev/null
 grep -q '"frames": 24' "$work/out/summary.json"
 "$eval" ate --gt "$work/seq/groundtruth.txt" --est "$work/out/traj_full.txt" | grep -q '^matched 24$'
+# Every shipped hislam_run configuration loads (each followed by fast.yaml, to stay quick).
+config_dir="$(cd "$(dirname "$0")/../../deploy/config" && pwd)"
+for config in "$config_dir"/tracker_*.yaml "$config_dir"/mapper_default.yaml "$config_dir"/demo_cpu.yaml; do
+  "$run" --dataset "$work/seq" --format replica --out "$work/config_check" --config "$config" \
+    --config "$work/fast.yaml" --max-frames 3 > /dev/null || { echo "config $config fails to load"; exit 1; }
+done
 # Unknown configuration keys and devices are errors, not silent defaults.
 echo "flow_treshold: 2.0" > "$work/typo.yaml"
 if "$run" --dataset "$work/seq" --out "$work/x" --config "$work/typo.yaml" 2> "$work/typo.log"; then exit 1; fi
