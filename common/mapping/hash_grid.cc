@@ -20,6 +20,13 @@ constexpr int64_t kPrimeZ = 805459861LL;
 // The largest table we accept: 2^26 rows per level (L * 2^26 * F floats is already gigabytes).
 constexpr int64_t kMaxLog2TableSize = 26;
 
+// A float [3] tensor (CPU) holding v.
+torch::Tensor FloatVector(const Eigen::Vector3d& v) {
+  return at::tensor(
+      std::vector<float>{static_cast<float>(v.x()), static_cast<float>(v.y()), static_cast<float>(v.z())},
+      torch::TensorOptions().dtype(torch::kFloat32));
+}
+
 }  // namespace
 
 absl::Status AxisAlignedBox::Validate() const {
@@ -52,6 +59,10 @@ absl::Status HashGridOptions::Validate() const {
   if (!std::isfinite(finest_cell_size_m) || finest_cell_size_m <= 0.0) {
     return absl::InvalidArgumentError(
         absl::StrCat("HashGridOptions.finest_cell_size_m must be finite and > 0, got ", finest_cell_size_m));
+  }
+  if (!std::isfinite(min_extent_m) || min_extent_m < 0.0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("HashGridOptions.min_extent_m must be finite and >= 0, got ", min_extent_m));
   }
   if (!std::isfinite(init_scale) || init_scale < 0.0) {
     return absl::InvalidArgumentError(
@@ -93,20 +104,22 @@ HashGridCorners CornerMajorCorners(const torch::Tensor& unit_points, const torch
   TORCH_CHECK(unit_points.device() == resolutions.device(), "HashGrid: points and resolutions on one device");
   const int64_t n = unit_points.size(0);
   const int64_t levels = resolutions.size(0);
-  const torch::Tensor u = unit_points.clamp(0.0, 1.0);
+  const torch::Tensor& u = unit_points;
   const torch::Tensor res_f = resolutions.to(u.scalar_type()).view({1, levels});
   // (lower, upper) selectors over a leading axis of size 2: vertex offset {0, 1}, weight t -> {1 - t, t}.
   const torch::Tensor vertex_offset = at::arange(2, resolutions.options()).view({2, 1, 1});
   const torch::Tensor weight_sign = (vertex_offset * 2 - 1).to(u.scalar_type());  // {-1, 1}
   const torch::Tensor weight_base = (1 - vertex_offset).to(u.scalar_type());      // {1, 0}
 
-  // Per axis: scaled position [N, L], the cell's lower vertex, the fractional position t (the last cell is
-  // closed at u = 1, t = 1). floor() is piecewise constant, so t carries the whole derivative w.r.t. the
-  // points. Factors [2, N, L] = (1 - t, t); vertex coordinates [2, N, L] = (lower, lower + 1).
+  // Per axis: scaled position [N, L], the cell's lower vertex, the fractional position t (the last cell of
+  // the unit cube is closed at u = 1, t = 1). floor() is piecewise constant, so t carries the whole
+  // derivative w.r.t. the points. Factors [2, N, L] = (1 - t, t); vertex coordinates [2, N, L] = (lower,
+  // lower + 1). Coordinates outside [0, 1] (a grown box) give vertices outside the lattice.
   torch::Tensor factors[3], coords[3];
   for (int64_t axis = 0; axis < 3; ++axis) {
     const torch::Tensor scaled = u.select(1, axis).unsqueeze(1) * res_f;
-    const torch::Tensor lower = at::minimum(at::floor(scaled.detach()), res_f - 1.0).clamp_min(0.0);
+    const torch::Tensor floored = at::floor(scaled.detach());
+    const torch::Tensor lower = at::where(floored == res_f, res_f - 1.0, floored);
     const torch::Tensor t = scaled - lower;
     factors[axis] = weight_base + weight_sign * t.unsqueeze(0);
     coords[axis] = lower.to(torch::kInt64).unsqueeze(0) + vertex_offset;
@@ -125,14 +138,18 @@ HashGridCorners CornerMajorCorners(const torch::Tensor& unit_points, const torch
   // Dense: one row per vertex of the (N_l + 1)^3 lattice.
   const torch::Tensor side = (resolutions + 1).view({1, 1, 1, 1, levels});
   const torch::Tensor dense_index = cx + side * (cy + side * cz);
-  // Hashed: xor of coordinate * prime, modulo the table size. For a power-of-two size the modulo is a mask;
-  // otherwise remainder (the xor of non-negative values is non-negative).
+  // Hashed: xor of coordinate * prime, modulo the table size. For a power-of-two size the modulo is a mask
+  // (also for negative coordinates, in two's complement); otherwise the non-negative remainder.
   const torch::Tensor mixed = at::bitwise_xor(at::bitwise_xor(cx, cy * kPrimeY), cz * kPrimeZ);
   const bool power_of_two = (table_size & (table_size - 1)) == 0;
   const torch::Tensor hashed_index =
       power_of_two ? at::bitwise_and(mixed, table_size - 1) : at::remainder(mixed, table_size);
-  const torch::Tensor dense_level = (side * side * side <= table_size);
-  const torch::Tensor index = at::where(dense_level, dense_index, hashed_index).reshape({8, n, levels});
+  // A dense level's vertices off its lattice (a box grown beyond the unit cube) are hashed into the same
+  // table: they may collide with lattice rows, as any hashed level's vertices collide with each other.
+  auto within = [&](const torch::Tensor& c) { return (c >= 0) & (c < side); };
+  const torch::Tensor dense_vertex =
+      (side * side * side <= table_size) & within(cx) & within(cy) & within(cz);
+  const torch::Tensor index = at::where(dense_vertex, dense_index, hashed_index).reshape({8, n, levels});
   return {index, weights};
 }
 
@@ -179,9 +196,16 @@ torch::Tensor HashGridEncode(const torch::Tensor& unit_points, const torch::Tens
   return interpolated.view({features, n, levels}).permute({1, 2, 0}).reshape({n, levels * features});
 }
 
-HashGrid::HashGrid(const HashGridOptions& options, const AxisAlignedBox& box) : options_(options), box_(box) {
+HashGrid::HashGrid(const HashGridOptions& options, const AxisAlignedBox& box)
+    : options_(options), box_(box), origin_(box.min) {
   const Eigen::Vector3d extent = box.Extent();
   max_extent_m_ = extent.maxCoeff();
+  if (options.min_extent_m > max_extent_m_) {
+    max_extent_m_ = options.min_extent_m;
+    origin_ = 0.5 * (box.min + box.max) - Eigen::Vector3d::Constant(0.5 * max_extent_m_);
+  }
+  const Eigen::Vector3d unit_min = (box.min - origin_) / max_extent_m_;
+  const Eigen::Vector3d unit_max = (box.max - origin_) / max_extent_m_;
   const std::vector<int64_t> resolutions = HashGridResolutions(options, max_extent_m_);
   const int64_t rows = table_size();
   for (const int64_t r : resolutions) {
@@ -196,15 +220,9 @@ HashGrid::HashGrid(const HashGridOptions& options, const AxisAlignedBox& box) : 
       register_parameter("table", at::empty({options.num_levels, rows, options.features_per_level}, floats)
                                       .uniform_(-options.init_scale, options.init_scale));
   resolutions_ = register_buffer("resolutions", at::tensor(resolutions, torch::kInt64));
-  box_min_ = register_buffer("box_min", at::tensor(std::vector<float>{static_cast<float>(box.min.x()),
-                                                                      static_cast<float>(box.min.y()),
-                                                                      static_cast<float>(box.min.z())},
-                                                   floats));
-  unit_max_ = register_buffer("unit_max",
-                              at::tensor(std::vector<float>{static_cast<float>(extent.x() / max_extent_m_),
-                                                            static_cast<float>(extent.y() / max_extent_m_),
-                                                            static_cast<float>(extent.z() / max_extent_m_)},
-                                         floats));
+  box_min_ = register_buffer("box_min", FloatVector(origin_));
+  unit_min_ = register_buffer("unit_min", FloatVector(unit_min));
+  unit_max_ = register_buffer("unit_max", FloatVector(unit_max));
 }
 
 absl::StatusOr<std::shared_ptr<HashGrid>> HashGrid::Create(const HashGridOptions& options,
@@ -223,8 +241,24 @@ absl::StatusOr<std::shared_ptr<HashGrid>> HashGrid::Create(const HashGridOptions
 torch::Tensor HashGrid::Normalize(const torch::Tensor& points, torch::Tensor* inside) const {
   TORCH_CHECK(points.dim() == 2 && points.size(1) == 3, "HashGrid: points must be [N, 3]");
   const torch::Tensor u = (points.to(torch::kFloat32) - box_min_) / max_extent_m_;
-  if (inside != nullptr) *inside = ((u >= 0.0) & (u <= unit_max_)).all(1);
-  return at::minimum(u.clamp_min(0.0), unit_max_);
+  if (inside != nullptr) *inside = ((u >= unit_min_) & (u <= unit_max_)).all(1);
+  return at::minimum(at::maximum(u, unit_min_), unit_max_);
+}
+
+absl::Status HashGrid::GrowBox(const AxisAlignedBox& box) {
+  if (absl::Status s = box.Validate(); !s.ok()) return s;
+  if ((box.min.array() > box_.min.array()).any() || (box.max.array() < box_.max.array()).any()) {
+    return absl::InvalidArgumentError("HashGrid::GrowBox: the new box must contain the current one");
+  }
+  try {
+    at::NoGradGuard no_grad;
+    unit_min_.copy_(FloatVector((box.min - origin_) / max_extent_m_));
+    unit_max_.copy_(FloatVector((box.max - origin_) / max_extent_m_));
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("HashGrid::GrowBox: ", e.what_without_backtrace()));
+  }
+  box_ = box;
+  return absl::OkStatus();
 }
 
 torch::Tensor HashGrid::EncodeNormalized(const torch::Tensor& unit_points) const {

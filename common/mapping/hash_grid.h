@@ -3,7 +3,9 @@
 //
 // Geometry. The scene is an axis-aligned box in world metres. Points are normalised isotropically by the
 // box's largest extent E: u = (x - box.min) / E, so u lies in [0, extent_i / E] per axis (inside [0, 1]) and
-// every level has cubic cells. Level l has resolution N_l cells along E (vertices 0..N_l), with
+// every level has cubic cells. (With HashGridOptions::min_extent_m above the largest extent, E is that and
+// the box sits in the middle of the cube: u = (x - (centre - E / 2)) / E.) Level l has resolution N_l cells
+// along E (vertices 0..N_l), with
 //   N_0 = base_resolution, N_{L-1} = ceil(E / finest_cell_size_m) (at least N_0),
 //   N_l = floor(N_0 * b^l), b = exp((ln N_{L-1} - ln N_0) / (L - 1)) (the per-level growth factor).
 // A level whose (N_l + 1)^3 vertices fit the table is indexed densely (x + R y + R^2 z, R = N_l + 1, no
@@ -19,6 +21,12 @@
 //
 // Outside the box. Points are clamped to the box for the lookup and reported in a mask; the caller (the
 // neural field) decides what outside means (free space).
+//
+// Growing. GrowBox() enlarges the box without touching what was learned: the normalisation (origin box.min
+// and scale E of the box given at creation) and the level resolutions stay fixed, so every point keeps its
+// cells and table rows; the grown box only widens the range of valid points, whose normalised coordinates
+// may then leave [0, 1]. Cells there exist on every level (hashed; on a dense level the vertices off its
+// lattice are hashed into the same table), so the finest cell stays finest_cell_size_m.
 //
 // HashGridEncode() is a free function over tensors so that a fused CUDA kernel can replace it later without
 // changing the module.
@@ -59,6 +67,11 @@ struct HashGridOptions {
   // Cell size of the finest level, metres: its resolution is ceil(largest extent / this). Default 0.04
   // (paper).
   double finest_cell_size_m = 0.04;
+  // The normalisation scale E is at least this (metres): a smaller box is centred in a cube of this side.
+  // A box that will grow (HashGrid::GrowBox) then keeps its growth on the levels' lattices, and the coarse
+  // levels' cells are sized for the scene rather than for its first view. Default 0 (E = the box's largest
+  // extent).
+  double min_extent_m = 0.0;
   // Table entries start uniform in [-init_scale, init_scale]. Default 1e-4 (Instant-NGP).
   double init_scale = 1e-4;
 
@@ -82,8 +95,9 @@ struct HashGridCorners {
   torch::Tensor weights;  // [N, L, 8] float, sum 1 per point and level; differentiable w.r.t. the points
 };
 
-// unit_points: [N, 3] float in [0, 1] (values outside are clamped). resolutions: [L] int64, on the points'
-// device. table_size: T. Corner c = (dx, dy, dz) is at index c = dx + 2 dy + 4 dz.
+// unit_points: [N, 3] float normalised coordinates ([0, 1] for the box at creation; outside it, see
+// "Growing"). resolutions: [L] int64, on the points' device. table_size: T. Corner c = (dx, dy, dz) is at
+// index c = dx + 2 dy + 4 dz.
 HashGridCorners HashGridCornerIndices(const torch::Tensor& unit_points, const torch::Tensor& resolutions,
                                       int64_t table_size);
 
@@ -110,6 +124,10 @@ class HashGrid : public torch::nn::Module {
   // Throws c10::Error on a bad shape.
   HashGridEncoding Encode(const torch::Tensor& points) const;
 
+  // Enlarges the box (which must contain the current one) keeping the table and the normalisation (see
+  // "Growing" above). InvalidArgument for an invalid or smaller box.
+  absl::Status GrowBox(const AxisAlignedBox& box);
+
   // World points -> isotropically normalised coordinates clamped to the box ([N, 3], see the file comment);
   // `inside` (if not null) gets the [N] bool mask of points in the box.
   torch::Tensor Normalize(const torch::Tensor& points, torch::Tensor* inside = nullptr) const;
@@ -123,6 +141,7 @@ class HashGrid : public torch::nn::Module {
   const std::vector<HashGridLevel>& levels() const { return levels_; }
   const HashGridOptions& options() const { return options_; }
   const AxisAlignedBox& box() const { return box_; }
+  // The normalisation's scale E: the largest extent of the box at creation (GrowBox keeps it).
   double max_extent_m() const { return max_extent_m_; }
   // One line per level: resolution, cell size, dense or hashed (for logging the effective configuration).
   std::string Describe() const;
@@ -131,13 +150,15 @@ class HashGrid : public torch::nn::Module {
   HashGrid(const HashGridOptions& options, const AxisAlignedBox& box);
 
   HashGridOptions options_;
-  AxisAlignedBox box_;
+  AxisAlignedBox box_;      // the current (possibly grown) box
+  Eigen::Vector3d origin_;  // box.min at creation: the normalisation's origin
   double max_extent_m_ = 1.0;
   std::vector<HashGridLevel> levels_;
   torch::Tensor table_;        // [L, T, F] parameter
   torch::Tensor resolutions_;  // [L] int64 buffer
-  torch::Tensor box_min_;      // [3] float buffer
-  torch::Tensor unit_max_;     // [3] float buffer: extent_i / E
+  torch::Tensor box_min_;      // [3] float buffer: origin_
+  torch::Tensor unit_min_;     // [3] float buffer: the current box's min, normalised (0 until grown)
+  torch::Tensor unit_max_;     // [3] float buffer: the current box's max, normalised (extent_i / E at first)
 };
 
 }  // namespace hislam

@@ -102,6 +102,8 @@ absl::Status NeuralMapOptions::Validate() const {
       !Finite(bounds_growth_m))
     return InvalidOption("bounds margins must be >= 0");
   if (bounds_points_per_keyframe < 1) return InvalidOption("bounds_points_per_keyframe must be >= 1");
+  if (!(grown_normalization_extent_m >= 0.0) || !Finite(grown_normalization_extent_m))
+    return InvalidOption("grown_normalization_extent_m must be >= 0");
   return absl::OkStatus();
 }
 
@@ -220,7 +222,12 @@ Eigen::AlignedBox3d NeuralMap::KeyframeBounds(const Se3d& world_from_camera,
 }
 
 absl::Status NeuralMap::CreateField(const AxisAlignedBox& box) {
-  ASSIGN_OR_RETURN(field_, NeuralField::Create(options_.field, box, device_));
+  NeuralFieldOptions field = options_.field;
+  if (!options_.fixed_bounds) {
+    field.hash_grid.min_extent_m =
+        std::max(field.hash_grid.min_extent_m, options_.grown_normalization_extent_m);
+  }
+  ASSIGN_OR_RETURN(field_, NeuralField::Create(field, box, device_));
   std::vector<torch::optim::OptimizerParamGroup> groups;
   groups.emplace_back(field_->hash_grid()->parameters(),
                       std::make_unique<torch::optim::AdamOptions>(options_.hash_grid_learning_rate));
@@ -246,9 +253,10 @@ absl::Status NeuralMap::EnsureFieldCoversBounds() {
       if (need_min[a] < have.min[a]) grown.min[a] = need_min[a] - options_.bounds_growth_m;
       if (need_max[a] > have.max[a]) grown.max[a] = need_max[a] + options_.bounds_growth_m;
     }
-    RETURN_IF_ERROR(CreateField(grown));
-    ++stats_.field_rebuilds;
-    pending_iterations_ += options_.iterations_after_global_update;
+    // The grid keeps its table and normalisation (HashGrid::GrowBox), so nothing learned is lost and no
+    // retraining is owed; the new region is trained by the iterations of the keyframes that see it.
+    RETURN_IF_ERROR(field_->hash_grid()->GrowBox(grown));
+    ++stats_.bounds_growths;
     return absl::OkStatus();
   }
   AxisAlignedBox box{need_min, need_max};

@@ -23,10 +23,11 @@
 //
 // Scene bounds. Fixed from the options, or grown: every keyframe's back-projected depths (robust 1st / 99th
 // percentiles per axis, plus the camera centre) extend the observed bounds by bounds_margin_m. The hash grid
-// normalises by its box, so when the observed bounds leave the field's box the field is rebuilt on a box
-// grown by bounds_growth_m on the exceeded sides and retrained from the keyframes (it owes
-// iterations_after_global_update iterations; rebuilds are counted in the stats). Queries outside the box are
-// free space (NeuralFieldOptions::outside_sdf_m).
+// keeps the normalisation of its first box (a cube of at least grown_normalization_extent_m around it), so
+// when the observed bounds leave the field's box the box is
+// grown by bounds_growth_m on the exceeded sides with the table and networks as they are (HashGrid::GrowBox;
+// growths are counted in the stats). Queries outside the box are free space
+// (NeuralFieldOptions::outside_sdf_m).
 //
 // Meshing: marching cubes of the SDF over the observed bounds in chunks (marching_cubes.h), vertex colours
 // from the colour network, faces not seen by any keyframe culled (mesh_culling.h: the keyframes' frustums and
@@ -88,8 +89,12 @@ struct NeuralMapOptions {
   bool fixed_bounds = false;
   AxisAlignedBox bounds;         // used when fixed_bounds
   double bounds_margin_m = 0.2;  // added to the observed bounds
-  double bounds_growth_m = 1.0;  // extra room on a side the observed bounds exceeded (fewer rebuilds)
+  double bounds_growth_m = 1.0;  // extra room on a side the observed bounds exceeded (fewer growths)
   int64_t bounds_points_per_keyframe = 4096;  // depth pixels back-projected per keyframe for the bounds
+  // Grown bounds: the hash grid normalises by a cube of at least this side around its first box
+  // (HashGridOptions::min_extent_m), so that its coarse levels are sized for a room rather than for the first
+  // view and the growth stays on their lattices. Default 8 m (rooms; larger scenes grow on hashed cells).
+  double grown_normalization_extent_m = 8.0;
 
   // Mesh extraction (marching cubes voxel 2 cm) and culling.
   ChunkedMeshingOptions meshing;
@@ -133,7 +138,7 @@ struct NeuralMapStats {
   int64_t keyframes_added = 0;
   int64_t keyframes_removed = 0;
   int64_t global_updates = 0;
-  int64_t field_rebuilds = 0;  // the bounds outgrew the field's box
+  int64_t bounds_growths = 0;  // the observed bounds outgrew the field's box, which was grown
   double optimize_ms = 0.0;
 };
 

@@ -40,9 +40,24 @@ mapper:
   max_depth_m: 10
   bounds_margin_m: 0.2
   bounds_growth_m: 1.0
+  # Growing keeps everything learned: the hash grid normalises by a cube of at least this side around its
+  # first box and keeps it (HashGrid::GrowBox), so its coarse cells are sized for a room. (Rebuilding the
+  # field on each grown box, as before, lost the table: ground-truth input on the demo room, 300 frames,
+  # F-score 82.1 % in 790 iterations then, 83.1 % in 540 now.)
+  grown_normalization_extent_m: 8.0
   # Mesh: marching cubes voxel (paper evaluation: 2 cm) and culling of faces no keyframe saw.
   voxel_size_m: 0.02
   cull_mesh: true
   # Monocular input (tracker poses and depths): map units fixed so that the first keyframes' median depth is
   # this many "metres" (the field's metric settings assume a room-sized scene).
   nominal_median_depth_m: 2.0
+  # Which tracker depths are mapped (ground-truth depths always are). A depth whose BA variance exceeds
+  # max_relative_depth_variance times the keyframe's median variance is dropped (0: keep all), and so is one
+  # that fewer than consistency_min_views of the keyframes within consistency_radius (buffer order) confirm to
+  # within consistency_max_relative_difference of its depth (common/mapping/depth_consistency.h;
+  # consistency_min_views 0: no check). Demo room, 300 frames, tracker input: mesh accuracy 6.05 cm without
+  # the check, 3.64 cm with it; completion ratio 47.8 % -> 41.2 % (the dropped depths leave holes).
+  max_relative_depth_variance: 4.0
+  consistency_radius: 2
+  consistency_max_relative_difference: 0.1
+  consistency_min_views: 1

@@ -286,6 +286,49 @@ TEST_P(HashGridTest, OutsidePointsAreClampedAndMasked) {
   EXPECT_NEAR(u[4][1].item<float>(), 0.0f, 1e-6f);
 }
 
+TEST_P(HashGridTest, GrowingTheBoxKeepsTheEncodingAndAddsCellsOfTheSameSize) {
+  AxisAlignedBox box;
+  box.min = Eigen::Vector3d(0.0, 0.0, 0.0);
+  box.max = Eigen::Vector3d(1.0, 1.0, 0.5);
+  auto grid = HashGrid::Create(SmallOptions(), box, device());
+  ASSERT_TRUE(grid.ok()) << grid.status();
+  {
+    torch::NoGradGuard no_grad;
+    (*grid)->table().uniform_(-1.0, 1.0);
+  }
+  const torch::Tensor old_points =
+      torch::tensor({{0.1f, 0.2f, 0.3f}, {0.9f, 0.5f, 0.45f}, {1.0f, 1.0f, 0.5f}}, Floats());
+  const torch::Tensor beyond = torch::tensor({{1.6f, -0.4f, 0.9f}, {-0.7f, 0.3f, 0.2f}}, Floats());
+  const HashGridEncoding before = (*grid)->Encode(old_points);
+  const HashGridEncoding clamped_before = (*grid)->Encode(beyond);
+  EXPECT_FALSE(clamped_before.inside.any().item<bool>());
+
+  AxisAlignedBox grown;
+  grown.min = Eigen::Vector3d(-1.0, -0.5, 0.0);
+  grown.max = Eigen::Vector3d(2.0, 1.0, 1.0);
+  ASSERT_TRUE((*grid)->GrowBox(grown).ok());
+  EXPECT_EQ((*grid)->box().min.x(), -1.0);
+  EXPECT_DOUBLE_EQ((*grid)->max_extent_m(), 1.0);  // the normalisation stays that of the first box
+  const HashGridEncoding after = (*grid)->Encode(old_points);
+  EXPECT_TRUE(after.inside.all().item<bool>());
+  EXPECT_TRUE(torch::equal(before.features, after.features));
+  // The new region is inside, encoded by its own cells (not the clamped border's), finite.
+  const HashGridEncoding added = (*grid)->Encode(beyond);
+  EXPECT_TRUE(added.inside.all().item<bool>());
+  EXPECT_TRUE(torch::isfinite(added.features).all().item<bool>());
+  EXPECT_GT((added.features - clamped_before.features).abs().max().item<float>(), 1e-3f);
+  // Continuous across the old box's faces: points just inside and just outside x = 1 (a dense level's lattice
+  // ends there and its vertices beyond are hashed, so only the interpolation weights decide continuity).
+  const torch::Tensor across = torch::tensor({{0.9999f, 0.3f, 0.2f}, {1.0001f, 0.3f, 0.2f}}, Floats());
+  const torch::Tensor f = (*grid)->Encode(across).features;
+  EXPECT_LT((f[0] - f[1]).abs().max().item<float>(), 0.05f);
+  // Only growth is accepted.
+  EXPECT_EQ((*grid)->GrowBox(box).code(), absl::StatusCode::kInvalidArgument);
+  AxisAlignedBox invalid = grown;
+  invalid.max.x() = std::nan("");
+  EXPECT_EQ((*grid)->GrowBox(invalid).code(), absl::StatusCode::kInvalidArgument);
+}
+
 HISLAM_INSTANTIATE_DEVICE_TESTS(HashGridTest);
 
 }  // namespace

@@ -74,7 +74,7 @@ TEST(NeuralMapTest, OwesTenIterationsPerKeyframeAndFiftyAfterGlobalUpdate) {
   ASSERT_TRUE((*map)->UpsertKeyframe(PlaneKeyframe(1, c, 2.0)).ok());
   // Re-feeding a known keyframe (new image or depth from the tracker, inside the box) owes nothing.
   ASSERT_TRUE((*map)->UpsertKeyframe(PlaneKeyframe(1, c, 1.9)).ok());
-  EXPECT_EQ((*map)->stats().field_rebuilds, 0);
+  EXPECT_EQ((*map)->stats().bounds_growths, 0);
   EXPECT_EQ((*map)->pending_iterations(), 20);
   auto run = (*map)->RunPendingIterations(5);
   ASSERT_TRUE(run.ok()) << run.status();
@@ -93,15 +93,28 @@ TEST(NeuralMapTest, GrowsFieldWhenKeyframesLeaveItsBox) {
   const AxisAlignedBox first = (*map)->field_box();
   EXPECT_LE(first.min.z(), 0.0);
   EXPECT_GE(first.max.z(), 2.0);
-  EXPECT_EQ((*map)->stats().field_rebuilds, 0);
+  EXPECT_EQ((*map)->stats().bounds_growths, 0);
+  ASSERT_TRUE((*map)->RunPendingIterations().ok());
+  // What the field learned in the first box, probed at points inside it.
+  const torch::Tensor probe = torch::tensor({{0.0f, 0.0f, 1.9f}, {0.2f, -0.1f, 2.0f}, {-0.3f, 0.2f, 1.0f}});
+  auto before = (*map)->field()->Query(probe, /*need_gradient=*/false);
+  ASSERT_TRUE(before.ok()) << before.status();
   // A camera 3 m to the side sees a plane outside the first box.
   ASSERT_TRUE(
       (*map)->UpsertKeyframe(PlaneKeyframe(1, c, 2.0, Se3d(So3d(), Eigen::Vector3d(3.0, 0, 0)))).ok());
   const AxisAlignedBox grown = (*map)->field_box();
-  EXPECT_EQ((*map)->stats().field_rebuilds, 1);
+  EXPECT_EQ((*map)->stats().bounds_growths, 1);
   EXPECT_GE(grown.max.x(), (*map)->observed_bounds().max().x());
   EXPECT_LE(grown.min.x(), first.min.x());
-  EXPECT_GE((*map)->pending_iterations(), 20 + 50);
+  // Growing keeps the field (no retraining owed: only the new keyframe's iterations are pending) ...
+  EXPECT_EQ((*map)->pending_iterations(), 10);
+  auto after = (*map)->field()->Query(probe, /*need_gradient=*/false);
+  ASSERT_TRUE(after.ok()) << after.status();
+  EXPECT_TRUE(torch::equal(before->sdf, after->sdf));
+  // ... and the new region is inside it.
+  auto far = (*map)->field()->Query(torch::tensor({{3.0f, 0.0f, 2.0f}}), /*need_gradient=*/false);
+  ASSERT_TRUE(far.ok()) << far.status();
+  EXPECT_TRUE(far->inside[0].item<bool>());
 
   NeuralMapOptions fixed = SmallOptions();
   fixed.fixed_bounds = true;
@@ -110,7 +123,7 @@ TEST(NeuralMapTest, GrowsFieldWhenKeyframesLeaveItsBox) {
   ASSERT_TRUE(fixed_map.ok());
   ASSERT_TRUE(
       (*fixed_map)->UpsertKeyframe(PlaneKeyframe(1, c, 2.0, Se3d(So3d(), Eigen::Vector3d(3.0, 0, 0)))).ok());
-  EXPECT_EQ((*fixed_map)->stats().field_rebuilds, 0);
+  EXPECT_EQ((*fixed_map)->stats().bounds_growths, 0);
   EXPECT_EQ((*fixed_map)->field_box().max.x(), 2.0);
 }
 

@@ -124,7 +124,7 @@ int Run(const BenchArgs& args) {
   std::printf("device %s\n", device.str().c_str());
   std::printf("keyframes %zu\n", keyframes.size());
   std::printf("iterations %lld\n", static_cast<long long>(iterations));
-  std::printf("field_rebuilds %lld\n", static_cast<long long>(map.stats().field_rebuilds));
+  std::printf("bounds_growths %lld\n", static_cast<long long>(map.stats().bounds_growths));
   std::printf("mapping_ms_per_10_iterations %.2f\n", iterations > 0 ? 10.0 * optimize_ms / iterations : 0.0);
   std::printf("last_loss_total %.5f\n", last.total);
   std::printf("last_loss_sdf %.6f\n", last.sdf);

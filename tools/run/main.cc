@@ -90,12 +90,20 @@ absl::Status LoadMapperConfig(const std::string& path, const YAML::Node& node, R
       {"max_depth_m", [&](const YAML::Node& v) { m.max_depth_m = v.as<double>(); }},
       {"bounds_margin_m", [&](const YAML::Node& v) { m.bounds_margin_m = v.as<double>(); }},
       {"bounds_growth_m", [&](const YAML::Node& v) { m.bounds_growth_m = v.as<double>(); }},
+      {"grown_normalization_extent_m",
+       [&](const YAML::Node& v) { m.grown_normalization_extent_m = v.as<double>(); }},
       {"voxel_size_m", [&](const YAML::Node& v) { m.meshing.voxel_size = v.as<float>(); }},
       {"cull_mesh", [&](const YAML::Node& v) { m.cull_mesh = v.as<bool>(); }},
       {"max_relative_depth_variance",
        [&](const YAML::Node& v) { mapping->max_relative_depth_variance = v.as<double>(); }},
       {"nominal_median_depth_m",
        [&](const YAML::Node& v) { mapping->nominal_median_depth_m = v.as<double>(); }},
+      {"consistency_radius",
+       [&](const YAML::Node& v) { mapping->depth_consistency.neighbour_radius = v.as<int>(); }},
+      {"consistency_max_relative_difference",
+       [&](const YAML::Node& v) { mapping->depth_consistency.max_relative_difference = v.as<double>(); }},
+      {"consistency_min_views",
+       [&](const YAML::Node& v) { mapping->depth_consistency.min_consistent_views = v.as<int>(); }},
   };
   for (const auto& entry : node) {
     const std::string key = entry.first.as<std::string>();
@@ -226,11 +234,11 @@ absl::StatusOr<std::string> WriteMappingOutputs(RunMapping& mapping, const Front
               static_cast<long long>(summary.keyframes), static_cast<long long>(summary.iterations),
               mesh.faces.size(), summary.rendered_depth_l1_m);
   return absl::StrFormat(
-      ",\n  \"map_keyframes\": %d,\n  \"map_iterations\": %d,\n  \"map_field_rebuilds\": %d,\n"
+      ",\n  \"map_keyframes\": %d,\n  \"map_iterations\": %d,\n  \"map_bounds_growths\": %d,\n"
       "  \"mapping_seconds\": %.3f,\n  \"mapping_ms_per_10_iterations\": %.2f,\n  \"mesh_seconds\": %.3f,\n"
       "  \"mesh_vertices\": %d,\n  \"mesh_faces\": %d,\n  \"rendered_depth_l1_m\": %.5f,\n"
       "  \"rendered_depth_pixels\": %d",
-      summary.keyframes, summary.iterations, stats.field_rebuilds, summary.mapping_seconds,
+      summary.keyframes, summary.iterations, stats.bounds_growths, summary.mapping_seconds,
       summary.iterations > 0 ? 1e4 * summary.mapping_seconds / summary.iterations : 0.0, summary.mesh_seconds,
       mesh.vertices.size(), mesh.faces.size(), summary.rendered_depth_l1_m, summary.rendered_depth_pixels);
 }

@@ -11,6 +11,7 @@
 #include "common/core/status_macros.h"
 #include "common/core/timer.h"
 #include "common/geometry/umeyama.h"
+#include "common/mapping/depth_consistency.h"
 
 namespace hislam {
 namespace {
@@ -38,6 +39,7 @@ absl::StatusOr<std::unique_ptr<RunMapping>> RunMapping::Create(const RunMappingO
   if (!(options.nominal_median_depth_m > 0.0) || !(options.flow_threshold > 0.0) ||
       options.final_iterations < 0)
     return absl::InvalidArgumentError("mapping: nominal depth and flow threshold must be positive");
+  RETURN_IF_ERROR(options.depth_consistency.Validate());
   std::unique_ptr<RunMapping> run(new RunMapping(options, calibration));
   ASSIGN_OR_RETURN(run->map_, NeuralMap::Create(options.map, calibration, device));
   return run;
@@ -96,6 +98,8 @@ absl::Status RunMapping::SyncFromFrontend(const Frontend& frontend) {
   const Sim3d to_map = mixed ? *gt_from_tracker_ : Sim3d(So3d(), Eigen::Vector3d::Zero(), *tracker_scale_);
 
   std::set<int64_t> current;
+  std::vector<MapKeyframe> keyframes;
+  std::vector<size_t> tracker_depth;  // indices into keyframes whose depth is the tracker's
   for (const KeyframeState& s : states) {
     current.insert(s.id);
     id_to_timestamp_[s.id] = s.timestamp_ns;
@@ -131,11 +135,35 @@ absl::Status RunMapping::SyncFromFrontend(const Frontend& frontend) {
       }
       keyframe.depth = depth.depth;
       keyframe.depth_variance = depth.variance;
+      tracker_depth.push_back(keyframes.size());
     }
-    RETURN_IF_ERROR(map_->UpsertKeyframe(keyframe));
+    keyframes.push_back(std::move(keyframe));
   }
+  RETURN_IF_ERROR(DropInconsistentDepths(tracker_depth, &keyframes));
+  for (const MapKeyframe& keyframe : keyframes) RETURN_IF_ERROR(map_->UpsertKeyframe(keyframe));
   for (const int64_t id : map_->keyframe_ids()) {
     if (current.count(id) == 0) RETURN_IF_ERROR(map_->RemoveKeyframe(id));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status RunMapping::DropInconsistentDepths(const std::vector<size_t>& tracker_depth,
+                                                std::vector<MapKeyframe>* keyframes) const {
+  if (options_.depth_consistency.min_consistent_views == 0 || tracker_depth.size() < 2)
+    return absl::OkStatus();
+  std::vector<Se3d> poses;
+  std::vector<torch::Tensor> depths;
+  for (const size_t index : tracker_depth) {
+    poses.push_back((*keyframes)[index].world_from_camera);
+    depths.push_back((*keyframes)[index].depth);
+  }
+  const PinholeIntrinsics intrinsics = ScaleIntrinsics(
+      calibration_.intrinsics, 1.0 / kKeyframeDepthDownsampling, 1.0 / kKeyframeDepthDownsampling);
+  ASSIGN_OR_RETURN(const torch::Tensor consistent,
+                   ConsistentDepthMask(poses, torch::stack(depths), intrinsics, options_.depth_consistency));
+  for (size_t k = 0; k < tracker_depth.size(); ++k) {
+    MapKeyframe& keyframe = (*keyframes)[tracker_depth[k]];
+    keyframe.depth = keyframe.depth.masked_fill(consistent[static_cast<int64_t>(k)].logical_not(), 0.0f);
   }
   return absl::OkStatus();
 }

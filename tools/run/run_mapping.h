@@ -21,6 +21,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -29,6 +30,7 @@
 #include "common/geometry/se3.h"
 #include "common/geometry/sim3.h"
 #include "common/io/mesh.h"
+#include "common/mapping/depth_consistency.h"
 #include "common/mapping/neural_map.h"
 #include "common/tracking/frontend.h"
 
@@ -45,6 +47,10 @@ struct RunMappingOptions {
   // Tracker depths whose BA variance exceeds this multiple of the keyframe's median variance are not mapped
   // (texture-less or barely observed pixels, whose inverse depth the BA leaves near its start). 0: keep all.
   double max_relative_depth_variance = 4.0;
+  // Tracker depths that the neighbouring keyframes do not confirm are not mapped either
+  // (common/mapping/depth_consistency.h; min_consistent_views 0 maps them all). Ground-truth depths are
+  // never filtered.
+  DepthConsistencyOptions depth_consistency;
   // Extra iterations over all keyframes after the last frame, before meshing. Default 0 (online only).
   int final_iterations = 0;
 };
@@ -93,6 +99,10 @@ class RunMapping {
   RunMapping(const RunMappingOptions& options, const CameraCalibration& calibration)
       : options_(options), calibration_(calibration) {}
   absl::Status SyncFromFrontend(const Frontend& frontend);
+  // Zeroes the tracker depths (keyframes at the given indices, in buffer order) that fail the
+  // multi-view consistency check.
+  absl::Status DropInconsistentDepths(const std::vector<size_t>& tracker_depth,
+                                      std::vector<MapKeyframe>* keyframes) const;
   absl::StatusOr<double> GroundTruthInducedFlow(const DepthImage& last_depth, const Se3d& last_pose,
                                                 const Se3d& pose) const;
   absl::Status RunSchedule();
