@@ -12,11 +12,18 @@
 #include "common/core/status_macros.h"
 
 namespace hislam {
+namespace {
+
+// Pairs per keyframe are 2 x radius, each a full [h, w] projection: beyond this the check costs more than the
+// mapping it protects.
+constexpr int kMaxNeighbourRadius = 16;
+
+}  // namespace
 
 absl::Status DepthConsistencyOptions::Validate() const {
-  if (neighbour_radius < 1) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("DepthConsistencyOptions.neighbour_radius must be >= 1, got ", neighbour_radius));
+  if (neighbour_radius < 1 || neighbour_radius > kMaxNeighbourRadius) {
+    return absl::InvalidArgumentError(absl::StrCat("DepthConsistencyOptions.neighbour_radius must be in [1, ",
+                                                   kMaxNeighbourRadius, "], got ", neighbour_radius));
   }
   if (!(max_relative_difference > 0.0) || !std::isfinite(max_relative_difference)) {
     return absl::InvalidArgumentError(
@@ -81,11 +88,16 @@ absl::StatusOr<torch::Tensor> CountConsistentViewsImpl(const std::vector<Se3d>& 
       torch::matmul(points.reshape({e, h * w, 3}), rotation.transpose(1, 2)) + translation.unsqueeze(1);
   ASSIGN_OR_RETURN(Projection projection, Project(in_j.reshape({e, h, w, 3}), k));
   const torch::Tensor z_j = in_j.select(-1, 2).reshape({e, h, w});
+  const torch::Tensor depth_j = depth.index_select(0, index_j).unsqueeze(1);  // [E, 1, h, w]
   const torch::Tensor sampled =
-      SampleBilinear(depth.index_select(0, index_j).unsqueeze(1), projection.pixels, SamplePadding::kZeros)
-          .squeeze(1);  // [E, h, w]
-  const torch::Tensor agrees = projection.valid & (depth_i > 0) & (sampled > 0) &
+      SampleBilinear(depth_j, projection.pixels, SamplePadding::kZeros).squeeze(1);  // [E, h, w]
+  // Every tap with weight must be a valid depth of j (so no blend across a hole, an edge of the valid
+  // region or the image border): the bilinear weight of the valid taps is then 1.
+  const torch::Tensor valid_weight =
+      SampleBilinear((depth_j > 0).to(torch::kFloat32), projection.pixels, SamplePadding::kZeros).squeeze(1);
+  const torch::Tensor agrees = projection.valid & (depth_i > 0) & (valid_weight > 1.0 - 1e-4) &
                                ((sampled - z_j).abs() <= options.max_relative_difference * z_j);
+
   counts.index_add_(0, index_i, agrees.to(torch::kInt64));
   return counts;
 }

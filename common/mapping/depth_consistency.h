@@ -8,8 +8,8 @@
 // depth they estimated themselves.
 //
 // For keyframe i and each neighbour j within neighbour_radius in buffer order, the pixel's point (from depth
-// d_i) is moved into camera j, projected, and j's own depth is sampled there (bilinearly; invalid depths
-// count as zero, so samples across a hole or an edge fail). The view agrees when
+// d_i) is moved into camera j, projected, and j's own depth is sampled there (bilinearly; every tap with
+// weight must be a valid depth, so samples across a hole, an edge of the valid region or the border fail). The view agrees when
 // |d_j(q) - z_j| <= max_relative_difference * z_j with z_j the point's depth in camera j. A depth is
 // consistent when at least min_consistent_views views agree, or all of them when the keyframe has fewer
 // neighbours than that (a single keyframe keeps all its depths: there is no evidence against them).
@@ -34,7 +34,7 @@
 namespace hislam {
 
 struct DepthConsistencyOptions {
-  // Keyframes on each side (in the order given) that are compared with a keyframe. Default 2 (the
+  // Keyframes on each side (in the order given) that are compared with a keyframe, 1-16. Default 2 (the
   // tracker's temporal neighbours).
   int neighbour_radius = 2;
   // A neighbour agrees when its depth at the projection is within this fraction of the point's depth in

@@ -119,7 +119,8 @@ HashGridCorners CornerMajorCorners(const torch::Tensor& unit_points, const torch
   for (int64_t axis = 0; axis < 3; ++axis) {
     const torch::Tensor scaled = u.select(1, axis).unsqueeze(1) * res_f;
     const torch::Tensor floored = at::floor(scaled.detach());
-    const torch::Tensor lower = at::where(floored == res_f, res_f - 1.0, floored);
+    // Only u = 1 exactly takes the last cell (t = 1); beyond it (a grown box) the next cell begins.
+    const torch::Tensor lower = at::where(scaled.detach() == res_f, res_f - 1.0, floored);
     const torch::Tensor t = scaled - lower;
     factors[axis] = weight_base + weight_sign * t.unsqueeze(0);
     coords[axis] = lower.to(torch::kInt64).unsqueeze(0) + vertex_offset;
@@ -144,12 +145,19 @@ HashGridCorners CornerMajorCorners(const torch::Tensor& unit_points, const torch
   const bool power_of_two = (table_size & (table_size - 1)) == 0;
   const torch::Tensor hashed_index =
       power_of_two ? at::bitwise_and(mixed, table_size - 1) : at::remainder(mixed, table_size);
-  // A dense level's vertices off its lattice (a box grown beyond the unit cube) are hashed into the same
-  // table: they may collide with lattice rows, as any hashed level's vertices collide with each other.
+  // A dense level's vertices off its lattice (a box grown beyond the unit cube) are hashed into the rows the
+  // lattice leaves unused, [(N_l + 1)^3, T), so that training the grown region does not disturb the lattice
+  // (when the lattice fills the table exactly, into the whole table).
+  const torch::Tensor lattice_rows = side * side * side;
+  const torch::Tensor spare_rows = table_size - lattice_rows;
+  const torch::Tensor off_lattice_index =
+      at::where(spare_rows > 0, lattice_rows + at::remainder(mixed, spare_rows.clamp_min(1)), hashed_index);
   auto within = [&](const torch::Tensor& c) { return (c >= 0) & (c < side); };
-  const torch::Tensor dense_vertex =
-      (side * side * side <= table_size) & within(cx) & within(cy) & within(cz);
-  const torch::Tensor index = at::where(dense_vertex, dense_index, hashed_index).reshape({8, n, levels});
+  const torch::Tensor dense_level = lattice_rows <= table_size;
+  const torch::Tensor on_lattice = within(cx) & within(cy) & within(cz);
+  const torch::Tensor index =
+      at::where(dense_level, at::where(on_lattice, dense_index, off_lattice_index), hashed_index)
+          .reshape({8, n, levels});
   return {index, weights};
 }
 
@@ -252,8 +260,10 @@ absl::Status HashGrid::GrowBox(const AxisAlignedBox& box) {
   }
   try {
     at::NoGradGuard no_grad;
-    unit_min_.copy_(FloatVector((box.min - origin_) / max_extent_m_));
-    unit_max_.copy_(FloatVector((box.max - origin_) / max_extent_m_));
+    const torch::Tensor unit_min = FloatVector((box.min - origin_) / max_extent_m_).to(unit_min_.device());
+    const torch::Tensor unit_max = FloatVector((box.max - origin_) / max_extent_m_).to(unit_max_.device());
+    unit_min_.copy_(unit_min);
+    unit_max_.copy_(unit_max);
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("HashGrid::GrowBox: ", e.what_without_backtrace()));
   }
@@ -273,7 +283,7 @@ HashGridEncoding HashGrid::Encode(const torch::Tensor& points) const {
 }
 
 std::string HashGrid::Describe() const {
-  std::string text = absl::StrFormat("hash grid: %d levels x %d features, table 2^%d, box extent %.3f m\n",
+  std::string text = absl::StrFormat("hash grid: %d levels x %d features, table 2^%d, normalisation %.3f m\n",
                                      options_.num_levels, options_.features_per_level,
                                      options_.log2_table_size, max_extent_m_);
   for (size_t l = 0; l < levels_.size(); ++l) {

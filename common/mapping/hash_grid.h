@@ -22,11 +22,13 @@
 // Outside the box. Points are clamped to the box for the lookup and reported in a mask; the caller (the
 // neural field) decides what outside means (free space).
 //
-// Growing. GrowBox() enlarges the box without touching what was learned: the normalisation (origin box.min
-// and scale E of the box given at creation) and the level resolutions stay fixed, so every point keeps its
+// Growing. GrowBox() enlarges the box without touching what was learned: the normalisation (origin and
+// scale E fixed at creation, see Geometry) and the level resolutions stay fixed, so every point keeps its
 // cells and table rows; the grown box only widens the range of valid points, whose normalised coordinates
-// may then leave [0, 1]. Cells there exist on every level (hashed; on a dense level the vertices off its
-// lattice are hashed into the same table), so the finest cell stays finest_cell_size_m.
+// may then leave [0, 1]. Cells there exist on every level (hashed; a dense level hashes its vertices off the
+// lattice into the rows the lattice leaves unused), so the finest cell stays finest_cell_size_m. Beyond
+// [0, 1] the positional encoding (period 1 in u, positional_encoding.h) repeats except for its raw term,
+// which is why the mapper normalises by a room-sized cube that the growth rarely leaves.
 //
 // HashGridEncode() is a free function over tensors so that a fused CUDA kernel can replace it later without
 // changing the module.
@@ -141,7 +143,8 @@ class HashGrid : public torch::nn::Module {
   const std::vector<HashGridLevel>& levels() const { return levels_; }
   const HashGridOptions& options() const { return options_; }
   const AxisAlignedBox& box() const { return box_; }
-  // The normalisation's scale E: the largest extent of the box at creation (GrowBox keeps it).
+  // The normalisation's scale E: the largest extent of the box at creation, or min_extent_m (GrowBox keeps
+  // it).
   double max_extent_m() const { return max_extent_m_; }
   // One line per level: resolution, cell size, dense or hashed (for logging the effective configuration).
   std::string Describe() const;
@@ -157,8 +160,8 @@ class HashGrid : public torch::nn::Module {
   torch::Tensor table_;        // [L, T, F] parameter
   torch::Tensor resolutions_;  // [L] int64 buffer
   torch::Tensor box_min_;      // [3] float buffer: origin_
-  torch::Tensor unit_min_;     // [3] float buffer: the current box's min, normalised (0 until grown)
-  torch::Tensor unit_max_;     // [3] float buffer: the current box's max, normalised (extent_i / E at first)
+  torch::Tensor unit_min_;     // [3] float buffer: the current box's min, normalised
+  torch::Tensor unit_max_;     // [3] float buffer: the current box's max, normalised
 };
 
 }  // namespace hislam

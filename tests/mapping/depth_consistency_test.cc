@@ -16,34 +16,38 @@ namespace {
 using testing_util::MappingDeviceTest;
 
 constexpr int64_t kHeight = 30, kWidth = 40;
-constexpr double kPlaneZ = 2.0;
 
 PinholeIntrinsics Camera() { return PinholeIntrinsics{28.0, 28.0, 19.5, 14.5}; }
 
-// Cameras along x, each turned a little about y, all looking at the world plane z = kPlaneZ.
+// A slanted world plane n . x = kPlaneOffset (depth changes by about 1 % per pixel, so a misplaced
+// projection shows in the depth).
+Eigen::Vector3d PlaneNormal() { return Eigen::Vector3d(0.25, 0.15, 1.0).normalized(); }
+constexpr double kPlaneOffset = 2.0;
+
+// Cameras along x, each turned a little about y, all looking at the plane.
 std::vector<Se3d> Poses(int count) {
   std::vector<Se3d> poses;
   for (int i = 0; i < count; ++i) {
     const double yaw = 0.02 * (i - count / 2);
-    poses.push_back(
-        Se3d(So3d::Exp(Eigen::Vector3d(0.0, yaw, 0.0)), Eigen::Vector3d(0.08 * i, 0.02 * i, 0.0)));
+    poses.push_back(Se3d(So3d::Exp(Eigen::Vector3d(0.0, yaw, 0.0)), Eigen::Vector3d(0.08 * i, 0.02 * i, 0.0)));
   }
   return poses;
 }
 
 class DepthConsistencyTest : public MappingDeviceTest {
  protected:
-  // The plane's depth at every pixel of every camera: the ray r = ((u - cx) / fx, (v - cy) / fy, 1) meets
-  // z = kPlaneZ at camera depth (kPlaneZ - c_z) / (R r)_z.
+  // The plane's depth at every pixel of every camera: the ray c + t R r, r = ((u - cx) / fx, (v - cy) / fy, 1),
+  // meets n . x = d at camera depth t = (d - n . c) / (n . R r).
   torch::Tensor PlaneDepths(const std::vector<Se3d>& poses) const {
     const PinholeIntrinsics k = Camera();
+    const Eigen::Vector3d n = PlaneNormal();
     std::vector<float> values;
     for (const Se3d& pose : poses) {
       for (int64_t v = 0; v < kHeight; ++v) {
         for (int64_t u = 0; u < kWidth; ++u) {
           const Eigen::Vector3d ray((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
-          const double z = (pose.rotation() * ray).z();
-          values.push_back(static_cast<float>((kPlaneZ - pose.translation().z()) / z));
+          const double t = (kPlaneOffset - n.dot(pose.translation())) / n.dot(pose.rotation() * ray);
+          values.push_back(static_cast<float>(t));
         }
       }
     }
@@ -59,6 +63,7 @@ TEST_P(DepthConsistencyTest, ExactDepthsAgreeWithEveryNeighbour) {
   const std::vector<Se3d> poses = Poses(5);
   const torch::Tensor depths = PlaneDepths(poses);
   DepthConsistencyOptions options;
+  options.max_relative_difference = 1e-3;  // exact geometry agrees far below the default tolerance
   absl::StatusOr<torch::Tensor> counts = CountConsistentViews(poses, depths, Camera(), options);
   ASSERT_TRUE(counts.ok()) << counts.status();
   const std::vector<int64_t> neighbours = {2, 3, 4, 3, 2};
@@ -68,6 +73,19 @@ TEST_P(DepthConsistencyTest, ExactDepthsAgreeWithEveryNeighbour) {
   absl::StatusOr<torch::Tensor> mask = ConsistentDepthMask(poses, depths, Camera(), options);
   ASSERT_TRUE(mask.ok()) << mask.status();
   EXPECT_TRUE(Interior(*mask).all().item<bool>());
+}
+
+TEST_P(DepthConsistencyTest, DepthsOfOtherPosesDisagree) {
+  // The depths of cameras 8 cm apart checked with poses 12 cm apart (a wrong baseline): the points land
+  // about half a pixel off per keyframe step, where the slanted plane is about 0.5 % nearer or farther.
+  std::vector<Se3d> poses = Poses(5);
+  const torch::Tensor depths = PlaneDepths(poses);
+  for (Se3d& pose : poses) pose = Se3d(pose.rotation(), 1.5 * pose.translation());
+  DepthConsistencyOptions options;
+  options.max_relative_difference = 1e-3;
+  absl::StatusOr<torch::Tensor> counts = CountConsistentViews(poses, depths, Camera(), options);
+  ASSERT_TRUE(counts.ok()) << counts.status();
+  EXPECT_LT(Interior(*counts).to(torch::kFloat32).mean().item<float>(), 0.5f);
 }
 
 TEST_P(DepthConsistencyTest, RejectsWrongDepthsAndKeepsTheNeighboursThatSeeThem) {

@@ -317,11 +317,22 @@ TEST_P(HashGridTest, GrowingTheBoxKeepsTheEncodingAndAddsCellsOfTheSameSize) {
   EXPECT_TRUE(added.inside.all().item<bool>());
   EXPECT_TRUE(torch::isfinite(added.features).all().item<bool>());
   EXPECT_GT((added.features - clamped_before.features).abs().max().item<float>(), 1e-3f);
-  // Continuous across the old box's faces: points just inside and just outside x = 1 (a dense level's lattice
-  // ends there and its vertices beyond are hashed, so only the interpolation weights decide continuity).
-  const torch::Tensor across = torch::tensor({{0.9999f, 0.3f, 0.2f}, {1.0001f, 0.3f, 0.2f}}, Floats());
-  const torch::Tensor f = (*grid)->Encode(across).features;
-  EXPECT_LT((f[0] - f[1]).abs().max().item<float>(), 0.05f);
+  // Continuous across the old box's face x = 1 (a dense level's lattice ends there and its vertices beyond
+  // are hashed, so only the interpolation weights decide continuity) and across the next cell face of the
+  // coarsest level, x = 1 + 1 / N_0 = 1.25 (the first cell wholly beyond the lattice).
+  for (const float face : {1.0f, 1.25f}) {
+    const torch::Tensor across =
+        torch::tensor({{face - 1e-4f, 0.3f, 0.2f}, {face + 1e-4f, 0.3f, 0.2f}}, Floats());
+    const torch::Tensor f = (*grid)->Encode(across).features;
+    EXPECT_LT((f[0] - f[1]).abs().max().item<float>(), 0.05f) << "x = " << face;
+  }
+  // A dense level's vertices off the lattice use the rows the lattice leaves free.
+  const HashGridCorners off = HashGridCornerIndices(torch::tensor({{1.3f, 0.5f, 0.5f}}, Floats()),
+                                                    Resolutions({4}), (*grid)->table_size());
+  const torch::Tensor rows = off.indices.reshape({-1});
+  // (x = 1.3 lies between vertices 5 and 6, both off the 5^3 lattice of resolution 4.)
+  EXPECT_TRUE((rows >= 125).all().item<bool>()) << rows;
+  EXPECT_TRUE((rows < (*grid)->table_size()).all().item<bool>());
   // Only growth is accepted.
   EXPECT_EQ((*grid)->GrowBox(box).code(), absl::StatusCode::kInvalidArgument);
   AxisAlignedBox invalid = grown;

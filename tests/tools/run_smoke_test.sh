@@ -24,7 +24,8 @@ grep -q '^run_frames 24 keyframes ' "$work/run.log"
 ls "$work/out/depth/"kf*.png > /dev/null
 grep -q '"frames": 24' "$work/out/summary.json"
 "$eval" ate --gt "$work/seq/groundtruth.txt" --est "$work/out/traj_full.txt" | grep -q '^matched 24$'
-# Every shipped hislam_run configuration loads (each followed by fast.yaml, to stay quick).
+# Every shipped hislam_run configuration loads: its keys parse and validate (each followed by fast.yaml, to
+# stay quick).
 config_dir="$(cd "$(dirname "$0")/../../deploy/config" && pwd)"
 for config in "$config_dir"/tracker_*.yaml "$config_dir"/mapper_default.yaml "$config_dir"/demo_cpu.yaml; do
   "$run" --dataset "$work/seq" --format replica --out "$work/config_check" --config "$config" \
@@ -55,5 +56,8 @@ grep -q '^map_keyframes ' "$work/gtmap.log"
 grep -q '"map_iterations": ' "$work/map/summary.json"
 echo "mapper: {rays_per_iteration: 0}" > "$work/badmap.yaml"
 if "$run" --dataset "$work/seq" --out "$work/x" --config "$work/badmap.yaml" 2> /dev/null; then exit 1; fi
+echo "mapper: {consistency_radius: 0}" > "$work/badcheck.yaml"
+if "$run" --dataset "$work/seq" --out "$work/x" --config "$work/badcheck.yaml" 2> "$work/badcheck.log"; then exit 1; fi
+grep -q "neighbour_radius" "$work/badcheck.log"
 if "$run" --dataset "$work/seq" --out "$work/x" --poses gt 2> /dev/null; then exit 1; fi
 echo "hislam_run smoke ok"

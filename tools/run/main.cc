@@ -114,6 +114,7 @@ absl::Status LoadMapperConfig(const std::string& path, const YAML::Node& node, R
     }
     setter->second(entry.second);
   }
+  RETURN_IF_ERROR(mapping->depth_consistency.Validate());
   return mapping->map.Validate();
 }
 

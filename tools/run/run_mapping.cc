@@ -1,5 +1,7 @@
 #include "tools/run/run_mapping.h"
 
+#include <c10/util/Exception.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -159,11 +161,15 @@ absl::Status RunMapping::DropInconsistentDepths(const std::vector<size_t>& track
   }
   const PinholeIntrinsics intrinsics = ScaleIntrinsics(
       calibration_.intrinsics, 1.0 / kKeyframeDepthDownsampling, 1.0 / kKeyframeDepthDownsampling);
-  ASSIGN_OR_RETURN(const torch::Tensor consistent,
-                   ConsistentDepthMask(poses, torch::stack(depths), intrinsics, options_.depth_consistency));
-  for (size_t k = 0; k < tracker_depth.size(); ++k) {
-    MapKeyframe& keyframe = (*keyframes)[tracker_depth[k]];
-    keyframe.depth = keyframe.depth.masked_fill(consistent[static_cast<int64_t>(k)].logical_not(), 0.0f);
+  try {
+    ASSIGN_OR_RETURN(const torch::Tensor consistent,
+                     ConsistentDepthMask(poses, torch::stack(depths), intrinsics, options_.depth_consistency));
+    for (size_t k = 0; k < tracker_depth.size(); ++k) {
+      MapKeyframe& keyframe = (*keyframes)[tracker_depth[k]];
+      keyframe.depth = keyframe.depth.masked_fill(consistent[static_cast<int64_t>(k)].logical_not(), 0.0f);
+    }
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("mapping: depth consistency: ", e.what_without_backtrace()));
   }
   return absl::OkStatus();
 }
