@@ -15,8 +15,8 @@
 // neighbours than that (a single keyframe keeps all its depths: there is no evidence against them).
 //
 // Measured (hislam_run, the demo room at 320x240, all 300 frames, tracker poses and depths, mesh against the
-// full ground-truth room): without the check accuracy 6.05 cm, completion ratio 47.8 %, precision 80.9 %;
-// with the defaults (one agreeing view within 10 %) 3.64 cm, 41.2 %, 86.6 %. The check trades completeness
+// full ground-truth room): without the check accuracy 5.94 cm, completion ratio 48.3 %, precision 80.1 %;
+// with the defaults (one agreeing view within 10 %) 3.07 cm, 39.3 %, 91.2 %. The check trades completeness
 // for accuracy: the depths it drops leave holes that only depth priors (issue 6) fill.
 //
 // Everything runs on tensors on the depths' device (one batched projection over all keyframe pairs).

@@ -55,8 +55,9 @@ mapper:
   # max_relative_depth_variance times the keyframe's median variance is dropped (0: keep all), and so is one
   # that fewer than consistency_min_views of the keyframes within consistency_radius (buffer order) confirm to
   # within consistency_max_relative_difference of its depth (common/mapping/depth_consistency.h;
-  # consistency_min_views 0: no check). Demo room, 300 frames, tracker input: mesh accuracy 6.05 cm without
-  # the check, 3.64 cm with it; completion ratio 47.8 % -> 41.2 % (the dropped depths leave holes).
+  # consistency_min_views 0: no check). Demo room, 300 frames, tracker input: mesh accuracy 5.94 cm without
+  # the check, 3.07 cm with it; precision 80.1 -> 91.2 %; completion ratio 48.3 -> 39.3 % (the dropped depths
+  # leave holes).
   max_relative_depth_variance: 4.0
   consistency_radius: 2
   consistency_max_relative_difference: 0.1
