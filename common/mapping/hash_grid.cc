@@ -146,12 +146,17 @@ HashGridCorners CornerMajorCorners(const torch::Tensor& unit_points, const torch
   const torch::Tensor hashed_index =
       power_of_two ? at::bitwise_and(mixed, table_size - 1) : at::remainder(mixed, table_size);
   // A dense level's vertices off its lattice (a box grown beyond the unit cube) are hashed into the rows the
-  // lattice leaves unused, [(N_l + 1)^3, T), so that training the grown region does not disturb the lattice
-  // (when the lattice fills the table exactly, into the whole table).
+  // lattice leaves unused: the top 2^k rows of the table with 2^k <= T - (N_l + 1)^3 (a mask, as above; a
+  // remainder over [8, N, L] costs as much as the rest of the lookup), so that training the grown region does
+  // not disturb the lattice. When the lattice fills the table exactly, the whole table.
   const torch::Tensor lattice_rows = side * side * side;
-  const torch::Tensor spare_rows = table_size - lattice_rows;
+  const torch::Tensor spare_rows = (table_size - lattice_rows).clamp_min(0);
+  const torch::Tensor spare_pow2 =
+      at::where(spare_rows > 0, at::pow(2.0, at::floor(at::log2(spare_rows.clamp_min(1).to(torch::kFloat64))))
+                                    .to(torch::kInt64),
+                at::zeros_like(spare_rows));
   const torch::Tensor off_lattice_index =
-      at::where(spare_rows > 0, lattice_rows + at::remainder(mixed, spare_rows.clamp_min(1)), hashed_index);
+      at::where(spare_pow2 > 0, (table_size - spare_pow2) + at::bitwise_and(mixed, spare_pow2 - 1), hashed_index);
   auto within = [&](const torch::Tensor& c) { return (c >= 0) & (c < side); };
   const torch::Tensor dense_level = lattice_rows <= table_size;
   const torch::Tensor on_lattice = within(cx) & within(cy) & within(cz);
