@@ -78,10 +78,9 @@ absl::StatusOr<torch::Tensor> CountConsistentViewsImpl(const std::vector<Se3d>& 
   ASSIGN_OR_RETURN(torch::Tensor grid, PixelGrid(h, w, depths.device(), torch::kFloat32));
   const torch::Tensor k = IntrinsicsTensor(intrinsics, depths.device(), torch::kFloat32);
   const torch::Tensor depth_i = depth.index_select(0, index_i);  // [E, h, w]
-  // Points of camera i: ((u - cx) / fx, (v - cy) / fy, 1) * d.
-  const torch::Tensor rays = torch::stack(
-      {(grid.select(-1, 0) - k[2]) / k[0], (grid.select(-1, 1) - k[3]) / k[1], torch::ones({h, w}, floats)},
-      -1);                                                                 // [h, w, 3]
+  // Points of camera i: the pixel's ray (x, y, 1) = ((u - cx) / fx, (v - cy) / fy, 1) times the depth.
+  ASSIGN_OR_RETURN(BackProjection back_projection, BackProject(grid, torch::ones({h, w}, floats), k));
+  const torch::Tensor rays = back_projection.homogeneous.narrow(-1, 0, 3);  // [h, w, 3]
   const torch::Tensor points = rays.unsqueeze(0) * depth_i.unsqueeze(-1);  // [E, h, w, 3]
   const torch::Tensor rotation = j_from_i.narrow(2, 0, 3), translation = j_from_i.select(2, 3);
   const torch::Tensor in_j =

@@ -141,28 +141,31 @@ HashGridCorners CornerMajorCorners(const torch::Tensor& unit_points, const torch
   const torch::Tensor dense_index = cx + side * (cy + side * cz);
   // Hashed: xor of coordinate * prime, modulo the table size. For a power-of-two size the modulo is a mask
   // (also for negative coordinates, in two's complement); otherwise the non-negative remainder.
-  const torch::Tensor mixed = at::bitwise_xor(at::bitwise_xor(cx, cy * kPrimeY), cz * kPrimeZ);
-  const bool power_of_two = (table_size & (table_size - 1)) == 0;
-  const torch::Tensor hashed_index =
-      power_of_two ? at::bitwise_and(mixed, table_size - 1) : at::remainder(mixed, table_size);
   // A dense level's vertices off its lattice (a box grown beyond the unit cube) are hashed into the rows the
-  // lattice leaves unused: the top 2^k rows of the table with 2^k <= T - (N_l + 1)^3 (a mask, as above; a
-  // remainder over [8, N, L] costs as much as the rest of the lookup), so that training the grown region does
-  // not disturb the lattice. When the lattice fills the table exactly, the whole table.
+  // lattice leaves unused, the top 2^k rows with 2^k <= T - (N_l + 1)^3 (again a mask), so that training the
+  // grown region does not disturb the lattice; when the lattice fills the table exactly, into the whole
+  // table. Per level, hashed vertices therefore go to row offset + (mixed & mask).
+  const torch::Tensor mixed = at::bitwise_xor(at::bitwise_xor(cx, cy * kPrimeY), cz * kPrimeZ);
   const torch::Tensor lattice_rows = side * side * side;
-  const torch::Tensor spare_rows = (table_size - lattice_rows).clamp_min(0);
-  const torch::Tensor spare_pow2 =
-      at::where(spare_rows > 0, at::pow(2.0, at::floor(at::log2(spare_rows.clamp_min(1).to(torch::kFloat64))))
-                                    .to(torch::kInt64),
-                at::zeros_like(spare_rows));
-  const torch::Tensor off_lattice_index =
-      at::where(spare_pow2 > 0, (table_size - spare_pow2) + at::bitwise_and(mixed, spare_pow2 - 1), hashed_index);
-  auto within = [&](const torch::Tensor& c) { return (c >= 0) & (c < side); };
   const torch::Tensor dense_level = lattice_rows <= table_size;
-  const torch::Tensor on_lattice = within(cx) & within(cy) & within(cz);
-  const torch::Tensor index =
-      at::where(dense_level, at::where(on_lattice, dense_index, off_lattice_index), hashed_index)
-          .reshape({8, n, levels});
+  const torch::Tensor spare_rows = (table_size - lattice_rows).clamp_min(1);
+  const torch::Tensor spare_pow2 = at::where(
+      dense_level & (lattice_rows < table_size),
+      at::pow(2.0, at::floor(at::log2(spare_rows.to(torch::kFloat64)))).to(torch::kInt64),
+      at::zeros_like(spare_rows));
+  const bool power_of_two = (table_size & (table_size - 1)) == 0;
+  torch::Tensor hashed_index;
+  if (power_of_two) {
+    const torch::Tensor offset = at::where(spare_pow2 > 0, table_size - spare_pow2, at::zeros_like(spare_pow2));
+    const torch::Tensor mask = at::where(spare_pow2 > 0, spare_pow2 - 1, at::full_like(spare_pow2, table_size - 1));
+    hashed_index = offset + at::bitwise_and(mixed, mask);
+  } else {
+    hashed_index = at::where(spare_pow2 > 0, (table_size - spare_pow2) + at::bitwise_and(mixed, spare_pow2 - 1),
+                             at::remainder(mixed, table_size));
+  }
+  auto within = [&](const torch::Tensor& c) { return (c >= 0) & (c < side); };
+  const torch::Tensor on_lattice = dense_level & within(cx) & within(cy) & within(cz);
+  const torch::Tensor index = at::where(on_lattice, dense_index, hashed_index).reshape({8, n, levels});
   return {index, weights};
 }
 
