@@ -42,8 +42,9 @@ mapper:
   bounds_growth_m: 1.0
   # Growing keeps everything learned: the hash grid normalises by a cube of at least this side around its
   # first box and keeps it (HashGrid::GrowBox), so its coarse cells are sized for a room. (Rebuilding the
-  # field on each grown box, as before, lost the table: ground-truth input on the demo room, 300 frames,
-  # F-score 82.1 % after 790 iterations (167 s) then, 82.3 % after 540 (90 s) now.)
+  # field on each grown box, as before, lost the table and owed 50 iterations each time: ground-truth input
+  # on the demo room, 300 frames, F-score 82.1 % after 790 iterations then, 78.4-82.9 % over three runs
+  # after 540 now; the mapper is not deterministic run to run.)
   grown_normalization_extent_m: 8.0
   # Mesh: marching cubes voxel (paper evaluation: 2 cm) and culling of faces no keyframe saw.
   voxel_size_m: 0.02
