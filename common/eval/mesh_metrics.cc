@@ -63,7 +63,8 @@ DistanceSummary Summarise(const std::vector<double>& distances, double threshold
 
 absl::StatusOr<MeshMetrics> ComputePointSetMetrics(const std::vector<Eigen::Vector3d>& estimate_samples,
                                                    const std::vector<Eigen::Vector3d>& ground_truth_samples,
-                                                   double threshold_m) {
+                                                   double threshold_m,
+                                                   const std::vector<bool>* completion_mask) {
   if (!(threshold_m > 0.0) || !std::isfinite(threshold_m)) {
     return absl::InvalidArgumentError(
         absl::StrFormat("threshold must be finite and > 0, got %g", threshold_m));
@@ -71,14 +72,32 @@ absl::StatusOr<MeshMetrics> ComputePointSetMetrics(const std::vector<Eigen::Vect
   RETURN_IF_ERROR(CheckSamples(estimate_samples, "estimate"));
   RETURN_IF_ERROR(CheckSamples(ground_truth_samples, "ground truth"));
 
+  std::vector<Eigen::Vector3d> scored;
+  if (completion_mask != nullptr) {
+    if (completion_mask->size() != ground_truth_samples.size()) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("completion mask has %d flags for %d ground-truth samples", completion_mask->size(),
+                          ground_truth_samples.size()));
+    }
+    for (size_t k = 0; k < ground_truth_samples.size(); ++k) {
+      if ((*completion_mask)[k]) scored.push_back(ground_truth_samples[k]);
+    }
+    if (scored.empty()) {
+      return absl::InvalidArgumentError("completion mask keeps no ground-truth sample (nothing observed)");
+    }
+  }
+  const std::vector<Eigen::Vector3d>& completion_samples =
+      completion_mask != nullptr ? scored : ground_truth_samples;
+
   const PointKdTree ground_truth_tree(ground_truth_samples);
   const PointKdTree estimate_tree(estimate_samples);
   const DistanceSummary to_gt = Summarise(ground_truth_tree.NearestDistances(estimate_samples), threshold_m);
-  const DistanceSummary to_est = Summarise(estimate_tree.NearestDistances(ground_truth_samples), threshold_m);
+  const DistanceSummary to_est = Summarise(estimate_tree.NearestDistances(completion_samples), threshold_m);
 
   MeshMetrics metrics;
   metrics.estimate_samples = static_cast<int64_t>(estimate_samples.size());
   metrics.ground_truth_samples = static_cast<int64_t>(ground_truth_samples.size());
+  metrics.ground_truth_scored_samples = static_cast<int64_t>(completion_samples.size());
   metrics.accuracy_cm = 100.0 * to_gt.mean;
   metrics.completion_cm = 100.0 * to_est.mean;
   metrics.completion_ratio_pct = 100.0 * to_est.fraction_below;
@@ -130,7 +149,11 @@ absl::StatusOr<MeshMetrics> EvaluateMesh(const TriangleMesh& estimate, const Tri
                    points_of(estimate, options.estimate_transform, 0, "estimate"));
   ASSIGN_OR_RETURN(const std::vector<Eigen::Vector3d> ground_truth_samples,
                    points_of(ground_truth, Eigen::Matrix4d::Identity(), 1, "ground truth"));
-  return ComputePointSetMetrics(estimate_samples, ground_truth_samples, options.threshold_m);
+  if (!options.ground_truth_mask) {
+    return ComputePointSetMetrics(estimate_samples, ground_truth_samples, options.threshold_m);
+  }
+  ASSIGN_OR_RETURN(const std::vector<bool> mask, options.ground_truth_mask(ground_truth_samples));
+  return ComputePointSetMetrics(estimate_samples, ground_truth_samples, options.threshold_m, &mask);
 }
 
 absl::StatusOr<MeshMetrics> EvaluateMeshFiles(const std::string& estimate_path,

@@ -8,10 +8,13 @@
 //     completion ratio, F-score = 2 P R / (P + R) (0 when P + R = 0).
 // Nearest neighbours are exact point-to-point (KD-tree), as scipy's cKDTree in those scripts.
 // Culling (HI-SLAM removes reconstructed faces outside the keyframe frusta hull) is not done here.
+// Optionally (ground_truth_mask) completion and recall are scored on the ground truth a sequence observed
+// only (view_coverage.h), as evaluations with culled ground-truth meshes do.
 #pragma once
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -27,6 +30,12 @@ struct MeshMetricsOptions {
   uint64_t seed = 0;             // sampling seed (the two meshes use different streams of it)
   // gt_from_estimate, applied to the estimated mesh before sampling (e.g. a registration result).
   Eigen::Matrix4d estimate_transform = Eigen::Matrix4d::Identity();
+  // When set, completion, completion ratio and recall use only the ground-truth samples it marks (for
+  // example ObservedPoints of the sequence, view_coverage.h); accuracy and precision still measure against
+  // every ground-truth sample, so a correct surface next to an unobserved one is not penalised. Unset = the
+  // whole ground truth (the iMAP / NICE-SLAM protocol). It returns one flag per sample.
+  std::function<absl::StatusOr<std::vector<bool>>(const std::vector<Eigen::Vector3d>& ground_truth_samples)>
+      ground_truth_mask;
 
   absl::Status Validate() const;
 };
@@ -41,12 +50,15 @@ struct MeshMetrics {
   double fscore_pct = 0.0;
   int64_t estimate_samples = 0;
   int64_t ground_truth_samples = 0;
+  int64_t ground_truth_scored_samples = 0;  // those completion / recall use (all unless masked)
 };
 
-// Metrics from already sampled points (both non-empty and finite).
+// Metrics from already sampled points (both non-empty and finite). When completion_mask is given (one flag
+// per ground-truth sample, at least one set) completion and recall use the flagged samples only.
 absl::StatusOr<MeshMetrics> ComputePointSetMetrics(const std::vector<Eigen::Vector3d>& estimate_samples,
                                                    const std::vector<Eigen::Vector3d>& ground_truth_samples,
-                                                   double threshold_m);
+                                                   double threshold_m,
+                                                   const std::vector<bool>* completion_mask = nullptr);
 
 // Samples both meshes and computes the metrics. A mesh without faces is a point cloud: its points are used as
 // they are (an evenly strided subset of num_samples points when it has more). Errors name "estimate" /

@@ -212,7 +212,7 @@ torch::Tensor HashGridEncode(const torch::Tensor& unit_points, const torch::Tens
   return interpolated.view({features, n, levels}).permute({1, 2, 0}).reshape({n, levels * features});
 }
 
-HashGrid::HashGrid(const HashGridOptions& options, const AxisAlignedBox& box)
+HashGrid::HashGrid(const HashGridOptions& options, const AxisAlignedBox& box, const at::Generator& generator)
     : options_(options), box_(box), origin_(box.min) {
   const Eigen::Vector3d extent = box.Extent();
   max_extent_m_ = extent.maxCoeff();
@@ -234,7 +234,7 @@ HashGrid::HashGrid(const HashGridOptions& options, const AxisAlignedBox& box)
   const auto floats = torch::TensorOptions().dtype(torch::kFloat32);
   table_ =
       register_parameter("table", at::empty({options.num_levels, rows, options.features_per_level}, floats)
-                                      .uniform_(-options.init_scale, options.init_scale));
+                                      .uniform_(-options.init_scale, options.init_scale, generator));
   resolutions_ = register_buffer("resolutions", at::tensor(resolutions, torch::kInt64));
   box_min_ = register_buffer("box_min", FloatVector(origin_));
   unit_min_ = register_buffer("unit_min", FloatVector(unit_min));
@@ -242,11 +242,12 @@ HashGrid::HashGrid(const HashGridOptions& options, const AxisAlignedBox& box)
 }
 
 absl::StatusOr<std::shared_ptr<HashGrid>> HashGrid::Create(const HashGridOptions& options,
-                                                           const AxisAlignedBox& box, torch::Device device) {
+                                                           const AxisAlignedBox& box, torch::Device device,
+                                                           const at::Generator& generator) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   if (absl::Status s = box.Validate(); !s.ok()) return s;
   try {
-    std::shared_ptr<HashGrid> grid(new HashGrid(options, box));
+    std::shared_ptr<HashGrid> grid(new HashGrid(options, box, generator));
     grid->to(device);
     return grid;
   } catch (const c10::Error& e) {

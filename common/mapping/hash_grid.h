@@ -34,6 +34,7 @@
 // changing the module.
 #pragma once
 
+#include <ATen/core/Generator.h>
 #include <torch/nn/module.h>
 #include <torch/types.h>
 
@@ -118,9 +119,11 @@ struct HashGridEncoding {
 class HashGrid : public torch::nn::Module {
  public:
   // InvalidArgument for bad options or box. The module is on `device`, float32.
+  // The table's initial values come from `generator` (a CPU one; torch's default when undefined).
   static absl::StatusOr<std::shared_ptr<HashGrid>> Create(const HashGridOptions& options,
                                                           const AxisAlignedBox& box,
-                                                          torch::Device device = torch::kCPU);
+                                                          torch::Device device = torch::kCPU,
+                                                          const at::Generator& generator = at::Generator());
 
   // points: [N, 3] world metres (any float dtype; computed in float32) on the module's device.
   // Throws c10::Error on a bad shape.
@@ -150,7 +153,7 @@ class HashGrid : public torch::nn::Module {
   std::string Describe() const;
 
  private:
-  HashGrid(const HashGridOptions& options, const AxisAlignedBox& box);
+  HashGrid(const HashGridOptions& options, const AxisAlignedBox& box, const at::Generator& generator);
 
   HashGridOptions options_;
   AxisAlignedBox box_;      // the current (possibly grown) box

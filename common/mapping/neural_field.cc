@@ -1,6 +1,7 @@
 #include "common/mapping/neural_field.h"
 
 #include <ATen/ATen.h>
+#include <ATen/CPUGeneratorImpl.h>
 #include <c10/core/GradMode.h>
 #include <c10/core/InferenceMode.h>
 #include <c10/util/Exception.h>
@@ -43,12 +44,14 @@ absl::StatusOr<std::shared_ptr<NeuralField>> NeuralField::Create(const NeuralFie
   RETURN_IF_ERROR(options.Validate());
   RETURN_IF_ERROR(box.Validate());
   std::shared_ptr<NeuralField> field(new NeuralField(options));
-  ASSIGN_OR_RETURN(field->hash_grid_, HashGrid::Create(options.hash_grid, box));
+  // The modules are built on the CPU (and moved below), so a CPU generator serves every device.
+  const at::Generator generator = at::detail::createCPUGenerator(options.initialisation_seed);
+  ASSIGN_OR_RETURN(field->hash_grid_, HashGrid::Create(options.hash_grid, box, torch::kCPU, generator));
   const int64_t pe_dim = options.positional_encoding.OutputDim();
   ASSIGN_OR_RETURN(field->sdf_network_,
-                   SdfNetwork::Create(options.sdf, pe_dim + field->hash_grid_->output_dim()));
+                   SdfNetwork::Create(options.sdf, pe_dim + field->hash_grid_->output_dim(), generator));
   ASSIGN_OR_RETURN(field->colour_network_,
-                   ColourNetwork::Create(options.colour, pe_dim + options.sdf.feature_dim));
+                   ColourNetwork::Create(options.colour, pe_dim + options.sdf.feature_dim, generator));
   try {
     field->register_module("hash_grid", field->hash_grid_);
     field->register_module("sdf_network", field->sdf_network_);

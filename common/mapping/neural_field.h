@@ -35,6 +35,9 @@ struct NeuralFieldOptions {
   double outside_sdf_m = 0.10;
   // Points per chunk in QuerySdf() / QueryColour(). Default 65536 (a few tens of MB of intermediates).
   int64_t query_chunk_size = 65536;
+  // Seed of the initial hash table and MLP weights (drawn from a generator of their own, not torch's global
+  // one, so that a map is reproducible).
+  uint64_t initialisation_seed = 0;
 
   absl::Status Validate() const;
 };

@@ -227,6 +227,7 @@ absl::Status NeuralMap::CreateField(const AxisAlignedBox& box) {
     field.hash_grid.min_extent_m =
         std::max(field.hash_grid.min_extent_m, options_.grown_normalization_extent_m);
   }
+  field.initialisation_seed = options_.seed;
   ASSIGN_OR_RETURN(field_, NeuralField::Create(field, box, device_));
   std::vector<torch::optim::OptimizerParamGroup> groups;
   groups.emplace_back(field_->hash_grid()->parameters(),
@@ -439,7 +440,7 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
     const torch::Tensor direction = (rotation * camera_dir.unsqueeze(1)).sum(-1);         // [R, 3]
     const torch::Tensor origin = stacked_.translations.index_select(0, kl);
 
-    ASSIGN_OR_RETURN(torch::Tensor z, SampleDepthsAlongRays(sampling, depth));
+    ASSIGN_OR_RETURN(torch::Tensor z, SampleDepthsAlongRays(sampling, depth, generator_));
     const torch::Tensor points =
         (origin.unsqueeze(1) + direction.unsqueeze(1) * z.unsqueeze(-1)).reshape({-1, 3});
     ASSIGN_OR_RETURN(FieldSamples field, field_->Query(points, /*need_gradient=*/false));
@@ -493,7 +494,13 @@ absl::StatusOr<TriangleMesh> NeuralMap::ExtractMesh() const {
   if (keyframes_.empty() || field_ == nullptr)
     return absl::FailedPreconditionError("NeuralMap::ExtractMesh: no keyframes");
   const AxisAlignedBox box = field_->hash_grid()->box();
-  Eigen::AlignedBox3d bounds(observed_.min().cwiseMax(box.min), observed_.max().cwiseMin(box.max));
+  // The observed bounds are depth quantiles: the floor and the walls lie on their faces. Marching cubes needs
+  // grid vertices on both sides of a surface, so the grid reaches two voxels beyond them (inside the field's
+  // box). (Meshing the bare bounds cut the floor open wherever its SDF at the bottom grid layer came out
+  // slightly positive.) Not more: beyond the quantiles lie the outliers of noisy tracker depths.
+  const Eigen::Vector3d margin = Eigen::Vector3d::Constant(2.0 * options_.meshing.voxel_size);
+  Eigen::AlignedBox3d bounds((observed_.min() - margin).cwiseMax(box.min),
+                             (observed_.max() + margin).cwiseMin(box.max));
   if (bounds.isEmpty()) return absl::FailedPreconditionError("NeuralMap::ExtractMesh: empty bounds");
   const Eigen::AlignedBox3f bounds_f(bounds.min().cast<float>(), bounds.max().cast<float>());
   auto to_tensor = [](const std::vector<Eigen::Vector3f>& points) {

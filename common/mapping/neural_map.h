@@ -29,7 +29,8 @@
 // growths are counted in the stats). Queries outside the box are free space
 // (NeuralFieldOptions::outside_sdf_m).
 //
-// Meshing: marching cubes of the SDF over the observed bounds in chunks (marching_cubes.h), vertex colours
+// Meshing: marching cubes of the SDF over the observed bounds plus two voxels (surfaces on the bounds' faces
+// need grid vertices behind them) within the box, in chunks (marching_cubes.h), vertex colours
 // from the colour network, faces not seen by any keyframe culled (mesh_culling.h: the keyframes' frustums and
 // depths, the evaluation protocol of the paper's Sec. IV).
 #pragma once
@@ -101,7 +102,8 @@ struct NeuralMapOptions {
   MeshCullingOptions culling;
   bool cull_mesh = true;
 
-  // Seed of the ray sampler (the field's initialisation uses torch's global generator).
+  // Seed of the ray sampler (pixels and the jitter along rays) and of the field's initial weights: on the
+  // CPU the same input gives the same map, run after run.
   uint64_t seed = 0;
 
   absl::Status Validate() const;

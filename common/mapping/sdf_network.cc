@@ -29,12 +29,21 @@ absl::Status ValidateMlp(const char* name, int64_t hidden_dim, int64_t num_hidde
 }
 
 std::vector<torch::nn::Linear> MakeLayers(torch::nn::Module* module, int64_t input_dim, int64_t hidden_dim,
-                                          int64_t num_hidden_layers, int64_t output_dim) {
+                                          int64_t num_hidden_layers, int64_t output_dim,
+                                          const at::Generator& generator) {
   std::vector<torch::nn::Linear> layers;
   int64_t in = input_dim;
+  at::NoGradGuard no_grad;
   for (int64_t i = 0; i <= num_hidden_layers; ++i) {
     const int64_t out = i < num_hidden_layers ? hidden_dim : output_dim;
-    layers.push_back(module->register_module(absl::StrCat("linear", i), torch::nn::Linear(in, out)));
+    torch::nn::Linear layer = module->register_module(absl::StrCat("linear", i), torch::nn::Linear(in, out));
+    // torch's default Linear initialisation (Kaiming-uniform with a = sqrt(5) for the weight, which is
+    // U(-1/sqrt(in), 1/sqrt(in)), and the same bound for the bias), drawn again from `generator` so that
+    // a seeded map does not depend on torch's global random state.
+    const double bound = 1.0 / std::sqrt(static_cast<double>(in));
+    layer->weight.uniform_(-bound, bound, generator);
+    layer->bias.uniform_(-bound, bound, generator);
+    layers.push_back(layer);
     in = out;
   }
   return layers;
@@ -75,9 +84,10 @@ absl::Status ColourNetworkOptions::Validate() const {
   return ValidateMlp("ColourNetworkOptions", hidden_dim, num_hidden_layers, activation, softplus_beta);
 }
 
-SdfNetwork::SdfNetwork(const SdfNetworkOptions& options, int64_t input_dim) : options_(options) {
-  layers_ =
-      MakeLayers(this, input_dim, options.hidden_dim, options.num_hidden_layers, 1 + options.feature_dim);
+SdfNetwork::SdfNetwork(const SdfNetworkOptions& options, int64_t input_dim, const at::Generator& generator)
+    : options_(options) {
+  layers_ = MakeLayers(this, input_dim, options.hidden_dim, options.num_hidden_layers,
+                       1 + options.feature_dim, generator);
   // "Free space everywhere" at the start: the SDF row of the output layer is zero, its bias initial_sdf_m.
   at::NoGradGuard no_grad;
   torch::nn::Linear& out = layers_.back();
@@ -86,12 +96,13 @@ SdfNetwork::SdfNetwork(const SdfNetworkOptions& options, int64_t input_dim) : op
 }
 
 absl::StatusOr<std::shared_ptr<SdfNetwork>> SdfNetwork::Create(const SdfNetworkOptions& options,
-                                                               int64_t input_dim) {
+                                                               int64_t input_dim,
+                                                               const at::Generator& generator) {
   RETURN_IF_ERROR(options.Validate());
   if (input_dim < 1)
     return absl::InvalidArgumentError(absl::StrCat("SdfNetwork: input_dim must be >= 1, got ", input_dim));
   try {
-    return std::shared_ptr<SdfNetwork>(new SdfNetwork(options, input_dim));
+    return std::shared_ptr<SdfNetwork>(new SdfNetwork(options, input_dim, generator));
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("SdfNetwork::Create: ", e.what_without_backtrace()));
   }
@@ -102,18 +113,21 @@ SdfNetworkOutput SdfNetwork::Forward(const torch::Tensor& input) const {
   return {out.select(1, 0), out.narrow(1, 1, options_.feature_dim)};
 }
 
-ColourNetwork::ColourNetwork(const ColourNetworkOptions& options, int64_t input_dim) : options_(options) {
-  layers_ = MakeLayers(this, input_dim, options.hidden_dim, options.num_hidden_layers, 3);
+ColourNetwork::ColourNetwork(const ColourNetworkOptions& options, int64_t input_dim,
+                             const at::Generator& generator)
+    : options_(options) {
+  layers_ = MakeLayers(this, input_dim, options.hidden_dim, options.num_hidden_layers, 3, generator);
 }
 
 absl::StatusOr<std::shared_ptr<ColourNetwork>> ColourNetwork::Create(const ColourNetworkOptions& options,
-                                                                     int64_t input_dim) {
+                                                                     int64_t input_dim,
+                                                                     const at::Generator& generator) {
   RETURN_IF_ERROR(options.Validate());
   if (input_dim < 1) {
     return absl::InvalidArgumentError(absl::StrCat("ColourNetwork: input_dim must be >= 1, got ", input_dim));
   }
   try {
-    return std::shared_ptr<ColourNetwork>(new ColourNetwork(options, input_dim));
+    return std::shared_ptr<ColourNetwork>(new ColourNetwork(options, input_dim, generator));
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("ColourNetwork::Create: ", e.what_without_backtrace()));
   }

@@ -15,6 +15,7 @@
 // no spurious surfaces exist before data arrives. Adam moves the zero weights in its first step.
 #pragma once
 
+#include <ATen/core/Generator.h>
 #include <torch/nn/module.h>
 #include <torch/nn/modules/linear.h>
 #include <torch/types.h>
@@ -57,30 +58,33 @@ struct SdfNetworkOutput {
 
 class SdfNetwork : public torch::nn::Module {
  public:
-  // input_dim: channels of [gamma(x), h_hash(x)].
+  // input_dim: channels of [gamma(x), h_hash(x)]. Initial weights from `generator` (a CPU one; torch's
+  // default when undefined), with torch's default Linear distribution.
   static absl::StatusOr<std::shared_ptr<SdfNetwork>> Create(const SdfNetworkOptions& options,
-                                                            int64_t input_dim);
+                                                            int64_t input_dim,
+                                                            const at::Generator& generator = at::Generator());
   // input: [N, input_dim] float. Throws c10::Error on a shape mismatch.
   SdfNetworkOutput Forward(const torch::Tensor& input) const;
   const SdfNetworkOptions& options() const { return options_; }
 
  private:
-  SdfNetwork(const SdfNetworkOptions& options, int64_t input_dim);
+  SdfNetwork(const SdfNetworkOptions& options, int64_t input_dim, const at::Generator& generator);
   SdfNetworkOptions options_;
   std::vector<torch::nn::Linear> layers_;  // hidden layers, then the output layer (1 + feature_dim)
 };
 
 class ColourNetwork : public torch::nn::Module {
  public:
-  // input_dim: channels of [gamma(x), h].
-  static absl::StatusOr<std::shared_ptr<ColourNetwork>> Create(const ColourNetworkOptions& options,
-                                                               int64_t input_dim);
+  // input_dim: channels of [gamma(x), h]. Initial weights as SdfNetwork's.
+  static absl::StatusOr<std::shared_ptr<ColourNetwork>> Create(
+      const ColourNetworkOptions& options, int64_t input_dim,
+      const at::Generator& generator = at::Generator());
   // input: [N, input_dim]. Returns RGB [N, 3] in [0, 1] (sigmoid).
   torch::Tensor Forward(const torch::Tensor& input) const;
   const ColourNetworkOptions& options() const { return options_; }
 
  private:
-  ColourNetwork(const ColourNetworkOptions& options, int64_t input_dim);
+  ColourNetwork(const ColourNetworkOptions& options, int64_t input_dim, const at::Generator& generator);
   ColourNetworkOptions options_;
   std::vector<torch::nn::Linear> layers_;
 };

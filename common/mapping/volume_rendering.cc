@@ -16,10 +16,18 @@ namespace {
 bool FinitePositive(double v) { return std::isfinite(v) && v > 0.0; }
 
 // [rows, count] positions in (0, 1): stratum i is [i, i + 1) / count, at its centre or jittered inside it.
-torch::Tensor Strata(int64_t rows, int64_t count, bool stratified, const torch::TensorOptions& options) {
+torch::Tensor Strata(int64_t rows, int64_t count, bool stratified, const torch::TensorOptions& options,
+                     const at::Generator& generator) {
   const torch::Tensor index = at::arange(count, options).view({1, count});
-  const torch::Tensor offset =
-      stratified ? at::rand({rows, count}, options) : at::full({rows, count}, 0.5, options);
+  torch::Tensor offset;
+  if (!stratified) {
+    offset = at::full({rows, count}, 0.5, options);
+  } else if (generator.defined()) {
+    // A seeded generator lives on one device (the map's is a CPU one): draw there, then move.
+    offset = at::rand({rows, count}, generator, options.device(generator.device())).to(options.device());
+  } else {
+    offset = at::rand({rows, count}, options);
+  }
   return (index + offset) / static_cast<double>(count);
 }
 
@@ -124,7 +132,8 @@ absl::Status DepthSampleOptions::Validate() const {
 }
 
 absl::StatusOr<torch::Tensor> SampleDepthsAlongRays(const DepthSampleOptions& options,
-                                                    const torch::Tensor& depth) {
+                                                    const torch::Tensor& depth,
+                                                    const at::Generator& generator) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   if (!depth.defined() || depth.dim() != 1 || !depth.is_floating_point()) {
     return absl::InvalidArgumentError("SampleDepthsAlongRays: depth must be a floating point [R] tensor");
@@ -139,17 +148,18 @@ absl::StatusOr<torch::Tensor> SampleDepthsAlongRays(const DepthSampleOptions& op
     if (options.num_band_samples > 0) {
       const torch::Tensor d = depth.masked_fill(has_depth.squeeze(1).logical_not(), 0.0).unsqueeze(1);
       const torch::Tensor offsets =
-          (Strata(rays, options.num_band_samples, options.stratified, opts) * 2.0 - 1.0) *
+          (Strata(rays, options.num_band_samples, options.stratified, opts, generator) * 2.0 - 1.0) *
           options.band_half_width_m;
       parts.push_back((d + offsets).clamp_min(near));
     }
     if (options.num_uniform_samples > 0) {
-      parts.push_back(near + range * Strata(rays, options.num_uniform_samples, options.stratified, opts));
+      parts.push_back(near +
+                      range * Strata(rays, options.num_uniform_samples, options.stratified, opts, generator));
     }
     const torch::Tensor with_depth = parts.size() == 1 ? parts[0] : at::cat(parts, 1);
     // Rays without one: all samples uniform, so that every ray has the same count.
     const torch::Tensor without_depth =
-        near + range * Strata(rays, options.SamplesPerRay(), options.stratified, opts);
+        near + range * Strata(rays, options.SamplesPerRay(), options.stratified, opts, generator);
     return std::get<0>(at::where(has_depth, with_depth, without_depth).sort(1));
   } catch (const c10::Error& e) {
     return absl::InvalidArgumentError(absl::StrCat("SampleDepthsAlongRays: ", e.what_without_backtrace()));

@@ -21,10 +21,12 @@
 // with an estimated depth D gets num_band_samples in [D - band, D + band] (band = the truncation distance)
 // and num_uniform_samples in [near, far]; a ray without one (D <= 0 or not finite) gets all samples uniform
 // in [near, far], so every ray has the same count. Each set is stratified: sample i lies in stratum [i, i +
-// 1) / count, at its centre (stratified = false) or uniformly jittered inside it (stratified = true, torch's
-// default generator). Band samples are clamped to >= near. Output sorted along each ray.
+// 1) / count, at its centre (stratified = false) or uniformly jittered inside it (stratified = true, drawn
+// from `generator`, on its device and moved to the depths' device, or from torch's default generator when it
+// is undefined). Band samples are clamped to >= near. Output sorted along each ray.
 #pragma once
 
+#include <ATen/core/Generator.h>
 #include <torch/types.h>
 
 #include <cstdint>
@@ -80,6 +82,7 @@ struct DepthSampleOptions {
 // depth: [R] estimated depth per ray (<= 0 or non-finite: none), float. Returns [R, SamplesPerRay()] sorted
 // sample depths on the depth's device and dtype. InvalidArgument for a bad shape.
 absl::StatusOr<torch::Tensor> SampleDepthsAlongRays(const DepthSampleOptions& options,
-                                                    const torch::Tensor& depth);
+                                                    const torch::Tensor& depth,
+                                                    const at::Generator& generator = at::Generator());
 
 }  // namespace hislam

@@ -42,13 +42,15 @@ mapper:
   bounds_growth_m: 1.0
   # Growing keeps everything learned: the hash grid normalises by a cube of at least this side around its
   # first box and keeps it (HashGrid::GrowBox), so its coarse cells are sized for a room. (Rebuilding the
-  # field on each grown box, as before, lost the table and owed 50 iterations each time: ground-truth input
-  # on the demo room, 300 frames, F-score 82.1 % after 790 iterations then, 78.4-82.9 % over three runs
-  # after 540 now; the mapper is not deterministic run to run.)
+  # field on each grown box, as before, lost the table and owed 50 iterations each time: 790 instead of 540
+  # iterations on the demo room.)
   grown_normalization_extent_m: 8.0
   # Mesh: marching cubes voxel (paper evaluation: 2 cm) and culling of faces no keyframe saw.
   voxel_size_m: 0.02
   cull_mesh: true
+  # Seed of the ray sampler and of the field's initial weights: on the CPU a given input and seed give the
+  # same map every run (CUDA's atomic gradient sums still vary in the last bits).
+  seed: 0
   # Monocular input (tracker poses and depths): map units fixed so that the first keyframes' median depth is
   # this many "metres" (the field's metric settings assume a room-sized scene).
   nominal_median_depth_m: 2.0

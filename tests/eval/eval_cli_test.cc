@@ -151,6 +151,11 @@ TEST(EvalCliTest, RunsMeshAndDepthSubcommands) {
   run = RunEval("mesh --est /nonexistent.ply --gt '" + gt + "'");
   EXPECT_NE(run.exit_code, 0);
   EXPECT_NE(run.err.find("/nonexistent.ply"), std::string::npos) << run.err;
+  // Completion on the observed ground truth needs a dataset with depth and poses; a missing one is named.
+  run = RunEval("mesh --est '" + est + "' --gt '" + gt +
+                "' --samples 2000 --observed-from /nonexistent_dataset");
+  EXPECT_NE(run.exit_code, 0);
+  EXPECT_NE(run.err.find("/nonexistent_dataset"), std::string::npos) << run.err;
 
   const std::filesystem::path est_dir = TestDir() / "depth_est", gt_dir = TestDir() / "depth_gt";
   std::filesystem::create_directories(est_dir);

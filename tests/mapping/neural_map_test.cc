@@ -162,6 +162,32 @@ TEST(NeuralMapTest, LearnsPlaneDepthFromOneKeyframe) {
   EXPECT_LT(error / count, 0.03);
 }
 
+TEST(NeuralMapTest, IsReproducibleForAGivenSeedOnTheCpu) {
+  // Sampling, the jitter along rays and the initial weights all come from the map's seed, so the same
+  // keyframes give the same field; another seed gives another one (the check can fail).
+  torch::manual_seed(11);
+  const CameraCalibration c = SmallCamera();
+  const MapKeyframe first = PlaneKeyframe(0, c, 1.5);
+  const MapKeyframe second = PlaneKeyframe(1, c, 1.6, Se3d(So3d(), Eigen::Vector3d(0.1, 0.0, 0.0)));
+  auto train = [&](uint64_t seed) -> torch::Tensor {
+    NeuralMapOptions options = SmallOptions();
+    options.seed = seed;
+    auto map = NeuralMap::Create(options, c);
+    EXPECT_TRUE(map.ok()) << map.status();
+    EXPECT_TRUE((*map)->UpsertKeyframe(first).ok());
+    EXPECT_TRUE((*map)->UpsertKeyframe(second).ok());
+    // torch's global generator is moved between the runs: the map must not depend on it.
+    torch::rand({static_cast<int64_t>(seed) + 7});
+    EXPECT_TRUE((*map)->Optimize(15).ok());
+    auto sdf = (*map)->field()->QuerySdf(torch::linspace(-0.5, 1.8, 1500).view({500, 3}));
+    EXPECT_TRUE(sdf.ok()) << sdf.status();
+    return *sdf;
+  };
+  const torch::Tensor a = train(5), b = train(5), other = train(6);
+  EXPECT_TRUE(torch::equal(a, b)) << "max difference " << (a - b).abs().max().item<float>();
+  EXPECT_GT((a - other).abs().max().item<float>(), 1e-4);
+}
+
 // Ground-truth poses and depths of a generated room: the culled mesh lies on the true surfaces and covers
 // most of what the keyframes saw. (Looser than the 2 cm: a small CPU-sized field, 96 x 72 images.)
 TEST(NeuralMapTest, ReconstructsGeneratedRoomFromGroundTruth) {
@@ -204,9 +230,11 @@ TEST(NeuralMapTest, ReconstructsGeneratedRoomFromGroundTruth) {
   metrics_options.num_samples = 20000;
   auto metrics = EvaluateMesh(*mesh, *truth, metrics_options);
   ASSERT_TRUE(metrics.ok()) << metrics.status();
+  // Measured 3.82 / 3.84 cm / 75.5 % on two CPU cores (the map is deterministic there; 61 % before the
+  // meshing grid reached past the observed bounds, where the floor and the walls lie).
   EXPECT_LT(metrics->accuracy_cm, 5.0);
-  EXPECT_LT(metrics->completion_cm, 8.0);
-  EXPECT_GT(metrics->completion_ratio_pct, 60.0);
+  EXPECT_LT(metrics->completion_cm, 6.0);
+  EXPECT_GT(metrics->completion_ratio_pct, 68.0);
   std::printf("room: accuracy %.2f cm completion %.2f cm ratio %.1f %%\n", metrics->accuracy_cm,
               metrics->completion_cm, metrics->completion_ratio_pct);
 }

@@ -5,7 +5,8 @@
 //   hislam_eval ate   --gt GT.txt|GT.log --est EST.txt [--align sim3|se3|none] [--max-dt 0.01]
 //                     [--gt-fps 30] [--segment-frames N] [--json FILE]
 //   hislam_eval mesh  --est EST.ply --gt GT.ply [--samples 200000] [--threshold 0.05] [--transform T.txt]
-//                     [--seed 0] [--json FILE]
+//                     [--seed 0] [--observed-from DATASET [--observed-format auto] [--observed-stride 1]]
+//                     [--json FILE]
 //   hislam_eval depth --est DIR --gt DIR [--est-scale 6553.5] [--gt-scale 6553.5] [--per-file] [--json FILE]
 #include <CLI/CLI.hpp>
 #include <cmath>
@@ -19,11 +20,13 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "common/io/trajectory_io.h"
 #include "common/core/timer.h"
+#include "common/datasets/dataset_factory.h"
 #include "common/eval/depth_metrics.h"
 #include "common/eval/mesh_metrics.h"
 #include "common/eval/trajectory_metrics.h"
+#include "common/eval/view_coverage.h"
+#include "common/io/trajectory_io.h"
 
 namespace hislam {
 namespace {
@@ -161,6 +164,8 @@ int RunAte(const AteArgs& args) {
 
 struct MeshArgs {
   std::string est, gt, transform, json;
+  std::string observed_from, observed_format = "auto";
+  int observed_stride = 1;
   int64_t samples = 200000;
   double threshold = 0.05;
   uint64_t seed = 0;
@@ -176,12 +181,39 @@ int RunMesh(const MeshArgs& args) {
     if (!transform.ok()) return Fail("mesh", transform.status());
     options.estimate_transform = *transform;
   }
+  // Completion on the observed ground truth: the dataset's ground-truth depths and poses say which
+  // ground-truth samples any frame saw. The fraction observed is reported with it.
+  double observed_pct = 100.0;
+  if (!args.observed_from.empty()) {
+    options.ground_truth_mask =
+        [&args,
+         &observed_pct](const std::vector<Eigen::Vector3d>& samples) -> absl::StatusOr<std::vector<bool>> {
+      DatasetOptions dataset;
+      dataset.load_depth = true;
+      dataset.load_ground_truth = true;
+      absl::StatusOr<std::unique_ptr<DatasetReader>> reader =
+          CreateDatasetReader(args.observed_format, args.observed_from, dataset);
+      if (!reader.ok()) return reader.status();
+      ViewCoverageOptions coverage;
+      coverage.view_stride = args.observed_stride;
+      absl::StatusOr<std::vector<bool>> observed = ObservedPoints(samples, **reader, coverage);
+      if (!observed.ok()) return observed.status();
+      int64_t count = 0;
+      for (const bool flag : *observed) count += flag ? 1 : 0;
+      observed_pct = 100.0 * static_cast<double>(count) / static_cast<double>(samples.size());
+      return observed;
+    };
+  }
   const Timer timer;
   absl::StatusOr<MeshMetrics> m = EvaluateMeshFiles(args.est, args.gt, options);
   if (!m.ok()) return Fail("mesh", m.status());
   std::printf("acc_cm %.4f comp_cm %.4f comp_ratio_pct %.4f precision %.4f recall %.4f fscore %.4f\n",
               m->accuracy_cm, m->completion_cm, m->completion_ratio_pct, m->precision_pct, m->recall_pct,
               m->fscore_pct);
+  if (!args.observed_from.empty()) {
+    std::printf("gt_observed_pct %.4f gt_scored_samples %lld\n", observed_pct,
+                static_cast<long long>(m->ground_truth_scored_samples));
+  }
   std::fprintf(stderr, "hislam_eval mesh: %lld + %lld samples, %.3f s\n",
                static_cast<long long>(m->estimate_samples), static_cast<long long>(m->ground_truth_samples),
                timer.ElapsedSeconds());
@@ -192,7 +224,12 @@ int RunMesh(const MeshArgs& args) {
       ", \"completion_cm\": ", JsonNum(m->completion_cm),
       ", \"completion_ratio_pct\": ", JsonNum(m->completion_ratio_pct),
       ", \"precision_pct\": ", JsonNum(m->precision_pct), ", \"recall_pct\": ", JsonNum(m->recall_pct),
-      ", \"fscore_pct\": ", JsonNum(m->fscore_pct), "}");
+      ", \"fscore_pct\": ", JsonNum(m->fscore_pct),
+      args.observed_from.empty() ? std::string()
+                                 : absl::StrCat(", \"observed_from\": ", JsonString(args.observed_from),
+                                                ", \"gt_observed_pct\": ", JsonNum(observed_pct),
+                                                ", \"gt_scored_samples\": ", m->ground_truth_scored_samples),
+      "}");
   if (absl::Status status = WriteJson(args.json, json); !status.ok()) return Fail("mesh", status);
   return 0;
 }
@@ -293,6 +330,13 @@ int main(int argc, char** argv) {
   mesh_cmd->add_option("--transform", mesh.transform,
                        "text file, 16 numbers: 4x4 gt_from_estimate, row-major");
   mesh_cmd->add_option("--seed", mesh.seed, "sampling seed")->capture_default_str();
+  mesh_cmd->add_option("--observed-from", mesh.observed_from,
+                       "score completion / recall on the ground truth this dataset's frames observe (its "
+                       "ground-truth depths and poses); accuracy / precision stay against the whole mesh");
+  mesh_cmd->add_option("--observed-format", mesh.observed_format, "format of --observed-from")
+      ->capture_default_str();
+  mesh_cmd->add_option("--observed-stride", mesh.observed_stride, "use every N-th frame of --observed-from")
+      ->capture_default_str();
   mesh_cmd->add_option("--json", mesh.json, "also write the results as JSON to this file");
 
   DepthArgs depth;

@@ -94,6 +94,7 @@ absl::Status LoadMapperConfig(const std::string& path, const YAML::Node& node, R
        [&](const YAML::Node& v) { m.grown_normalization_extent_m = v.as<double>(); }},
       {"voxel_size_m", [&](const YAML::Node& v) { m.meshing.voxel_size = v.as<float>(); }},
       {"cull_mesh", [&](const YAML::Node& v) { m.cull_mesh = v.as<bool>(); }},
+      {"seed", [&](const YAML::Node& v) { m.seed = v.as<uint64_t>(); }},
       {"max_relative_depth_variance",
        [&](const YAML::Node& v) { mapping->max_relative_depth_variance = v.as<double>(); }},
       {"nominal_median_depth_m",
