@@ -12,4 +12,5 @@ add_subdirectory(eval)
 add_subdirectory(meshing)
 add_subdirectory(tracking)
 add_subdirectory(mapping)
+add_subdirectory(backend)
 

@@ -1,0 +1,11 @@
+# Loop-closure backend (paper Sec. III-B): Sim(3) pose-graph optimisation so far. Plain C++ (Eigen): the
+# pose graph has a few 7x7 blocks per keyframe, no per-pixel math.
+hislam_add_library(NAME hislam_backend
+  SRCS sim3_pose_graph.cc
+  DEPS hislam_geometry hislam_core Eigen3::Eigen absl::status absl::statusor absl::str_format)
+
+# Loop candidates from the keyframe buffer's tensors (induced-flow distance of the tracking library).
+# Shared, as every library that takes torch tensors.
+hislam_add_library(NAME hislam_loop_detection SHARED
+  SRCS loop_detection.cc
+  DEPS hislam_tracking hislam_geometry_tensor ${TORCH_LIBRARIES})
