@@ -58,9 +58,9 @@ mapper:
   # max_relative_depth_variance times the keyframe's median variance is dropped (0: keep all), and so is one
   # that fewer than consistency_min_views of the keyframes within consistency_radius (buffer order) confirm to
   # within consistency_max_relative_difference of its depth (common/mapping/depth_consistency.h;
-  # consistency_min_views 0: no check). Demo room, 300 frames, tracker input: mesh accuracy 5.94 cm without
-  # the check, 3.07 cm with it; precision 80.1 -> 91.2 %; completion ratio 48.3 -> 39.3 % (the dropped depths
-  # leave holes).
+  # consistency_min_views 0: no check). Demo room, 300 frames, tracker input: mesh accuracy 5.60 cm without
+  # the check, 3.37 cm with it; precision 81.8 -> 88.6 %; completion ratio of the observed ground truth
+  # 66.0 -> 52.8 % (the dropped depths leave holes).
   max_relative_depth_variance: 4.0
   consistency_radius: 2
   consistency_max_relative_difference: 0.1
