@@ -4,8 +4,8 @@ hislam_add_library(NAME hislam_backend
   SRCS sim3_pose_graph.cc
   DEPS hislam_geometry hislam_core Eigen3::Eigen absl::status absl::statusor absl::str_format)
 
-# Loop candidates from the keyframe buffer's tensors (induced-flow distance of the tracking library).
-# Shared, as every library that takes torch tensors.
-hislam_add_library(NAME hislam_loop_detection SHARED
-  SRCS loop_detection.cc
-  DEPS hislam_tracking hislam_geometry_tensor ${TORCH_LIBRARIES})
+# The parts on the keyframe buffer's tensors: loop candidates (induced-flow distance of the tracking library)
+# and relative-pose factors (motion-only dense BA). Shared, as every library that takes torch tensors.
+hislam_add_library(NAME hislam_backend_tensor SHARED
+  SRCS loop_detection.cc relative_pose_factor.cc
+  DEPS hislam_backend hislam_tracking hislam_geometry_tensor ${TORCH_LIBRARIES})

@@ -1,0 +1,64 @@
+// Relative-pose factors from inactive frontend edges (paper Sec. III-B, the relative-pose term of Eq. 6,
+// following BAMF-SLAM): when an edge (i, j) leaves the frontend's sliding window, its last dense targets and
+// weights were refined many times; with the depths of i taken as right, the same reprojection error as the
+// dense BA (Eq. 1) is minimised over the relative pose alone, and the pose's covariance follows the
+// adjustment-theory formula of the paper,
+//     Sigma_rel = (J dT - r)^T Sigma (J dT - r) (J^T Sigma J)^-1,
+// with J, r and dT the Jacobian, the residuals and the update of the last iteration, Sigma the (robust)
+// per-coordinate weights. The paper's formula does not divide the weighted residual sum by the redundancy
+// (observations - 6) as the textbook a-posteriori variance factor does; `divide_by_redundancy` does.
+//
+// The factor is returned in the pose graph's convention (sim3_pose_graph.h): nodes are world_from_camera,
+// the measurement is camera_i_from_camera_j with scale 1, and its information is the inverse of Sigma_rel
+// for [v; omega] (the graph's residual of the j side is, to first order, minus the left perturbation of
+// camera_j_from_world that the dense BA uses). The pair says nothing about the relative scale of the two
+// keyframes' depths by itself; the scale row gets the information a scale change would have through the
+// translation's length, |t|^2 * (unit t)^T Lambda_v (unit t), at least min_scale_information, so that a
+// chain of relative-pose factors holds the scale like odometry does and a loop can still bend it.
+#pragma once
+
+#include <torch/types.h>
+
+#include <cstdint>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "common/backend/sim3_pose_graph.h"
+#include "common/tracking/dense_ba.h"
+
+namespace hislam {
+
+struct RelativePoseFactorOptions {
+  // Motion-only BA of the pair (depths fixed). More iterations than the frontend's 4: the pose starts from
+  // the current estimate but the edge's targets may have moved since.
+  DenseBaOptions ba = [] {
+    DenseBaOptions o;
+    o.iterations = 8;
+    return o;
+  }();
+  // Fewer valid weighted residual coordinates than this: no factor (FailedPrecondition). >= 7.
+  int64_t min_observations = 64;
+  bool divide_by_redundancy = false;    // see the file comment
+  double min_scale_information = 1e-6;  // floor of the scale row's information; >= 0
+
+  absl::Status Validate() const;
+};
+
+struct RelativePoseFactorResult {
+  RelativeSim3Factor factor;               // i, j: the keyframe indices passed in
+  Eigen::Matrix<double, 6, 6> covariance;  // Sigma_rel of [v; omega]
+  int64_t observations = 0;                // weighted residual coordinates
+  double weighted_residual = 0.0;          // (J dT - r)^T Sigma (J dT - r)
+};
+
+// intrinsics [4] of the 1/8 grid; inverse_depth_i [h, w]; targets, weights [h, w, 2] (the edge's last
+// ones); camera_i_from_world, camera_j_from_world [7] (current estimates: the start of the adjustment).
+// All on one device and dtype. InvalidArgument for bad shapes or options, FailedPrecondition when too few
+// residuals are valid or the normal matrix is singular.
+absl::StatusOr<RelativePoseFactorResult> EstimateRelativePoseFactor(
+    const torch::Tensor& intrinsics, const torch::Tensor& inverse_depth_i, const torch::Tensor& targets,
+    const torch::Tensor& weights, const torch::Tensor& camera_i_from_world,
+    const torch::Tensor& camera_j_from_world, int64_t i, int64_t j,
+    const RelativePoseFactorOptions& options = {});
+
+}  // namespace hislam
