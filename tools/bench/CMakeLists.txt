@@ -25,3 +25,8 @@ if(TARGET hislam_mapping)
   target_link_libraries(hislam_bench_mapper PRIVATE hislam_mapping hislam_synth hislam_eval hislam_io hislam_core)
   target_compile_options(hislam_bench_mapper PRIVATE -Wall -Wextra -Wno-unused-parameter)
 endif()
+
+# Loop-closure backend: Sim(3) pose-graph optimisation on drifted loops of 100-1000 keyframes.
+add_executable(hislam_bench_pose_graph bench_pose_graph.cc)
+target_link_libraries(hislam_bench_pose_graph PRIVATE hislam_backend hislam_core)
+target_compile_options(hislam_bench_pose_graph PRIVATE -Wall -Wextra -Wno-unused-parameter)
