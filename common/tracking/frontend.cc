@@ -12,6 +12,7 @@
 #include "common/core/status_macros.h"
 #include "common/core/timer.h"
 #include "common/geometry/lie_tensor.h"
+#include "common/tracking/reprojection.h"
 
 namespace hislam {
 namespace {
@@ -24,30 +25,6 @@ absl::Status Positive(int value, const char* name) {
 }
 
 bool IsFinite(const torch::Tensor& t) { return torch::isfinite(t).all().item<bool>(); }
-
-// Pi(T_ji * Pi^-1(p, d_i(p))) for every 1/8 pixel p of i, [E, h, w, 2]; points that are not in front of
-// camera j keep their own pixel (identity), so that the matcher searches somewhere sensible.
-absl::StatusOr<torch::Tensor> Reproject(const torch::Tensor& poses, const torch::Tensor& disps,
-                                        const torch::Tensor& intrinsics8, const torch::Tensor& ii,
-                                        const torch::Tensor& jj) {
-  const int64_t e = ii.size(0), h = disps.size(1), w = disps.size(2);
-  ASSIGN_OR_RETURN(torch::Tensor grid, PixelGrid(h, w, disps.device(), disps.scalar_type()));
-  const torch::Tensor pixels = grid.unsqueeze(0).expand({e, h, w, 2});
-  ASSIGN_OR_RETURN(BackProjection bp, BackProject(pixels, disps.index_select(0, ii), intrinsics8));
-  const torch::Tensor t_ji =
-      lie::Se3Compose(poses.index_select(0, jj), lie::Se3Inverse(poses.index_select(0, ii)));
-  const torch::Tensor rotation = lie::So3ToMatrix(t_ji.narrow(-1, 3, 4));  // [E, 3, 3]
-  const torch::Tensor x = bp.homogeneous.narrow(-1, 0, 3).reshape({e, h * w, 3, 1});
-  const torch::Tensor d = bp.homogeneous.narrow(-1, 3, 1).reshape({e, h * w, 1});
-  // Homogeneous motion of (X, d): Y = R X + t d (finite also for d -> 0).
-  const torch::Tensor y =
-      torch::matmul(rotation.unsqueeze(1), x).squeeze(-1) + t_ji.narrow(-1, 0, 3).unsqueeze(1) * d;
-  ProjectOptions project_options;
-  project_options.min_depth = 1e-3;
-  ASSIGN_OR_RETURN(Projection projection, Project(y.reshape({e, h, w, 3}), intrinsics8, project_options));
-  const torch::Tensor ok = projection.valid.unsqueeze(-1) & torch::isfinite(projection.pixels);
-  return torch::where(ok, projection.pixels, pixels);
-}
 
 Se3d Interpolate(const Se3d& a, const Se3d& b, double alpha) {
   return a * Se3d::Exp(alpha * (a.Inverse() * b).Log());
@@ -283,7 +260,7 @@ absl::StatusOr<double> Frontend::InducedFlow(const torch::Tensor& camera_from_wo
   const torch::Tensor disps = torch::stack({buffer_.inverse_depths()[last], buffer_.inverse_depths()[last]});
   const auto longs = torch::TensorOptions().dtype(torch::kInt64).device(options_.device);
   const torch::Tensor ii = torch::zeros({1}, longs), jj = torch::ones({1}, longs);
-  ASSIGN_OR_RETURN(torch::Tensor coords, Reproject(poses, disps, intrinsics8_, ii, jj));
+  ASSIGN_OR_RETURN(torch::Tensor coords, ReprojectEdges(poses, disps, intrinsics8_, ii, jj));
   ASSIGN_OR_RETURN(torch::Tensor grid,
                    PixelGrid(disps.size(1), disps.size(2), disps.device(), disps.scalar_type()));
   const double flow = (coords[0] - grid).norm(2, -1).mean().item<double>();
@@ -299,7 +276,7 @@ absl::Status Frontend::PoseOnlyPasses(const std::vector<const FrameFeatures*>& f
   for (int pass = 0; pass < passes; ++pass) {
     if (pass > 0 || match_first) {
       ASSIGN_OR_RETURN(torch::Tensor coords,
-                       Reproject(state->poses, state->disps, intrinsics8_, problem->ii, problem->jj));
+                       ReprojectEdges(state->poses, state->disps, intrinsics8_, problem->ii, problem->jj));
       Timer timer;
       ASSIGN_OR_RETURN(
           MatchResult match,
@@ -678,7 +655,7 @@ absl::Status Frontend::UpdateLoopOnGraph(KeyframeGraph* graph, int64_t begin, in
   ba_options.num_fixed_poses = num_fixed_poses;
   torch::Tensor targets = active.targets, weights = active.weights;
   for (int step = 0; step < steps; ++step) {
-    ASSIGN_OR_RETURN(torch::Tensor coords, Reproject(state.poses, state.disps, intrinsics8_, ii, jj));
+    ASSIGN_OR_RETURN(torch::Tensor coords, ReprojectEdges(state.poses, state.disps, intrinsics8_, ii, jj));
     Timer timer;
     MatchRequest request{ii, jj, coords, targets};
     ASSIGN_OR_RETURN(MatchResult match, matcher_->Match(request, features));
