@@ -33,12 +33,151 @@ absl::Status RelativePoseFactorOptions::Validate() const {
   return absl::OkStatus();
 }
 
+absl::StatusOr<std::vector<absl::StatusOr<RelativePoseFactorResult>>> EstimateRelativePoseFactors(
+    const torch::Tensor& intrinsics, const torch::Tensor& inverse_depths_i, const torch::Tensor& targets,
+    const torch::Tensor& weights, const torch::Tensor& camera_i_from_world,
+    const torch::Tensor& camera_j_from_world, const std::vector<int64_t>& ii, const std::vector<int64_t>& jj,
+    const RelativePoseFactorOptions& options) {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  if (!inverse_depths_i.defined() || inverse_depths_i.dim() != 3) {
+    return absl::InvalidArgumentError("EstimateRelativePoseFactors: inverse_depths_i must be [E, h, w]");
+  }
+  const int64_t e = inverse_depths_i.size(0), h = inverse_depths_i.size(1), w = inverse_depths_i.size(2);
+  if (e == 0) return std::vector<absl::StatusOr<RelativePoseFactorResult>>();
+  for (const auto& [t, name] : {std::pair{targets, "targets"}, std::pair{weights, "weights"}}) {
+    if (!t.defined() || t.sizes() != c10::IntArrayRef({e, h, w, 2})) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("EstimateRelativePoseFactors: ", name, " must be [E, h, w, 2]"));
+    }
+  }
+  for (const auto& [t, name] : {std::pair{camera_i_from_world, "camera_i_from_world"},
+                                std::pair{camera_j_from_world, "camera_j_from_world"}}) {
+    if (!t.defined() || t.sizes() != c10::IntArrayRef({e, 7})) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("EstimateRelativePoseFactors: ", name, " must be [E, 7]"));
+    }
+  }
+  if (static_cast<int64_t>(ii.size()) != e || static_cast<int64_t>(jj.size()) != e) {
+    return absl::InvalidArgumentError("EstimateRelativePoseFactors: ii and jj need one entry per edge");
+  }
+  try {
+    // Edge k is its own two-keyframe problem: pose 2k (i) fixed, pose 2k + 1 (j) free, edge 2k -> 2k + 1.
+    DenseBaProblem problem;
+    problem.intrinsics = intrinsics;
+    const auto index_options = inverse_depths_i.options().dtype(torch::kInt64);
+    problem.ii = at::arange(e, index_options) * 2;
+    problem.jj = problem.ii + 1;
+    problem.targets = targets;
+    problem.weights = weights;
+    DenseBaState state;
+    state.poses = at::stack({camera_i_from_world, camera_j_from_world}, 1).reshape({2 * e, 7}).clone();
+    state.disps = at::stack({inverse_depths_i, inverse_depths_i}, 1).reshape({2 * e, h, w}).clone();
+    std::vector<int64_t> free_poses;
+    for (int64_t k = 0; k < e; ++k) free_poses.push_back(2 * k + 1);
+    // The last iteration's update dT enters the residual formula: run all but one iteration, linearise, take
+    // the last step here.
+    DenseBaOptions ba = options.ba;
+    if (ba.iterations > 1) {
+      ba.iterations -= 1;
+      if (absl::Status s = PoseOnlyBundleAdjust(problem, free_poses, ba, &state); !s.ok()) return s;
+    }
+    DenseBaLinearization lin;
+    if (absl::Status s = LinearizeDenseBa(problem, options.ba, state, &lin); !s.ok()) return s;
+    // Per edge, on the device: N = J^T Sigma J [E, 6, 6], b = J^T Sigma r [E, 6], the count of weighted
+    // coordinates; then the 6x6 solves in float64 on the host.
+    const torch::Tensor jac = lin.jacobian_j.reshape({e, -1, 6});
+    const torch::Tensor r = lin.residuals.reshape({e, -1});
+    const torch::Tensor sigma = lin.weights.reshape({e, -1});
+    const torch::Tensor weighted_jac = jac * sigma.unsqueeze(-1);
+    const torch::Tensor normal_t =
+        at::matmul(weighted_jac.transpose(1, 2), jac).to(torch::kCPU, torch::kFloat64);
+    const torch::Tensor rhs_t = at::matmul(weighted_jac.transpose(1, 2), r.unsqueeze(-1))
+                                    .squeeze(-1)
+                                    .to(torch::kCPU, torch::kFloat64)
+                                    .contiguous();
+    const torch::Tensor count_t = (sigma > 0).sum(1).to(torch::kCPU).contiguous();
+    std::vector<absl::StatusOr<RelativePoseFactorResult>> results(
+        e, absl::FailedPreconditionError("not estimated"));
+    torch::Tensor steps = at::zeros({e, 6}, torch::kFloat64);
+    std::vector<Eigen::Matrix<double, 6, 6>> normals(e), normal_inverses(e);
+    std::vector<bool> solvable(e, false);
+    for (int64_t k = 0; k < e; ++k) {
+      const int64_t observations = count_t[k].item<int64_t>();
+      if (observations < options.min_observations) {
+        results[k] = absl::FailedPreconditionError(
+            absl::StrFormat("edge (%d, %d): %d valid weighted residuals, fewer than min_observations %d",
+                            ii[k], jj[k], observations, options.min_observations));
+        continue;
+      }
+      const torch::Tensor nk = normal_t[k].contiguous();
+      Eigen::Matrix<double, 6, 6> normal =
+          Eigen::Map<const Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(nk.data_ptr<double>());
+      normal = 0.5 * (normal + normal.transpose()).eval();
+      Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(normal);
+      if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.vectorD().minCoeff() <= 0.0) {
+        results[k] = absl::FailedPreconditionError(
+            absl::StrFormat("edge (%d, %d): singular normal matrix", ii[k], jj[k]));
+        continue;
+      }
+      const Eigen::Matrix<double, 6, 1> b =
+          Eigen::Map<const Eigen::Matrix<double, 6, 1>>(rhs_t[k].data_ptr<double>());
+      // Residuals r = target - reprojection, reprojection(dT) ~ reprojection + J dT: the last step solves
+      // N dT = J^T Sigma r, and J dT - r is the residual after it.
+      const Eigen::Matrix<double, 6, 1> step = ldlt.solve(b);
+      for (int c = 0; c < 6; ++c) steps[k][c] = step[c];
+      normals[k] = normal;
+      normal_inverses[k] = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+      solvable[k] = true;
+    }
+    const torch::Tensor step_d = steps.to(jac.device(), jac.scalar_type());
+    const torch::Tensor after = at::matmul(jac, step_d.unsqueeze(-1)).squeeze(-1) - r;
+    const torch::Tensor weighted_t =
+        (after * after * sigma).sum(1).to(torch::kCPU, torch::kFloat64).contiguous();
+    const torch::Tensor poses_cpu = state.poses.to(torch::kCPU, torch::kFloat64).contiguous();
+    for (int64_t k = 0; k < e; ++k) {
+      if (!solvable[k]) continue;
+      const int64_t observations = count_t[k].item<int64_t>();
+      double weighted = weighted_t[k].item<double>();
+      if (options.divide_by_redundancy) weighted /= static_cast<double>(observations - 6);
+      // Apply the last step (left perturbation of camera_j_from_world, [v; omega]) and form the measurement.
+      const Se3d camera_i = PoseFromTensor(poses_cpu[2 * k]);
+      Eigen::Matrix<double, 6, 1> step;
+      for (int c = 0; c < 6; ++c) step[c] = steps[k][c].item<double>();
+      const Se3d camera_j = Se3d::Exp(step) * PoseFromTensor(poses_cpu[2 * k + 1]);
+      RelativePoseFactorResult result;
+      result.observations = observations;
+      result.weighted_residual = weighted;
+      result.covariance = weighted * normal_inverses[k];
+      result.factor.i = ii[k];
+      result.factor.j = jj[k];
+      result.factor.measured_i_from_j = Sim3d(camera_i * camera_j.Inverse());
+      // Information = Sigma_rel^-1 = N / weighted (a perfect fit would give infinite information: floor it).
+      const Eigen::Matrix<double, 6, 6> information = normals[k] / std::max(weighted, 1e-12);
+      result.factor.information.setZero();
+      result.factor.information.topLeftCorner<6, 6>() = information;
+      const Eigen::Vector3d t = result.factor.measured_i_from_j.translation();
+      const double length = t.norm();
+      double scale_information = options.min_scale_information;
+      if (length > 0.0) {
+        const Eigen::Vector3d unit = t / length;
+        scale_information =
+            std::max(scale_information, length * length * unit.dot(information.topLeftCorner<3, 3>() * unit));
+      }
+      result.factor.information(6, 6) = scale_information;
+      results[k] = std::move(result);
+    }
+    return results;
+  } catch (const c10::Error& e) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("EstimateRelativePoseFactors: ", e.what_without_backtrace()));
+  }
+}
+
 absl::StatusOr<RelativePoseFactorResult> EstimateRelativePoseFactor(
     const torch::Tensor& intrinsics, const torch::Tensor& inverse_depth_i, const torch::Tensor& targets,
     const torch::Tensor& weights, const torch::Tensor& camera_i_from_world,
     const torch::Tensor& camera_j_from_world, int64_t i, int64_t j,
     const RelativePoseFactorOptions& options) {
-  if (absl::Status s = options.Validate(); !s.ok()) return s;
   if (!inverse_depth_i.defined() || inverse_depth_i.dim() != 2) {
     return absl::InvalidArgumentError("EstimateRelativePoseFactor: inverse_depth_i must be [h, w]");
   }
@@ -55,87 +194,11 @@ absl::StatusOr<RelativePoseFactorResult> EstimateRelativePoseFactor(
       return absl::InvalidArgumentError(absl::StrCat("EstimateRelativePoseFactor: ", name, " must be [7]"));
     }
   }
-  try {
-    // A two-keyframe problem: pose 0 (i) fixed, pose 1 (j) free, one edge 0 -> 1.
-    DenseBaProblem problem;
-    problem.intrinsics = intrinsics;
-    const auto index_options = inverse_depth_i.options().dtype(torch::kInt64);
-    problem.ii = at::zeros({1}, index_options);
-    problem.jj = at::ones({1}, index_options);
-    problem.targets = targets.unsqueeze(0);
-    problem.weights = weights.unsqueeze(0);
-    DenseBaState state;
-    state.poses = at::stack({camera_i_from_world, camera_j_from_world}).clone();
-    state.disps = at::stack({inverse_depth_i, inverse_depth_i}).clone();
-    // The last iteration's update dT enters the residual formula: run all but one iteration, linearise, take
-    // the last step here.
-    DenseBaOptions ba = options.ba;
-    if (ba.iterations > 1) {
-      ba.iterations -= 1;
-      if (absl::Status s = PoseOnlyBundleAdjust(problem, {1}, ba, &state); !s.ok()) return s;
-    }
-    DenseBaLinearization lin;
-    if (absl::Status s = LinearizeDenseBa(problem, options.ba, state, &lin); !s.ok()) return s;
-    // [P*2, 6] Jacobian of the reprojection w.r.t. pose j, residuals and weights as columns, in float64 on
-    // the host: 6x6 normal equations.
-    const torch::Tensor jacobian =
-        lin.jacobian_j.reshape({-1, 6}).to(torch::kCPU, torch::kFloat64).contiguous();
-    const torch::Tensor residual = lin.residuals.reshape({-1}).to(torch::kCPU, torch::kFloat64).contiguous();
-    const torch::Tensor weight = lin.weights.reshape({-1}).to(torch::kCPU, torch::kFloat64).contiguous();
-    const int64_t rows = residual.numel();
-    const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor>> jac(
-        jacobian.data_ptr<double>(), rows, 6);
-    const Eigen::Map<const Eigen::VectorXd> r(residual.data_ptr<double>(), rows);
-    const Eigen::Map<const Eigen::VectorXd> sigma(weight.data_ptr<double>(), rows);
-    int64_t observations = 0;
-    for (int64_t k = 0; k < rows; ++k) observations += (sigma[k] > 0.0 && std::isfinite(sigma[k])) ? 1 : 0;
-    if (observations < options.min_observations) {
-      return absl::FailedPreconditionError(
-          absl::StrFormat("edge (%d, %d): %d valid weighted residuals, fewer than min_observations %d", i, j,
-                          observations, options.min_observations));
-    }
-    const Eigen::Matrix<double, 6, 6> normal = jac.transpose() * sigma.asDiagonal() * jac;
-    const Eigen::Matrix<double, 6, 1> rhs = jac.transpose() * sigma.asDiagonal() * r;
-    Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(normal);
-    if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.vectorD().minCoeff() <= 0.0) {
-      return absl::FailedPreconditionError(absl::StrFormat("edge (%d, %d): singular normal matrix", i, j));
-    }
-    // Residuals r = target - reprojection, reprojection(dT) ~ reprojection + J dT: the last step solves
-    // N dT = J^T Sigma r, and J dT - r is the residual after it.
-    const Eigen::Matrix<double, 6, 1> step = ldlt.solve(rhs);
-    const Eigen::VectorXd after = jac * step - r;
-    double weighted = after.dot(sigma.asDiagonal() * after);
-    if (options.divide_by_redundancy) weighted /= static_cast<double>(observations - 6);
-    const Eigen::Matrix<double, 6, 6> normal_inverse = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
-
-    // Apply the last step (left perturbation of camera_j_from_world, [v; omega]) and form the measurement.
-    const Se3d camera_i = PoseFromTensor(state.poses[0]);
-    const Se3d camera_j = Se3d::Exp(step) * PoseFromTensor(state.poses[1]);
-    RelativePoseFactorResult result;
-    result.observations = observations;
-    result.weighted_residual = weighted;
-    result.covariance = weighted * normal_inverse;
-    result.factor.i = i;
-    result.factor.j = j;
-    result.factor.measured_i_from_j = Sim3d(camera_i * camera_j.Inverse());
-    // Information = Sigma_rel^-1 = N / weighted (a perfect fit would give infinite information: floor it).
-    const Eigen::Matrix<double, 6, 6> information = normal / std::max(weighted, 1e-12);
-    result.factor.information.setZero();
-    result.factor.information.topLeftCorner<6, 6>() = 0.5 * (information + information.transpose());
-    const Eigen::Vector3d t = result.factor.measured_i_from_j.translation();
-    const double length = t.norm();
-    double scale_information = options.min_scale_information;
-    if (length > 0.0) {
-      const Eigen::Vector3d unit = t / length;
-      scale_information =
-          std::max(scale_information, length * length * unit.dot(information.topLeftCorner<3, 3>() * unit));
-    }
-    result.factor.information(6, 6) = scale_information;
-    return result;
-  } catch (const c10::Error& e) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("EstimateRelativePoseFactor: ", e.what_without_backtrace()));
-  }
+  absl::StatusOr<std::vector<absl::StatusOr<RelativePoseFactorResult>>> batch = EstimateRelativePoseFactors(
+      intrinsics, inverse_depth_i.unsqueeze(0), targets.unsqueeze(0), weights.unsqueeze(0),
+      camera_i_from_world.unsqueeze(0), camera_j_from_world.unsqueeze(0), {i}, {j}, options);
+  if (!batch.ok()) return batch.status();
+  return std::move(batch->front());
 }
 
 }  // namespace hislam

@@ -20,6 +20,7 @@
 #include <torch/types.h>
 
 #include <cstdint>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -51,10 +52,20 @@ struct RelativePoseFactorResult {
   double weighted_residual = 0.0;          // (J dT - r)^T Sigma (J dT - r)
 };
 
-// intrinsics [4] of the 1/8 grid; inverse_depth_i [h, w]; targets, weights [h, w, 2] (the edge's last
-// ones); camera_i_from_world, camera_j_from_world [7] (current estimates: the start of the adjustment).
-// All on one device and dtype. InvalidArgument for bad shapes or options, FailedPrecondition when too few
-// residuals are valid or the normal matrix is singular.
+// Batched over E edges (one motion-only BA with a fixed and a free pose per edge; the per-pixel work runs on
+// the tensors' device, only the 6x6 systems go to the host): intrinsics [4] of the 1/8 grid; inverse_depths_i
+// [E, h, w] (each edge's source depths); targets, weights [E, h, w, 2] (the edges' last ones);
+// camera_i_from_world, camera_j_from_world [E, 7] (current estimates: the start of the adjustment); ii, jj
+// the keyframe indices the factors name. One entry per edge: the result, or FailedPrecondition for an edge
+// with too few valid residuals or a singular normal matrix (the others are unaffected). InvalidArgument
+// (for the whole call) for bad shapes or options.
+absl::StatusOr<std::vector<absl::StatusOr<RelativePoseFactorResult>>> EstimateRelativePoseFactors(
+    const torch::Tensor& intrinsics, const torch::Tensor& inverse_depths_i, const torch::Tensor& targets,
+    const torch::Tensor& weights, const torch::Tensor& camera_i_from_world,
+    const torch::Tensor& camera_j_from_world, const std::vector<int64_t>& ii, const std::vector<int64_t>& jj,
+    const RelativePoseFactorOptions& options = {});
+
+// One edge: inverse_depth_i [h, w], targets and weights [h, w, 2], poses [7]; errors as above.
 absl::StatusOr<RelativePoseFactorResult> EstimateRelativePoseFactor(
     const torch::Tensor& intrinsics, const torch::Tensor& inverse_depth_i, const torch::Tensor& targets,
     const torch::Tensor& weights, const torch::Tensor& camera_i_from_world,

@@ -114,5 +114,37 @@ TEST(RelativePoseFactorTest, RefusesEdgesWithoutEnoughWeightAndBadShapes) {
                    .ok());
 }
 
+TEST(RelativePoseFactorTest, BatchesEdgesAndKeepsAFailingEdgeToItself) {
+  const Se3d truth_a(So3d::Exp(Eigen::Vector3d(0.01, 0.02, 0.0)), Eigen::Vector3d(0.12, 0.01, 0.03));
+  const Se3d truth_b(So3d::Exp(Eigen::Vector3d(0.0, -0.03, 0.01)), Eigen::Vector3d(-0.08, 0.02, 0.0));
+  const PairData a = MakePair(truth_a, 0.05, 4), b = MakePair(truth_b, 0.05, 5);
+  // Edge 1 has no weight at all: it fails alone, edges 0 and 2 come out as they do one by one.
+  const torch::Tensor targets = torch::stack({a.targets, b.targets, b.targets});
+  const torch::Tensor weights = torch::stack({a.weights, torch::zeros_like(b.weights), b.weights});
+  const torch::Tensor disps = torch::stack({a.inverse_depth, b.inverse_depth, b.inverse_depth});
+  const torch::Tensor origin = PoseTensor(Se3d()).unsqueeze(0).repeat({3, 1});
+  const torch::Tensor starts = torch::stack({PoseTensor(truth_a), PoseTensor(truth_b), PoseTensor(truth_b)});
+  auto batch = EstimateRelativePoseFactors(a.intrinsics, disps, targets, weights, origin, starts, {0, 1, 2},
+                                           {10, 11, 12}, PlainLeastSquares());
+  ASSERT_TRUE(batch.ok()) << batch.status();
+  ASSERT_EQ(batch->size(), 3u);
+  EXPECT_EQ((*batch)[1].status().code(), absl::StatusCode::kFailedPrecondition);
+  for (const int k : {0, 2}) {
+    ASSERT_TRUE((*batch)[k].ok()) << (*batch)[k].status();
+    const PairData& d = k == 0 ? a : b;
+    auto alone =
+        EstimateRelativePoseFactor(d.intrinsics, d.inverse_depth, d.targets, d.weights, PoseTensor(Se3d()),
+                                   PoseTensor(k == 0 ? truth_a : truth_b), k, 10 + k, PlainLeastSquares());
+    ASSERT_TRUE(alone.ok()) << alone.status();
+    EXPECT_EQ((*batch)[k]->factor.j, 10 + k);
+    EXPECT_LT(
+        ((*batch)[k]->factor.measured_i_from_j.translation() - alone->factor.measured_i_from_j.translation())
+            .norm(),
+        1e-9);
+    EXPECT_NEAR((*batch)[k]->weighted_residual, alone->weighted_residual,
+                1e-9 * alone->weighted_residual + 1e-12);
+  }
+}
+
 }  // namespace
 }  // namespace hislam
