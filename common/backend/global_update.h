@@ -1,12 +1,14 @@
 // What the backend publishes after a global optimisation (loop-closure PGBA, HI-SLAM Sec. III-C): new poses
 // and per-keyframe depth scales, so that the mapper can move its keyframes instead of re-reading them.
-// Header-only plain data (no torch, no protobuf).
+// Plain data and its construction from Sim(3) poses (no torch, no protobuf).
 #pragma once
 
 #include <cstdint>
 #include <vector>
 
+#include "absl/status/statusor.h"
 #include "common/geometry/se3.h"
+#include "common/geometry/sim3.h"
 
 namespace hislam {
 
@@ -29,5 +31,14 @@ struct GlobalUpdate {
   // previous_version cannot apply the scales and must re-read the keyframes instead.
   std::vector<KeyframeCorrection> corrections;
 };
+
+// The update a Sim(3) optimisation publishes: each keyframe's optimised world_from_camera (s R, t) becomes
+// the rigid pose (R, t) with depth_scale s. Why: a camera-frame point x of the old depths maps to the world
+// point s R x + t; with the rigid pose the same world point needs the camera-frame point s x, i.e. depths
+// times s (inverse depths divided by s). ids and world_from_camera pair up (same length, unique ids, finite
+// poses with positive scale); InvalidArgument otherwise. version must exceed previous_version.
+absl::StatusOr<GlobalUpdate> MakeGlobalUpdate(const std::vector<int64_t>& keyframe_ids,
+                                              const std::vector<Sim3d>& world_from_camera,
+                                              int64_t previous_version, int64_t version);
 
 }  // namespace hislam
