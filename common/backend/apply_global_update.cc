@@ -25,8 +25,7 @@ absl::Status ApplyGlobalUpdate(const GlobalUpdate& update, KeyframeBuffer* buffe
       return absl::InvalidArgumentError(
           absl::StrFormat("ApplyGlobalUpdate: keyframe %d has depth scale %g", c.keyframe_id, c.depth_scale));
     }
-    if (!c.world_from_camera.translation().allFinite() ||
-        !c.world_from_camera.rotation().Matrix().allFinite()) {
+    if (!c.world_from_camera.AllFinite()) {
       return absl::InvalidArgumentError(
           absl::StrFormat("ApplyGlobalUpdate: keyframe %d pose not finite", c.keyframe_id));
     }

@@ -1,6 +1,5 @@
 #include "common/backend/global_update.h"
 
-#include <cmath>
 #include <set>
 
 #include "absl/strings/str_format.h"
@@ -28,8 +27,7 @@ absl::StatusOr<GlobalUpdate> MakeGlobalUpdate(const std::vector<int64_t>& keyfra
       return absl::InvalidArgumentError(
           absl::StrFormat("MakeGlobalUpdate: keyframe id %d twice", keyframe_ids[k]));
     }
-    if (!pose.translation().allFinite() || !pose.rotation().Matrix().allFinite() ||
-        !std::isfinite(pose.scale()) || !(pose.scale() > 0.0)) {
+    if (!pose.IsValid()) {
       return absl::InvalidArgumentError(absl::StrFormat(
           "MakeGlobalUpdate: pose of keyframe %d is not finite with positive scale", keyframe_ids[k]));
     }

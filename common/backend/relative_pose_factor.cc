@@ -5,21 +5,13 @@
 
 #include <Eigen/Dense>
 #include <cmath>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "common/geometry/lie_tensor.h"
 
 namespace hislam {
-namespace {
-
-Se3d PoseFromTensor(const torch::Tensor& pose) {
-  const torch::Tensor p = pose.to(torch::kCPU, torch::kFloat64).contiguous();
-  const double* v = p.data_ptr<double>();
-  return Se3d(Eigen::Quaterniond(v[6], v[3], v[4], v[5]).normalized(), Eigen::Vector3d(v[0], v[1], v[2]));
-}
-
-}  // namespace
-
 absl::Status RelativePoseFactorOptions::Validate() const {
   if (absl::Status s = ba.Validate(); !s.ok()) return s;
   if (min_observations < 7) {
@@ -90,69 +82,77 @@ absl::StatusOr<std::vector<absl::StatusOr<RelativePoseFactorResult>>> EstimateRe
     const torch::Tensor sigma = lin.weights.reshape({e, -1});
     const torch::Tensor weighted_jac = jac * sigma.unsqueeze(-1);
     const torch::Tensor normal_t =
-        at::matmul(weighted_jac.transpose(1, 2), jac).to(torch::kCPU, torch::kFloat64);
+        at::matmul(weighted_jac.transpose(1, 2), jac).to(torch::kCPU, torch::kFloat64).contiguous();
     const torch::Tensor rhs_t = at::matmul(weighted_jac.transpose(1, 2), r.unsqueeze(-1))
                                     .squeeze(-1)
                                     .to(torch::kCPU, torch::kFloat64)
                                     .contiguous();
-    const torch::Tensor count_t = (sigma > 0).sum(1).to(torch::kCPU).contiguous();
+    const torch::Tensor count_t = (sigma > 0).sum(1).to(torch::kCPU, torch::kInt64).contiguous();
+    const auto normal_a = normal_t.accessor<double, 3>();
+    const auto rhs_a = rhs_t.accessor<double, 2>();
+    const auto count_a = count_t.accessor<int64_t, 1>();
+    // The edges whose 6x6 system is solvable, with what the second pass needs.
+    struct Solved {
+      Eigen::Matrix<double, 6, 6> normal, normal_inverse;
+      Eigen::Matrix<double, 6, 1> step;
+    };
     std::vector<absl::StatusOr<RelativePoseFactorResult>> results(
         e, absl::FailedPreconditionError("not estimated"));
+    std::vector<std::optional<Solved>> solved(e);
     torch::Tensor steps = at::zeros({e, 6}, torch::kFloat64);
-    std::vector<Eigen::Matrix<double, 6, 6>> normals(e), normal_inverses(e);
-    std::vector<bool> solvable(e, false);
+    auto steps_a = steps.accessor<double, 2>();
     for (int64_t k = 0; k < e; ++k) {
-      const int64_t observations = count_t[k].item<int64_t>();
-      if (observations < options.min_observations) {
+      if (count_a[k] < options.min_observations) {
         results[k] = absl::FailedPreconditionError(
             absl::StrFormat("edge (%d, %d): %d valid weighted residuals, fewer than min_observations %d",
-                            ii[k], jj[k], observations, options.min_observations));
+                            ii[k], jj[k], count_a[k], options.min_observations));
         continue;
       }
-      const torch::Tensor nk = normal_t[k].contiguous();
-      Eigen::Matrix<double, 6, 6> normal =
-          Eigen::Map<const Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(nk.data_ptr<double>());
-      normal = 0.5 * (normal + normal.transpose()).eval();
-      Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(normal);
+      Solved edge;
+      Eigen::Matrix<double, 6, 1> b;
+      for (int row = 0; row < 6; ++row) {
+        b[row] = rhs_a[k][row];
+        for (int col = 0; col < 6; ++col) edge.normal(row, col) = normal_a[k][row][col];
+      }
+      edge.normal = (0.5 * (edge.normal + edge.normal.transpose())).eval();
+      Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(edge.normal);
       if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.vectorD().minCoeff() <= 0.0) {
         results[k] = absl::FailedPreconditionError(
             absl::StrFormat("edge (%d, %d): singular normal matrix", ii[k], jj[k]));
         continue;
       }
-      const Eigen::Matrix<double, 6, 1> b =
-          Eigen::Map<const Eigen::Matrix<double, 6, 1>>(rhs_t[k].data_ptr<double>());
       // Residuals r = target - reprojection, reprojection(dT) ~ reprojection + J dT: the last step solves
       // N dT = J^T Sigma r, and J dT - r is the residual after it.
-      const Eigen::Matrix<double, 6, 1> step = ldlt.solve(b);
-      for (int c = 0; c < 6; ++c) steps[k][c] = step[c];
-      normals[k] = normal;
-      normal_inverses[k] = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
-      solvable[k] = true;
+      edge.step = ldlt.solve(b);
+      edge.normal_inverse = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+      for (int c = 0; c < 6; ++c) steps_a[k][c] = edge.step[c];
+      solved[k] = edge;
     }
     const torch::Tensor step_d = steps.to(jac.device(), jac.scalar_type());
     const torch::Tensor after = at::matmul(jac, step_d.unsqueeze(-1)).squeeze(-1) - r;
     const torch::Tensor weighted_t =
         (after * after * sigma).sum(1).to(torch::kCPU, torch::kFloat64).contiguous();
-    const torch::Tensor poses_cpu = state.poses.to(torch::kCPU, torch::kFloat64).contiguous();
+    const auto weighted_a = weighted_t.accessor<double, 1>();
+    absl::StatusOr<std::vector<Se3d>> poses = lie::Se3FromTensor(state.poses);
+    if (!poses.ok()) return poses.status();
     for (int64_t k = 0; k < e; ++k) {
-      if (!solvable[k]) continue;
-      const int64_t observations = count_t[k].item<int64_t>();
-      double weighted = weighted_t[k].item<double>();
+      if (!solved[k].has_value()) continue;
+      const Solved& edge = *solved[k];
+      const int64_t observations = count_a[k];
+      double weighted = weighted_a[k];
       if (options.divide_by_redundancy) weighted /= static_cast<double>(observations - 6);
       // Apply the last step (left perturbation of camera_j_from_world, [v; omega]) and form the measurement.
-      const Se3d camera_i = PoseFromTensor(poses_cpu[2 * k]);
-      Eigen::Matrix<double, 6, 1> step;
-      for (int c = 0; c < 6; ++c) step[c] = steps[k][c].item<double>();
-      const Se3d camera_j = Se3d::Exp(step) * PoseFromTensor(poses_cpu[2 * k + 1]);
+      const Se3d& camera_i = (*poses)[2 * k];
+      const Se3d camera_j = Se3d::Exp(edge.step) * (*poses)[2 * k + 1];
       RelativePoseFactorResult result;
       result.observations = observations;
       result.weighted_residual = weighted;
-      result.covariance = weighted * normal_inverses[k];
+      result.covariance = weighted * edge.normal_inverse;
       result.factor.i = ii[k];
       result.factor.j = jj[k];
       result.factor.measured_i_from_j = Sim3d(camera_i * camera_j.Inverse());
       // Information = Sigma_rel^-1 = N / weighted (a perfect fit would give infinite information: floor it).
-      const Eigen::Matrix<double, 6, 6> information = normals[k] / std::max(weighted, 1e-12);
+      const Eigen::Matrix<double, 6, 6> information = edge.normal / std::max(weighted, 1e-12);
       result.factor.information.setZero();
       result.factor.information.topLeftCorner<6, 6>() = information;
       const Eigen::Vector3d t = result.factor.measured_i_from_j.translation();
@@ -181,22 +181,11 @@ absl::StatusOr<RelativePoseFactorResult> EstimateRelativePoseFactor(
   if (!inverse_depth_i.defined() || inverse_depth_i.dim() != 2) {
     return absl::InvalidArgumentError("EstimateRelativePoseFactor: inverse_depth_i must be [h, w]");
   }
-  const int64_t h = inverse_depth_i.size(0), w = inverse_depth_i.size(1);
-  for (const auto& [t, name] : {std::pair{targets, "targets"}, std::pair{weights, "weights"}}) {
-    if (!t.defined() || t.sizes() != c10::IntArrayRef({h, w, 2})) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("EstimateRelativePoseFactor: ", name, " must be [h, w, 2]"));
-    }
-  }
-  for (const auto& [t, name] : {std::pair{camera_i_from_world, "camera_i_from_world"},
-                                std::pair{camera_j_from_world, "camera_j_from_world"}}) {
-    if (!t.defined() || t.sizes() != c10::IntArrayRef({7})) {
-      return absl::InvalidArgumentError(absl::StrCat("EstimateRelativePoseFactor: ", name, " must be [7]"));
-    }
-  }
-  absl::StatusOr<std::vector<absl::StatusOr<RelativePoseFactorResult>>> batch = EstimateRelativePoseFactors(
-      intrinsics, inverse_depth_i.unsqueeze(0), targets.unsqueeze(0), weights.unsqueeze(0),
-      camera_i_from_world.unsqueeze(0), camera_j_from_world.unsqueeze(0), {i}, {j}, options);
+  // A batch of one; the batch checks the other shapes (an undefined tensor stays undefined and fails there).
+  auto one = [](const torch::Tensor& t) { return t.defined() ? t.unsqueeze(0) : t; };
+  absl::StatusOr<std::vector<absl::StatusOr<RelativePoseFactorResult>>> batch =
+      EstimateRelativePoseFactors(intrinsics, one(inverse_depth_i), one(targets), one(weights),
+                                  one(camera_i_from_world), one(camera_j_from_world), {i}, {j}, options);
   if (!batch.ok()) return batch.status();
   return std::move(batch->front());
 }

@@ -19,16 +19,11 @@ Vector7 Residual(const RelativeSim3Factor& f, const std::vector<Sim3d>& poses) {
   return (f.measured_i_from_j.Inverse() * poses[f.i].Inverse() * poses[f.j]).Log();
 }
 
-bool FiniteSim3(const Sim3d& t) {
-  return t.translation().allFinite() && t.rotation().Matrix().allFinite() && std::isfinite(t.scale()) &&
-         t.scale() > 0.0;
-}
-
 absl::Status CheckProblem(const std::vector<RelativeSim3Factor>& factors, const std::vector<int64_t>& fixed,
                           const std::vector<Sim3d>& poses) {
   const int64_t n = static_cast<int64_t>(poses.size());
   for (size_t k = 0; k < poses.size(); ++k) {
-    if (!FiniteSim3(poses[k])) return absl::InvalidArgumentError(absl::StrFormat("pose %d is not finite", k));
+    if (!poses[k].IsValid()) return absl::InvalidArgumentError(absl::StrFormat("pose %d is not finite", k));
   }
   if (fixed.empty()) {
     return absl::InvalidArgumentError(
@@ -46,7 +41,7 @@ absl::Status CheckProblem(const std::vector<RelativeSim3Factor>& factors, const 
     }
     if (f.i == f.j)
       return absl::InvalidArgumentError(absl::StrFormat("factor %d links node %d to itself", k, f.i));
-    if (!FiniteSim3(f.measured_i_from_j)) {
+    if (!f.measured_i_from_j.IsValid()) {
       return absl::InvalidArgumentError(
           absl::StrFormat("factor %d (%d, %d): measurement not finite", k, f.i, f.j));
     }

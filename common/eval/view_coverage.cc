@@ -42,7 +42,7 @@ absl::Status ViewCoverage::AddView(const CameraCalibration& calibration, const S
                                                       depth.width, depth.height, calibration.width,
                                                       calibration.height));
   }
-  if (!world_from_camera.translation().allFinite() || !world_from_camera.rotation().Matrix().allFinite()) {
+  if (!world_from_camera.AllFinite()) {
     return absl::InvalidArgumentError("view pose is not finite");
   }
   const Se3d camera_from_world = world_from_camera.Inverse();

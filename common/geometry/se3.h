@@ -70,6 +70,8 @@ class Se3 {
   const Vector3& translation() const { return translation_; }
   So3<Scalar>& rotation() { return rotation_; }
   Vector3& translation() { return translation_; }
+  // Every coefficient finite (the check inputs from outside need before they are used).
+  bool AllFinite() const { return translation_.allFinite() && rotation_.quaternion().coeffs().allFinite(); }
 
   template <typename Other>
   Se3<Other> Cast() const {

@@ -2,6 +2,7 @@
 // (as in lietorch), used by the loop-closure pose-graph BA to correct scale drift.
 #pragma once
 
+#include <cmath>
 #include <limits>
 
 #include "common/geometry/se3.h"
@@ -83,6 +84,11 @@ class Sim3 {
   const So3<Scalar>& rotation() const { return rotation_; }
   const Vector3& translation() const { return translation_; }
   Scalar scale() const { return scale_; }
+  // Every coefficient finite and the scale positive: a usable similarity.
+  bool IsValid() const {
+    return translation_.allFinite() && rotation_.quaternion().coeffs().allFinite() && std::isfinite(scale_) &&
+           scale_ > Scalar(0);
+  }
 
   template <typename Other>
   Sim3<Other> Cast() const {

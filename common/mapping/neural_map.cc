@@ -163,8 +163,7 @@ absl::StatusOr<Se3d> NeuralMap::KeyframePose(int64_t id) const {
 
 absl::Status NeuralMap::CheckKeyframe(const MapKeyframe& keyframe) const {
   const std::string where = absl::StrCat("NeuralMap: keyframe ", keyframe.id, ": ");
-  if (!keyframe.world_from_camera.translation().allFinite() ||
-      !keyframe.world_from_camera.rotation().Matrix().allFinite()) {
+  if (!keyframe.world_from_camera.AllFinite()) {
     return absl::InvalidArgumentError(where + "pose is not finite");
   }
   const torch::Tensor& image = keyframe.image;
@@ -311,7 +310,7 @@ absl::Status NeuralMap::SetPoses(const std::vector<std::pair<int64_t, Se3d>>& wo
   for (const auto& [id, pose] : world_from_camera) {
     if (keyframes_.count(id) == 0)
       return absl::NotFoundError(absl::StrCat("NeuralMap: unknown keyframe ", id));
-    if (!pose.translation().allFinite() || !pose.rotation().Matrix().allFinite())
+    if (!pose.AllFinite())
       return absl::InvalidArgumentError(absl::StrCat("NeuralMap: pose of keyframe ", id, " is not finite"));
   }
   for (const auto& [id, pose] : world_from_camera) {

@@ -5,23 +5,16 @@
 
 #include <cmath>
 
+#include "common/geometry/lie_tensor.h"
 #include "common/geometry/se3.h"
 
 namespace hislam {
 namespace {
 
 // camera_from_world rows (tx ty tz qx qy qz qw) of world_from_camera poses.
-torch::Tensor CameraFromWorld(const std::vector<Se3d>& world_from_camera) {
-  torch::Tensor t = torch::empty({static_cast<int64_t>(world_from_camera.size()), 7}, torch::kFloat64);
-  auto a = t.accessor<double, 2>();
-  for (size_t k = 0; k < world_from_camera.size(); ++k) {
-    const Se3d c = world_from_camera[k].Inverse();
-    const Eigen::Quaterniond q = c.rotation().quaternion();
-    const double row[7] = {
-        c.translation().x(), c.translation().y(), c.translation().z(), q.x(), q.y(), q.z(), q.w()};
-    for (int i = 0; i < 7; ++i) a[k][i] = row[i];
-  }
-  return t;
+torch::Tensor CameraFromWorld(std::vector<Se3d> world_from_camera) {
+  for (Se3d& pose : world_from_camera) pose = pose.Inverse();
+  return lie::Se3ToTensor(world_from_camera);
 }
 
 // Camera at angle theta on a circle of radius 1 m (world z up), looking at the centre, y down.

@@ -7,9 +7,11 @@
 #include <cstdio>
 #include <vector>
 
+#include "common/camera/projection_tensor.h"
 #include "common/geometry/lie_tensor.h"
 #include "common/synth/sequence.h"
 #include "common/tracking/correlation_matcher.h"
+#include "tests/test_util/synth_inverse_depth.h"
 
 namespace hislam {
 namespace {
@@ -37,11 +39,9 @@ Views RenderViews(const std::vector<int>& frames, DenseMatcher& matcher) {
   EXPECT_TRUE(sequence.ok()) << sequence.status();
   const PinholeIntrinsics& k = (*sequence)->calibration().intrinsics;
   Views views;
-  views.intrinsics8 = torch::tensor(
-      {k.fx / 8.0, k.fy / 8.0, (k.cx + 0.5) / 8.0 - 0.5, (k.cy + 0.5) / 8.0 - 0.5}, torch::kFloat64);
+  views.intrinsics8 = IntrinsicsTensor(ScaleIntrinsics(k, 1.0 / 8, 1.0 / 8), torch::kCPU, torch::kFloat64);
   const int64_t n = static_cast<int64_t>(frames.size());
   views.disps = torch::zeros({n, kH8, kW8}, torch::kFloat64);
-  auto disp = views.disps.accessor<double, 3>();
   std::vector<Se3d> camera_from_world;
   for (int64_t a = 0; a < n; ++a) {
     auto frame = (*sequence)->RenderFrame(frames[a]);
@@ -52,15 +52,7 @@ Views RenderViews(const std::vector<int>& frames, DenseMatcher& matcher) {
     auto f = matcher.ComputeFeatures(image.contiguous());
     EXPECT_TRUE(f.ok());
     views.features.push_back(*std::move(f));
-    for (int y = 0; y < kH8; ++y) {
-      for (int x = 0; x < kW8; ++x) {
-        const Eigen::Vector3d ray((8.0 * x + 3.5 - k.cx) / k.fx, (8.0 * y + 3.5 - k.cy) / k.fy, 1.0);
-        RayHit hit;
-        const bool ok = (*sequence)->raycaster().Intersect(frame->world_from_camera.translation(),
-                                                           frame->world_from_camera.rotation() * ray, &hit);
-        disp[a][y][x] = ok ? 1.0 / hit.t : 0.1;
-      }
-    }
+    views.disps[a].copy_(testing::GroundTruthInverseDepth8(**sequence, frame->world_from_camera, kH8, kW8));
   }
   views.poses = lie::Se3ToTensor(camera_from_world, torch::kFloat64);
   return views;

@@ -7,14 +7,10 @@
 #include <cmath>
 #include <random>
 
+#include "common/geometry/lie_tensor.h"
+
 namespace hislam {
 namespace {
-
-torch::Tensor PoseTensor(const Se3d& camera_from_world) {
-  const Eigen::Quaterniond q = camera_from_world.rotation().quaternion();
-  const Eigen::Vector3d t = camera_from_world.translation();
-  return torch::tensor({t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w()}, torch::kFloat64);
-}
 
 struct PairData {
   torch::Tensor intrinsics, inverse_depth, targets, weights;
@@ -60,7 +56,8 @@ TEST(RelativePoseFactorTest, RecoversTheRelativePoseFromDenseTargets) {
   const Se3d start =
       Se3d::Exp((Eigen::Matrix<double, 6, 1>() << 0.03, 0.02, -0.02, 0.02, 0.01, 0.0).finished()) * truth;
   auto result = EstimateRelativePoseFactor(d.intrinsics, d.inverse_depth, d.targets, d.weights,
-                                           PoseTensor(Se3d()), PoseTensor(start), 3, 7, PlainLeastSquares());
+                                           lie::Se3ToTensor(Se3d()), lie::Se3ToTensor(start), 3, 7,
+                                           PlainLeastSquares());
   ASSERT_TRUE(result.ok()) << result.status();
   EXPECT_EQ(result->factor.i, 3);
   EXPECT_EQ(result->factor.j, 7);
@@ -83,9 +80,9 @@ TEST(RelativePoseFactorTest, CovarianceGrowsWithTheSquaredNoise) {
   double trace[2];
   for (int k = 0; k < 2; ++k) {
     const PairData d = MakePair(truth, k == 0 ? 0.05 : 0.2, 2);
-    auto result =
-        EstimateRelativePoseFactor(d.intrinsics, d.inverse_depth, d.targets, d.weights, PoseTensor(Se3d()),
-                                   PoseTensor(truth), 0, 1, PlainLeastSquares());
+    auto result = EstimateRelativePoseFactor(d.intrinsics, d.inverse_depth, d.targets, d.weights,
+                                             lie::Se3ToTensor(Se3d()), lie::Se3ToTensor(truth), 0, 1,
+                                             PlainLeastSquares());
     ASSERT_TRUE(result.ok()) << result.status();
     trace[k] = result->covariance.trace();
   }
@@ -97,20 +94,20 @@ TEST(RelativePoseFactorTest, RefusesEdgesWithoutEnoughWeightAndBadShapes) {
   const Se3d truth(So3d(), Eigen::Vector3d(0.1, 0.0, 0.0));
   PairData d = MakePair(truth, 0.05, 3);
   const torch::Tensor none = torch::zeros_like(d.weights);
-  EXPECT_EQ(EstimateRelativePoseFactor(d.intrinsics, d.inverse_depth, d.targets, none, PoseTensor(Se3d()),
-                                       PoseTensor(truth), 0, 1)
+  EXPECT_EQ(EstimateRelativePoseFactor(d.intrinsics, d.inverse_depth, d.targets, none,
+                                       lie::Se3ToTensor(Se3d()), lie::Se3ToTensor(truth), 0, 1)
                 .status()
                 .code(),
             absl::StatusCode::kFailedPrecondition);
   EXPECT_EQ(EstimateRelativePoseFactor(d.intrinsics, d.inverse_depth, d.targets.narrow(0, 0, 10), d.weights,
-                                       PoseTensor(Se3d()), PoseTensor(truth), 0, 1)
+                                       lie::Se3ToTensor(Se3d()), lie::Se3ToTensor(truth), 0, 1)
                 .status()
                 .code(),
             absl::StatusCode::kInvalidArgument);
   RelativePoseFactorOptions bad;
   bad.min_observations = 3;
   EXPECT_FALSE(EstimateRelativePoseFactor(d.intrinsics, d.inverse_depth, d.targets, d.weights,
-                                          PoseTensor(Se3d()), PoseTensor(truth), 0, 1, bad)
+                                          lie::Se3ToTensor(Se3d()), lie::Se3ToTensor(truth), 0, 1, bad)
                    .ok());
 }
 
@@ -122,8 +119,9 @@ TEST(RelativePoseFactorTest, BatchesEdgesAndKeepsAFailingEdgeToItself) {
   const torch::Tensor targets = torch::stack({a.targets, b.targets, b.targets});
   const torch::Tensor weights = torch::stack({a.weights, torch::zeros_like(b.weights), b.weights});
   const torch::Tensor disps = torch::stack({a.inverse_depth, b.inverse_depth, b.inverse_depth});
-  const torch::Tensor origin = PoseTensor(Se3d()).unsqueeze(0).repeat({3, 1});
-  const torch::Tensor starts = torch::stack({PoseTensor(truth_a), PoseTensor(truth_b), PoseTensor(truth_b)});
+  const torch::Tensor origin = lie::Se3ToTensor(Se3d()).unsqueeze(0).repeat({3, 1});
+  const torch::Tensor starts =
+      torch::stack({lie::Se3ToTensor(truth_a), lie::Se3ToTensor(truth_b), lie::Se3ToTensor(truth_b)});
   auto batch = EstimateRelativePoseFactors(a.intrinsics, disps, targets, weights, origin, starts, {0, 1, 2},
                                            {10, 11, 12}, PlainLeastSquares());
   ASSERT_TRUE(batch.ok()) << batch.status();
@@ -132,9 +130,9 @@ TEST(RelativePoseFactorTest, BatchesEdgesAndKeepsAFailingEdgeToItself) {
   for (const int k : {0, 2}) {
     ASSERT_TRUE((*batch)[k].ok()) << (*batch)[k].status();
     const PairData& d = k == 0 ? a : b;
-    auto alone =
-        EstimateRelativePoseFactor(d.intrinsics, d.inverse_depth, d.targets, d.weights, PoseTensor(Se3d()),
-                                   PoseTensor(k == 0 ? truth_a : truth_b), k, 10 + k, PlainLeastSquares());
+    auto alone = EstimateRelativePoseFactor(
+        d.intrinsics, d.inverse_depth, d.targets, d.weights, lie::Se3ToTensor(Se3d()),
+        lie::Se3ToTensor(k == 0 ? truth_a : truth_b), k, 10 + k, PlainLeastSquares());
     ASSERT_TRUE(alone.ok()) << alone.status();
     EXPECT_EQ((*batch)[k]->factor.j, 10 + k);
     EXPECT_LT(

@@ -11,6 +11,7 @@
 #include "common/synth/sequence.h"
 #include "common/tracking/correlation_matcher.h"
 #include "common/tracking/dense_ba.h"
+#include "tests/test_util/synth_inverse_depth.h"
 
 namespace hislam {
 namespace {
@@ -37,7 +38,6 @@ TEST(DenseBaMatcherTest, StaysNearGroundTruthOnMatcherTargetsWithRobustLoss) {
   std::vector<FrameFeatures> features;
   std::vector<Se3d> world_from_camera, camera_from_world;
   torch::Tensor disps = torch::zeros({n, h, w}, torch::kDouble);
-  auto disp = disps.accessor<double, 3>();
   for (int64_t a = 0; a < n; ++a) {
     auto frame = sequence.RenderFrame(frames[a]);
     ASSERT_TRUE(frame.ok());
@@ -48,15 +48,7 @@ TEST(DenseBaMatcherTest, StaysNearGroundTruthOnMatcherTargetsWithRobustLoss) {
     auto f = matcher.ComputeFeatures(image.contiguous());
     ASSERT_TRUE(f.ok());
     features.push_back(*std::move(f));
-    for (int y = 0; y < h; ++y) {
-      for (int x = 0; x < w; ++x) {
-        const Eigen::Vector3d ray((8.0 * x + 3.5 - k.cx) / k.fx, (8.0 * y + 3.5 - k.cy) / k.fy, 1.0);
-        RayHit hit;
-        const bool ok = sequence.raycaster().Intersect(frame->world_from_camera.translation(),
-                                                       frame->world_from_camera.rotation() * ray, &hit);
-        disp[a][y][x] = ok ? 1.0 / hit.t : 0.1;  // z-depth = hit.t because ray.z = 1
-      }
-    }
+    disps[a].copy_(testing::GroundTruthInverseDepth8(sequence, frame->world_from_camera, h, w));
   }
   const torch::Tensor poses = lie::Se3ToTensor(camera_from_world, torch::kFloat64);
   std::vector<int64_t> ii, jj;

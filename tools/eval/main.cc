@@ -182,12 +182,10 @@ int RunMesh(const MeshArgs& args) {
     options.estimate_transform = *transform;
   }
   // Completion on the observed ground truth: the dataset's ground-truth depths and poses say which
-  // ground-truth samples any frame saw. The fraction observed is reported with it.
-  double observed_pct = 100.0;
+  // ground-truth samples any frame saw.
   if (!args.observed_from.empty()) {
     options.ground_truth_mask =
-        [&args,
-         &observed_pct](const std::vector<Eigen::Vector3d>& samples) -> absl::StatusOr<std::vector<bool>> {
+        [&args](const std::vector<Eigen::Vector3d>& samples) -> absl::StatusOr<std::vector<bool>> {
       DatasetOptions dataset;
       dataset.load_depth = true;
       dataset.load_ground_truth = true;
@@ -196,17 +194,15 @@ int RunMesh(const MeshArgs& args) {
       if (!reader.ok()) return reader.status();
       ViewCoverageOptions coverage;
       coverage.view_stride = args.observed_stride;
-      absl::StatusOr<std::vector<bool>> observed = ObservedPoints(samples, **reader, coverage);
-      if (!observed.ok()) return observed.status();
-      int64_t count = 0;
-      for (const bool flag : *observed) count += flag ? 1 : 0;
-      observed_pct = 100.0 * static_cast<double>(count) / static_cast<double>(samples.size());
-      return observed;
+      return ObservedPoints(samples, **reader, coverage);
     };
   }
   const Timer timer;
   absl::StatusOr<MeshMetrics> m = EvaluateMeshFiles(args.est, args.gt, options);
   if (!m.ok()) return Fail("mesh", m.status());
+  // The share of the ground truth that completion was scored on (100 without --observed-from).
+  const double observed_pct = 100.0 * static_cast<double>(m->ground_truth_scored_samples) /
+                              static_cast<double>(m->ground_truth_samples);
   std::printf("acc_cm %.4f comp_cm %.4f comp_ratio_pct %.4f precision %.4f recall %.4f fscore %.4f\n",
               m->accuracy_cm, m->completion_cm, m->completion_ratio_pct, m->precision_pct, m->recall_pct,
               m->fscore_pct);
