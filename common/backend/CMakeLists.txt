@@ -7,5 +7,5 @@ hislam_add_library(NAME hislam_backend
 # The parts on the keyframe buffer's tensors: loop candidates (induced-flow distance of the tracking library)
 # and relative-pose factors (motion-only dense BA). Shared, as every library that takes torch tensors.
 hislam_add_library(NAME hislam_backend_tensor SHARED
-  SRCS loop_detection.cc loop_verification.cc relative_pose_factor.cc apply_global_update.cc
+  SRCS loop_detection.cc loop_verification.cc relative_pose_factor.cc apply_global_update.cc pgba.cc loop_closure.cc loop_closure_worker.cc
   DEPS hislam_backend hislam_tracking hislam_geometry_tensor ${TORCH_LIBRARIES})

@@ -158,7 +158,7 @@ absl::StatusOr<std::vector<absl::StatusOr<RelativePoseFactorResult>>> EstimateRe
       const Eigen::Vector3d t = result.factor.measured_i_from_j.translation();
       const double length = t.norm();
       double scale_information = options.min_scale_information;
-      if (length > 0.0) {
+      if (options.scale_information_from_translation && length > 0.0) {
         const Eigen::Vector3d unit = t / length;
         scale_information =
             std::max(scale_information, length * length * unit.dot(information.topLeftCorner<3, 3>() * unit));

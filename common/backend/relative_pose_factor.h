@@ -11,10 +11,14 @@
 // The factor is returned in the pose graph's convention (sim3_pose_graph.h): nodes are world_from_camera,
 // the measurement is camera_i_from_camera_j with scale 1, and its information is the inverse of Sigma_rel
 // for [v; omega] (the graph's residual of the j side is, to first order, minus the left perturbation of
-// camera_j_from_world that the dense BA uses). The pair says nothing about the relative scale of the two
-// keyframes' depths by itself; the scale row gets the information a scale change would have through the
-// translation's length, |t|^2 * (unit t)^T Lambda_v (unit t), at least min_scale_information, so that a
-// chain of relative-pose factors holds the scale like odometry does and a loop can still bend it.
+// camera_j_from_world that the dense BA uses). The pair's fit says nothing about the
+// relative scale of the two keyframes' depths (the measurement has scale 1): the scale row of the information
+// gets only min_scale_information. The relative scale is held by the translation rows of the two directions
+// of an edge, each in its source keyframe's depth units. Optionally (scale_information_from_translation) the
+// scale row gets the information a scale change would have through the translation's length,
+// |t|^2 (unit t)^T Lambda_v (unit t); but that claims "relative scale 1", which a drifted estimate violates
+// along the whole chain: measured on PgbaTest's 24-keyframe loop with a 25 % scale drift, the corrected
+// poses were off by 1.7 cm and 2.6 % in scale with it, and recovered to 1e-14 without.
 #pragma once
 
 #include <torch/types.h>
@@ -41,6 +45,7 @@ struct RelativePoseFactorOptions {
   int64_t min_observations = 64;
   bool divide_by_redundancy = false;    // see the file comment
   double min_scale_information = 1e-6;  // floor of the scale row's information; >= 0
+  bool scale_information_from_translation = false;  // see the file comment
 
   absl::Status Validate() const;
 };

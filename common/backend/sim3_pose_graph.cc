@@ -80,14 +80,62 @@ double Sim3PoseGraphCost(const std::vector<RelativeSim3Factor>& factors, const s
   return cost;
 }
 
+void Sim3NormalEquations::AddBlock(int64_t a, int64_t b, const Matrix7& block) {
+  auto add = [this](int64_t row, int64_t col, const Matrix7& m) {
+    auto [it, inserted] = hessian.try_emplace({row, col}, m);
+    if (!inserted) it->second += m;
+  };
+  add(a, b, block);
+  if (a != b) add(b, a, block.transpose());
+}
+
+namespace {
+
+// The factors' normal equations at these poses; residual r = Log(Z^-1 T_i^-1 T_j) changes to first order by
+// J (delta_j - delta_i) (J_i = -J, J_j = J).
+void LinearizeFactors(const std::vector<RelativeSim3Factor>& factors, const std::vector<Sim3d>& poses,
+                      Sim3NormalEquations* equations) {
+  for (const RelativeSim3Factor& f : factors) {
+    const Vector7 r = Residual(f, poses);
+    const Matrix7 jacobian =
+        Sim3d::InverseLeftJacobian(r) * (f.measured_i_from_j.Inverse() * poses[f.i].Inverse()).Adjoint();
+    const Matrix7 jt_lambda = jacobian.transpose() * f.information;
+    const Matrix7 h = jt_lambda * jacobian;
+    const Vector7 g = jt_lambda * r;
+    equations->gradient[f.i] -= g;
+    equations->gradient[f.j] += g;
+    equations->AddBlock(f.i, f.i, h);
+    equations->AddBlock(f.j, f.j, h);
+    equations->AddBlock(f.i, f.j, -h);
+  }
+}
+
+absl::StatusOr<double> TotalCost(const std::vector<RelativeSim3Factor>& factors,
+                                 const std::vector<Sim3GraphTerm*>& extra_terms,
+                                 const std::vector<Sim3d>& poses) {
+  double cost = Sim3PoseGraphCost(factors, poses);
+  for (Sim3GraphTerm* term : extra_terms) {
+    absl::StatusOr<double> c = term->Cost(poses);
+    if (!c.ok()) return c.status();
+    cost += *c;
+  }
+  return cost;
+}
+
+}  // namespace
+
 absl::StatusOr<Sim3PoseGraphSummary> OptimizeSim3PoseGraph(const std::vector<RelativeSim3Factor>& factors,
                                                            const std::vector<int64_t>& fixed_nodes,
                                                            const Sim3PoseGraphOptions& options,
-                                                           std::vector<Sim3d>* world_from_node) {
+                                                           std::vector<Sim3d>* world_from_node,
+                                                           const std::vector<Sim3GraphTerm*>& extra_terms) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   if (world_from_node == nullptr) return absl::InvalidArgumentError("world_from_node is null");
   std::vector<Sim3d>& poses = *world_from_node;
   if (absl::Status s = CheckProblem(factors, fixed_nodes, poses); !s.ok()) return s;
+  for (Sim3GraphTerm* term : extra_terms) {
+    if (term == nullptr) return absl::InvalidArgumentError("OptimizeSim3PoseGraph: null extra term");
+  }
   const Timer timer;
 
   // Free nodes get consecutive 7-blocks of the normal equations; fixed ones none.
@@ -99,8 +147,10 @@ absl::StatusOr<Sim3PoseGraphSummary> OptimizeSim3PoseGraph(const std::vector<Rel
     if (block[k] == 0) block[k] = free_count++;
   }
   Sim3PoseGraphSummary summary;
-  summary.initial_cost = summary.final_cost = Sim3PoseGraphCost(factors, poses);
-  if (free_count == 0 || factors.empty()) {
+  absl::StatusOr<double> initial = TotalCost(factors, extra_terms, poses);
+  if (!initial.ok()) return initial.status();
+  summary.initial_cost = summary.final_cost = *initial;
+  if (free_count == 0 || (factors.empty() && extra_terms.empty())) {
     summary.converged = true;
     summary.seconds = timer.ElapsedSeconds();
     return summary;
@@ -114,35 +164,27 @@ absl::StatusOr<Sim3PoseGraphSummary> OptimizeSim3PoseGraph(const std::vector<Rel
   // Each pass linearises at the current poses; a rejected step raises lambda and solves the same
   // linearisation again. Every solve counts as an iteration.
   while (summary.iterations < options.max_iterations && !summary.converged) {
-    // Normal equations H delta = -gradient, gradient = sum J^T Lambda r, from the linearisation above
-    // (J_i = -J, J_j = J).
+    Sim3NormalEquations equations(n);
+    LinearizeFactors(factors, poses, &equations);
+    for (Sim3GraphTerm* term : extra_terms) {
+      if (absl::Status s = term->Linearize(poses, &equations); !s.ok()) return s;
+    }
+    // H delta = -g over the free nodes.
     std::vector<Eigen::Triplet<double>> off_diagonal;
-    off_diagonal.reserve(factors.size() * 2 * 49);
-    Eigen::VectorXd gradient = Eigen::VectorXd::Zero(dim);
     std::vector<Matrix7> diagonal(free_count, Matrix7::Zero());
-    for (const RelativeSim3Factor& f : factors) {
-      const Vector7 r = Residual(f, poses);
-      const Matrix7 jacobian =
-          Sim3d::InverseLeftJacobian(r) * (f.measured_i_from_j.Inverse() * poses[f.i].Inverse()).Adjoint();
-      const Matrix7 jt_lambda = jacobian.transpose() * f.information;
-      const Matrix7 h = jt_lambda * jacobian;
-      const Vector7 g = jt_lambda * r;
-      const int64_t bi = block[f.i], bj = block[f.j];
-      if (bi >= 0) {
-        gradient.segment<7>(7 * bi) -= g;
-        diagonal[bi] += h;
+    Eigen::VectorXd gradient = Eigen::VectorXd::Zero(dim);
+    for (int64_t k = 0; k < n; ++k) {
+      if (block[k] >= 0) gradient.segment<7>(7 * block[k]) = equations.gradient[k];
+    }
+    for (const auto& [nodes, h] : equations.hessian) {
+      const int64_t ba = block[nodes.first], bb = block[nodes.second];
+      if (ba < 0 || bb < 0) continue;
+      if (ba == bb) {
+        diagonal[ba] += h;
+        continue;
       }
-      if (bj >= 0) {
-        gradient.segment<7>(7 * bj) += g;
-        diagonal[bj] += h;
-      }
-      if (bi >= 0 && bj >= 0) {
-        for (int row = 0; row < 7; ++row) {
-          for (int col = 0; col < 7; ++col) {
-            off_diagonal.emplace_back(7 * bi + row, 7 * bj + col, -h(row, col));
-            off_diagonal.emplace_back(7 * bj + row, 7 * bi + col, -h(col, row));
-          }
-        }
+      for (int row = 0; row < 7; ++row) {
+        for (int col = 0; col < 7; ++col) off_diagonal.emplace_back(7 * ba + row, 7 * bb + col, h(row, col));
       }
     }
     bool accepted = false;
@@ -168,6 +210,10 @@ absl::StatusOr<Sim3PoseGraphSummary> OptimizeSim3PoseGraph(const std::vector<Rel
       solver.factorize(hessian);
       if (solver.info() != Eigen::Success) {
         lambda *= 10.0;
+        if (lambda > 1e12) {
+          summary.converged = true;
+          break;
+        }
         continue;
       }
       const Eigen::VectorXd step = solver.solve(-gradient);
@@ -175,7 +221,9 @@ absl::StatusOr<Sim3PoseGraphSummary> OptimizeSim3PoseGraph(const std::vector<Rel
       for (int64_t k = 0; k < n; ++k) {
         if (block[k] >= 0) candidate[k] = Sim3d::Exp(step.segment<7>(7 * block[k])) * poses[k];
       }
-      const double new_cost = Sim3PoseGraphCost(factors, candidate);
+      absl::StatusOr<double> new_cost_or = TotalCost(factors, extra_terms, candidate);
+      if (!new_cost_or.ok()) return new_cost_or.status();
+      const double new_cost = *new_cost_or;
       const bool tiny_step = step.lpNorm<Eigen::Infinity>() <= options.step_tolerance;
       if (std::isfinite(new_cost) && new_cost < cost) {
         const double decrease = cost - new_cost;

@@ -15,6 +15,8 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <map>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -53,14 +55,40 @@ struct Sim3PoseGraphSummary {
   double seconds = 0.0;
 };
 
+// Gauss-Newton normal equations of a cost over the nodes, cost(Exp(delta) T) ~ cost + g^T delta +
+// 1/2 delta^T H delta (delta stacked per node, [v; omega; sigma] each): H as 7x7 blocks keyed by (row node,
+// column node), both orders stored; g per node.
+struct Sim3NormalEquations {
+  std::map<std::pair<int64_t, int64_t>, Eigen::Matrix<double, 7, 7>> hessian;
+  std::vector<Eigen::Matrix<double, 7, 1>> gradient;  // one per node
+
+  explicit Sim3NormalEquations(int64_t num_nodes)
+      : gradient(num_nodes, Eigen::Matrix<double, 7, 1>::Zero()) {}
+  // H_ab += block (and H_ba += block^T when a != b).
+  void AddBlock(int64_t a, int64_t b, const Eigen::Matrix<double, 7, 7>& block);
+};
+
+// A further term of the objective over the same nodes, minimised together with the factors: the PGBA's dense
+// reprojection terms of loop edges (pgba.h) are one. Both calls see the candidate poses of the optimiser.
+class Sim3GraphTerm {
+ public:
+  virtual ~Sim3GraphTerm() = default;
+  // The term's cost at these poses (in the same units as 1/2 r^T Lambda r of the factors).
+  virtual absl::StatusOr<double> Cost(const std::vector<Sim3d>& world_from_node) = 0;
+  // Adds its Gauss-Newton normal equations at these poses.
+  virtual absl::Status Linearize(const std::vector<Sim3d>& world_from_node,
+                                 Sim3NormalEquations* equations) = 0;
+};
+
 // Optimises world_from_node in place. fixed_nodes: indices that stay (non-empty, in range). InvalidArgument
 // for factors that name unknown nodes, a node paired with itself, non-finite measurements or information,
 // or an empty fixed set; poses are left unchanged then. Steps that do not lower the cost are rejected, so the
-// result is never worse than the input.
-absl::StatusOr<Sim3PoseGraphSummary> OptimizeSim3PoseGraph(const std::vector<RelativeSim3Factor>& factors,
-                                                           const std::vector<int64_t>& fixed_nodes,
-                                                           const Sim3PoseGraphOptions& options,
-                                                           std::vector<Sim3d>* world_from_node);
+// result is never worse than the input. extra_terms (not owned, may be empty) are added to the objective;
+// their errors are passed on (poses as of the last accepted step).
+absl::StatusOr<Sim3PoseGraphSummary> OptimizeSim3PoseGraph(
+    const std::vector<RelativeSim3Factor>& factors, const std::vector<int64_t>& fixed_nodes,
+    const Sim3PoseGraphOptions& options, std::vector<Sim3d>* world_from_node,
+    const std::vector<Sim3GraphTerm*>& extra_terms = {});
 
 // 1/2 sum r^T Lambda r of the factors at these poses (nodes assumed valid).
 double Sim3PoseGraphCost(const std::vector<RelativeSim3Factor>& factors,

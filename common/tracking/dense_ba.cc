@@ -532,14 +532,15 @@ absl::Status PoseOnlyBundleAdjust(const DenseBaProblem& problem, const std::vect
 }
 
 absl::Status LinearizeDenseBa(const DenseBaProblem& problem, const DenseBaOptions& options,
-                              const DenseBaState& state, DenseBaLinearization* linearization) {
+                              const DenseBaState& state, DenseBaLinearization* linearization,
+                              bool with_jacobians) {
   RETURN_IF_ERROR(options.Validate());
   if (linearization == nullptr) return Invalid("linearization is null");
   try {
     Graph graph;
     RETURN_IF_ERROR(ValidateInputs(problem, state, &graph));
     const torch::NoGradGuard no_grad;
-    *linearization = Linearize(problem, options, state.poses, state.disps, true);
+    *linearization = Linearize(problem, options, state.poses, state.disps, with_jacobians);
     return absl::OkStatus();
   } catch (const c10::Error& error) {
     return absl::InternalError(

@@ -147,8 +147,10 @@ struct DenseBaLinearization {
   torch::Tensor jacobian_disp;  // [E, P, 2] d(reprojection) / d(d_i(p))
 };
 
-// Validates the problem against the state (as the solvers do) and linearises the reprojection.
+// Validates the problem against the state (as the solvers do) and linearises the reprojection; without
+// with_jacobians only residuals, weights and valid are filled (for evaluating a cost).
 absl::Status LinearizeDenseBa(const DenseBaProblem& problem, const DenseBaOptions& options,
-                              const DenseBaState& state, DenseBaLinearization* linearization);
+                              const DenseBaState& state, DenseBaLinearization* linearization,
+                              bool with_jacobians = true);
 
 }  // namespace hislam

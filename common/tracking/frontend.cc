@@ -736,6 +736,128 @@ absl::StatusOr<Se3d> Frontend::KeyframeCameraFromWorld(int64_t id) const {
   return absl::InternalError("Frontend: cycle in removed keyframe references");
 }
 
+absl::StatusOr<FrontendSnapshot> Frontend::Snapshot(bool with_edges) const {
+  try {
+    const at::NoGradGuard no_grad;
+    FrontendSnapshot snapshot;
+    snapshot.correction_version = correction_version_;
+    snapshot.ids = buffer_.ids();
+    snapshot.timestamps_ns = buffer_.timestamps_ns();
+    snapshot.camera_from_world = buffer_.camera_from_world().clone();
+    snapshot.inverse_depths = buffer_.inverse_depths().clone();
+    snapshot.intrinsics8 = intrinsics8_.clone();
+    snapshot.features = keyframe_features_;
+    if (!with_edges) return snapshot;
+    // Latest measurement per directed pair: inactive edges retire in order, active ones are newer.
+    std::map<std::pair<int64_t, int64_t>, std::pair<bool, int64_t>> latest;  // pair -> (active, row)
+    const KeyframeEdges& inactive = graph_.inactive();
+    for (int64_t e = 0; e < inactive.size(); ++e) latest[{inactive.ii[e], inactive.jj[e]}] = {false, e};
+    const KeyframeEdges& active = graph_.active();
+    for (int64_t e = 0; e < active.size(); ++e) latest[{active.ii[e], active.jj[e]}] = {true, e};
+    std::vector<int64_t> active_rows, inactive_rows;
+    for (const auto& [pair, source] : latest) {
+      if (source.first) {
+        active_rows.push_back(source.second);
+      } else {
+        inactive_rows.push_back(source.second);
+      }
+    }
+    std::vector<torch::Tensor> targets, weights;
+    auto take = [&](const KeyframeEdges& edges, const std::vector<int64_t>& rows) {
+      if (rows.empty()) return;
+      for (const int64_t r : rows) {
+        snapshot.edge_ii.push_back(edges.ii[r]);
+        snapshot.edge_jj.push_back(edges.jj[r]);
+      }
+      const torch::Tensor index =
+          torch::tensor(rows, torch::TensorOptions().dtype(torch::kInt64)).to(edges.targets.device());
+      targets.push_back(edges.targets.index_select(0, index));
+      weights.push_back(edges.weights.index_select(0, index));
+    };
+    take(inactive, inactive_rows);
+    take(active, active_rows);
+    if (!targets.empty()) {
+      snapshot.edge_targets = torch::cat(targets);
+      snapshot.edge_weights = torch::cat(weights);
+    }
+    return snapshot;
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("Frontend::Snapshot: ", e.what_without_backtrace()));
+  }
+}
+
+absl::Status Frontend::ApplyWorldCorrections(const std::vector<int64_t>& ids,
+                                             const std::vector<Sim3d>& new_world_from_old_world) {
+  if (ids.size() != new_world_from_old_world.size()) {
+    return absl::InvalidArgumentError(absl::StrCat("Frontend::ApplyWorldCorrections: ", ids.size(),
+                                                   " ids but ", new_world_from_old_world.size(),
+                                                   " corrections"));
+  }
+  for (size_t k = 0; k < ids.size(); ++k) {
+    if (k > 0 && ids[k] <= ids[k - 1]) {
+      return absl::InvalidArgumentError("Frontend::ApplyWorldCorrections: ids must increase");
+    }
+    if (!new_world_from_old_world[k].IsValid()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("Frontend::ApplyWorldCorrections: correction of keyframe ", ids[k], " is not valid"));
+    }
+  }
+  if (ids.empty() || buffer_.size() == 0) return absl::OkStatus();
+  // The correction of a keyframe id: its own, or the nearest listed one before it (identity before all).
+  auto correction_of = [&](int64_t id) {
+    auto it = std::upper_bound(ids.begin(), ids.end(), id);
+    if (it == ids.begin()) return Sim3d();
+    return new_world_from_old_world[std::distance(ids.begin(), it) - 1];
+  };
+  auto corrected = [](const Sim3d& d, const Se3d& camera_from_world) {
+    return (d * Sim3d(camera_from_world.Inverse())).ToSe3().Inverse();
+  };
+  try {
+    const at::NoGradGuard no_grad;
+    ASSIGN_OR_RETURN(std::vector<Se3d> poses, lie::Se3FromTensor(buffer_.camera_from_world()));
+    std::vector<double> scales(buffer_.size());
+    for (int64_t k = 0; k < buffer_.size(); ++k) {
+      const Sim3d d = correction_of(buffer_.ids()[k]);
+      poses[k] = corrected(d, poses[k]);
+      scales[k] = d.scale();
+    }
+    buffer_.camera_from_world().copy_(lie::Se3ToTensor(poses, FloatOptions()));
+    const torch::Tensor s = torch::tensor(scales, torch::kFloat64).to(FloatOptions()).view({-1, 1, 1});
+    buffer_.inverse_depths().div_(s);
+    buffer_.depth_variances().div_(s * s);
+    // Relative poses stored against keyframes (frames, removed keyframes): translations in the reference's
+    // depth units, which the correction of the live keyframe at the end of the reference chain rescales.
+    auto root_scale = [&](int64_t id) {
+      for (size_t guard = 0; guard <= removed_.size(); ++guard) {
+        if (buffer_.IndexOfId(id).ok()) break;
+        auto it =
+            std::find_if(removed_.begin(), removed_.end(), [id](const auto& r) { return r.first == id; });
+        if (it == removed_.end()) break;
+        id = it->second.first;
+      }
+      return correction_of(id).scale();
+    };
+    for (FrameRecord& record : frames_) {
+      if (record.reference_id >= 0)
+        record.camera_from_reference.translation() *= root_scale(record.reference_id);
+    }
+    for (auto& removed : removed_) removed.second.second.translation() *= root_scale(removed.second.first);
+    const Sim3d last = correction_of(buffer_.ids().back());
+    auto correct_tensor = [&](torch::Tensor* pose) -> absl::Status {
+      if (!pose->defined()) return absl::OkStatus();
+      ASSIGN_OR_RETURN(std::vector<Se3d> p, lie::Se3FromTensor(*pose));
+      pose->copy_(lie::Se3ToTensor(corrected(last, p[0]), FloatOptions()));
+      return absl::OkStatus();
+    };
+    for (PendingFrame& pending : pending_) RETURN_IF_ERROR(correct_tensor(&pending.camera_from_world));
+    RETURN_IF_ERROR(correct_tensor(&last_camera_from_world_));
+    ++correction_version_;
+    return absl::OkStatus();
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("Frontend::ApplyWorldCorrections: ", e.what_without_backtrace()));
+  }
+}
+
 Trajectory Frontend::KeyframeTrajectory() const {
   Trajectory trajectory;
   absl::StatusOr<std::vector<Se3d>> poses = lie::Se3FromTensor(buffer_.camera_from_world());

@@ -35,6 +35,7 @@
 #include "common/camera/pinhole_camera.h"
 #include "common/core/image.h"
 #include "common/geometry/se3.h"
+#include "common/geometry/sim3.h"
 #include "common/io/trajectory.h"
 #include "common/tracking/correlation_matcher.h"
 #include "common/tracking/dense_ba.h"
@@ -156,6 +157,24 @@ struct FrontendStats {
   std::string two_view_init_message;
 };
 
+// What the loop-closure backend reads of the frontend, taken at one moment (Frontend::Snapshot): copies of
+// the keyframe states, so that the frontend can go on while the backend works on them. Indices are the
+// keyframes' positions in the snapshot (== buffer indices at that moment).
+struct FrontendSnapshot {
+  int64_t correction_version = 0;  // Frontend::correction_version() when taken
+  std::vector<int64_t> ids;        // keyframe ids
+  std::vector<int64_t> timestamps_ns;
+  torch::Tensor camera_from_world;  // [N, 7] (copy)
+  torch::Tensor inverse_depths;     // [N, h, w] (copy)
+  torch::Tensor intrinsics8;        // [4] of the 1/8 grid
+  // The matcher's features per keyframe; the tensors are shared, never written after creation.
+  std::vector<FrameFeatures> features;
+  // With edges: one edge per directed keyframe pair of the graph, active or inactive (the active one, else
+  // the most recently retired), with its last targets and weights (copies).
+  std::vector<int64_t> edge_ii, edge_jj;
+  torch::Tensor edge_targets, edge_weights;  // [E, h, w, 2]
+};
+
 class Frontend {
  public:
   // calibration: at tracking resolution (width, height multiples of 8, no distortion: undistort first).
@@ -190,6 +209,23 @@ class Frontend {
   // keyframe's immature relative pose. NotFound for a timestamp that was not tracked; keyframes are
   // left unchanged.
   absl::Status RefineFramePose(int64_t timestamp_ns, const RgbImage& image);
+
+  // A copy of the state the loop-closure backend needs (edges only when with_edges: they are the large part).
+  absl::StatusOr<FrontendSnapshot> Snapshot(bool with_edges) const;
+
+  // Applies a global correction (the loop-closure backend's Sim(3) PGBA result, computed on a snapshot):
+  // new_world_from_old_world[k] is D = T_new T_old^-1 of keyframe ids[k] (ids increasing). Every current
+  // keyframe takes the correction of its own id or, when it is not listed (added after the snapshot, or
+  // between listed ones), of the nearest listed id before it: world_from_camera <- D world_from_camera (the
+  // rigid part; the scale of D multiplies the depths, so inverse depths are divided by it and variances by
+  // its square). Frames and removed keyframes stored relative to a keyframe keep their relative rotation and
+  // have their relative translation scaled the same way. Why deltas rather than the PGBA's poses: the
+  // frontend kept optimising its window while the backend ran. InvalidArgument (nothing changed) for
+  // mismatched sizes, unordered ids, non-finite corrections or non-positive scales.
+  absl::Status ApplyWorldCorrections(const std::vector<int64_t>& ids,
+                                     const std::vector<Sim3d>& new_world_from_old_world);
+  // Number of ApplyWorldCorrections() calls that changed the state.
+  int64_t correction_version() const { return correction_version_; }
 
   // world_from_camera of every input frame (TUM-ready), with the current keyframe estimates.
   Trajectory FullTrajectory() const;
@@ -287,6 +323,7 @@ class Frontend {
   MatchResult previous_match_;            // match of the previous frame against the last keyframe (its start)
   torch::Tensor last_camera_from_world_;  // [7] pose of the previous frame (initial guess)
   bool initialized_ = false;
+  int64_t correction_version_ = 0;
   FrontendStats stats_;
 };
 

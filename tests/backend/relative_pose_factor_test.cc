@@ -68,7 +68,7 @@ TEST(RelativePoseFactorTest, RecoversTheRelativePoseFromDenseTargets) {
   EXPECT_LT(error.head<3>().norm(), 2e-3);
   EXPECT_LT(error.segment<3>(3).norm(), 2e-3);
   EXPECT_DOUBLE_EQ(result->factor.measured_i_from_j.scale(), 1.0);
-  // Information: symmetric positive definite, the scale row set from the translation.
+  // Information: symmetric positive definite (the scale row at its floor).
   const Eigen::Matrix<double, 7, 7> info = result->factor.information;
   EXPECT_LT((info - info.transpose()).cwiseAbs().maxCoeff(), 1e-9 * info.cwiseAbs().maxCoeff());
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 7, 7>> eigen(info);

@@ -1,5 +1,6 @@
 hislam_add_test(NAME eval_test
   SRCS trajectory_association_test.cc trajectory_metrics_test.cc mesh_metrics_test.cc depth_metrics_test.cc view_coverage_test.cc
+       loop_metrics_test.cc
        eval_cli_test.cc
   DEPS hislam_eval hislam_io)
 # The CLI smoke test runs the real executable.

@@ -212,6 +212,59 @@ TEST(FrontendTest, FinishInitialisesAClipShorterThanTheWarmUp) {
   EXPECT_LT(evaluation->ate_m.rmse, 0.02);
 }
 
+TEST(FrontendTest, SnapshotsAndAppliesAWorldCorrectionToEveryPose) {
+  auto sequence = MakeSequence(300);
+  ASSERT_NE(sequence, nullptr);
+  auto frontend = Frontend::Create(FastOptions(), sequence->calibration());
+  ASSERT_TRUE(frontend.ok()) << frontend.status();
+  for (int i = 0; i < 30; ++i) {
+    auto frame = sequence->RenderFrame(i);
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    ASSERT_TRUE((*frontend)->Track(frame->timestamp_ns, frame->rgb).ok()) << "frame " << i;
+  }
+  ASSERT_EQ((*frontend)->state(), TrackingState::kTracking);
+  Frontend& f = **frontend;
+  auto light = f.Snapshot(false);
+  ASSERT_TRUE(light.ok()) << light.status();
+  EXPECT_EQ(static_cast<int64_t>(light->ids.size()), f.num_keyframes());
+  EXPECT_EQ(light->features.size(), light->ids.size());
+  EXPECT_TRUE(light->edge_ii.empty());
+  auto full = f.Snapshot(true);
+  ASSERT_TRUE(full.ok()) << full.status();
+  ASSERT_FALSE(full->edge_ii.empty());
+  EXPECT_EQ(full->edge_targets.size(0), static_cast<int64_t>(full->edge_ii.size()));
+  // The snapshot is a copy: writing into it leaves the frontend alone.
+  full->inverse_depths.fill_(-1.0);
+  EXPECT_TRUE((f.buffer().inverse_depths() > 0).all().item<bool>());
+
+  // One correction listed for the first keyframe: every keyframe and frame takes it.
+  const Sim3d d(So3d::Exp(Eigen::Vector3d(0.1, -0.2, 0.05)), Eigen::Vector3d(1.0, 2.0, -0.5), 1.5);
+  const Trajectory before = f.FullTrajectory();
+  const torch::Tensor depths_before = f.buffer().inverse_depths().clone();
+  EXPECT_FALSE(f.ApplyWorldCorrections({light->ids[0]}, {}).ok());
+  EXPECT_FALSE(f.ApplyWorldCorrections({light->ids[1], light->ids[0]}, {d, d}).ok());
+  EXPECT_EQ(f.correction_version(), 0);
+  ASSERT_TRUE(f.ApplyWorldCorrections({light->ids[0]}, {d}).ok());
+  EXPECT_EQ(f.correction_version(), 1);
+  const Trajectory after = f.FullTrajectory();
+  ASSERT_EQ(after.size(), before.size());
+  for (size_t k = 0; k < after.size(); ++k) {
+    const Se3d& old_pose = before[k].world_from_camera;
+    const Se3d& new_pose = after[k].world_from_camera;
+    EXPECT_LT((new_pose.translation() - d * old_pose.translation()).norm(), 1e-4) << "frame " << k;
+    EXPECT_LT((new_pose.rotation().Inverse() * d.rotation() * old_pose.rotation()).Log().norm(), 1e-5);
+  }
+  EXPECT_TRUE(torch::allclose(f.buffer().inverse_depths(), depths_before / 1.5, 1e-5, 1e-7));
+  // Tracking goes on from the corrected state.
+  auto frame = sequence->RenderFrame(30);
+  ASSERT_TRUE(frame.ok());
+  auto result = f.Track(frame->timestamp_ns, frame->rgb);
+  ASSERT_TRUE(result.ok()) << result.status();
+  const Se3d predicted(d.rotation() * before.back().world_from_camera.rotation(),
+                       d * before.back().world_from_camera.translation());
+  EXPECT_LT((result->world_from_camera.translation() - predicted.translation()).norm(), 0.1);
+}
+
 // On CPU, and on CUDA when available (device-agnostic frontend).
 TEST(FrontendTest, KeepsPosesFiniteOnBlackAndRepeatedFrames) {
   auto sequence = MakeSequence(300);

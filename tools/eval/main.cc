@@ -8,6 +8,7 @@
 //                     [--seed 0] [--observed-from DATASET [--observed-format auto] [--observed-stride 1]]
 //                     [--json FILE]
 //   hislam_eval depth --est DIR --gt DIR [--est-scale 6553.5] [--gt-scale 6553.5] [--per-file] [--json FILE]
+//   hislam_eval loops --gt GT.txt --loops loops.txt [--max-distance 1.0] [--max-angle 45] [--json FILE]
 #include <CLI/CLI.hpp>
 #include <cmath>
 #include <cstdio>
@@ -23,6 +24,7 @@
 #include "common/core/timer.h"
 #include "common/datasets/dataset_factory.h"
 #include "common/eval/depth_metrics.h"
+#include "common/eval/loop_metrics.h"
 #include "common/eval/mesh_metrics.h"
 #include "common/eval/trajectory_metrics.h"
 #include "common/eval/view_coverage.h"
@@ -278,6 +280,50 @@ int RunDepth(const DepthArgs& args) {
   return 0;
 }
 
+struct LoopArgs {
+  std::string gt, loops, json;
+  double max_distance = 1.0, max_angle = 45.0, max_dt = 0.01;
+};
+
+int RunLoops(const LoopArgs& args) {
+  absl::StatusOr<Trajectory> reference = ReadTumTrajectory(args.gt);
+  if (!reference.ok()) return Fail("loops", reference.status());
+  absl::StatusOr<std::vector<LoopPair>> pairs = ReadLoopPairs(args.loops);
+  if (!pairs.ok()) return Fail("loops", pairs.status());
+  LoopMetricsOptions options;
+  options.max_distance_m = args.max_distance;
+  options.max_angle_deg = args.max_angle;
+  options.max_time_difference_s = args.max_dt;
+  absl::StatusOr<LoopMetrics> metrics = EvaluateLoops(*reference, *pairs, options);
+  if (!metrics.ok()) return Fail("loops", metrics.status());
+  std::string pairs_json;
+  for (const LoopPairEvaluation& e : metrics->pairs) {
+    std::printf("loop %s %s distance_m %s angle_deg %s %s\n", Num(e.pair.query_timestamp_ns * 1e-9).c_str(),
+                Num(e.pair.match_timestamp_ns * 1e-9).c_str(), Num(e.distance_m).c_str(),
+                Num(e.angle_deg).c_str(),
+                !e.associated ? "unassociated"
+                : e.is_true   ? "true"
+                              : "false");
+    absl::StrAppend(&pairs_json, pairs_json.empty() ? "" : ", ",
+                    "{\"query_time_s\": ", JsonNum(e.pair.query_timestamp_ns * 1e-9),
+                    ", \"match_time_s\": ", JsonNum(e.pair.match_timestamp_ns * 1e-9),
+                    ", \"distance_m\": ", JsonNum(e.distance_m), ", \"angle_deg\": ", JsonNum(e.angle_deg),
+                    ", \"associated\": ", e.associated ? "true" : "false",
+                    ", \"true\": ", e.is_true ? "true" : "false", "}");
+  }
+  std::printf("loops %zu\ntrue_loops %lld\nfalse_loops %lld\nunassociated %lld\n", metrics->pairs.size(),
+              static_cast<long long>(metrics->true_loops), static_cast<long long>(metrics->false_loops),
+              static_cast<long long>(metrics->unassociated));
+  const std::string json =
+      absl::StrCat("{\"reference\": ", JsonString(args.gt), ", \"loops_file\": ", JsonString(args.loops),
+                   ", \"max_distance_m\": ", JsonNum(args.max_distance),
+                   ", \"max_angle_deg\": ", JsonNum(args.max_angle), ", \"loops\": ", metrics->pairs.size(),
+                   ", \"true_loops\": ", metrics->true_loops, ", \"false_loops\": ", metrics->false_loops,
+                   ", \"unassociated\": ", metrics->unassociated, ", \"pairs\": [", pairs_json, "]}");
+  if (absl::Status status = WriteJson(args.json, json); !status.ok()) return Fail("loops", status);
+  return 0;
+}
+
 }  // namespace
 }  // namespace hislam
 
@@ -335,6 +381,19 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   mesh_cmd->add_option("--json", mesh.json, "also write the results as JSON to this file");
 
+  LoopArgs loops;
+  CLI::App* loops_cmd = app.add_subcommand(
+      "loops", "detected loop pairs (hislam_run's loops.txt) checked against the ground-truth poses");
+  loops_cmd->add_option("--gt", loops.gt, "reference TUM trajectory")->required();
+  loops_cmd->add_option("--loops", loops.loops, "loops.txt of hislam_run --loop-closure on")->required();
+  loops_cmd->add_option("--max-distance", loops.max_distance, "true loop: camera centres within this, m")
+      ->capture_default_str();
+  loops_cmd->add_option("--max-angle", loops.max_angle, "true loop: optical axes within this, degrees")
+      ->capture_default_str();
+  loops_cmd->add_option("--max-dt", loops.max_dt, "timestamp association tolerance, s")
+      ->capture_default_str();
+  loops_cmd->add_option("--json", loops.json, "also write the results as JSON to this file");
+
   DepthArgs depth;
   CLI::App* depth_cmd = app.add_subcommand("depth", "depth L1 in cm over two directories of 16-bit PNGs");
   depth_cmd->add_option("--est", depth.est, "directory of estimated depth PNGs")->required();
@@ -351,5 +410,6 @@ int main(int argc, char** argv) {
   if (ate_cmd->parsed()) return RunAte(ate);
   if (mesh_cmd->parsed()) return RunMesh(mesh);
   if (depth_cmd->parsed()) return RunDepth(depth);
+  if (loops_cmd->parsed()) return RunLoops(loops);
   return 2;
 }

@@ -5,7 +5,9 @@
 //   depth/kf%06d.png keyframe depth maps at 1/8 resolution (16-bit PNG, 6553.5 units per map unit: the
 //                   monocular map has an arbitrary scale);
 //   summary.json    frames, keyframes, seconds, fps and per-stage milliseconds;
-//   frames.tsv      per frame: keyframe flag, motion-filter flow and weight, state, milliseconds.
+//   frames.tsv      per frame: keyframe flag, motion-filter flow and weight, state, milliseconds;
+//   loops.txt       with --loop-closure on: every accepted loop pair and every PGBA run (costs before and
+//                   after, time); the corrections are applied to the frontend as they arrive.
 // After tracking, a second pass re-tracks every non-keyframe against the final keyframes around it
 // (Frontend::RefineFramePose, DROID's trajectory filler); --no-refine keeps the online poses.
 // With --mesh the neural map (common/mapping/neural_map.h) is trained online from the keyframes and
@@ -30,6 +32,7 @@
 
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_replace.h"
+#include "common/backend/loop_closure_worker.h"
 #include "common/camera/distortion.h"
 #include "common/camera/image_resize.h"
 #include "common/core/status_macros.h"
@@ -38,6 +41,7 @@
 #include "common/io/image_codec.h"
 #include "common/io/ply_io.h"
 #include "common/io/trajectory_io.h"
+#include "common/tracking/correlation_matcher.h"
 #include "common/tracking/frontend.h"
 #include "tools/run/run_mapping.h"
 
@@ -48,7 +52,48 @@ struct RunConfig {
   FrontendOptions frontend;
   ResizeOptions resize;
   RunMappingOptions mapping;
+  bool loop_closure = false;
+  // Run the backend in the frontend's thread after every keyframe (reproducible) instead of beside it.
+  bool loop_closure_synchronous = false;
+  LoopClosureOptions loops;
 };
+
+// The `loop_closure:` section (deploy/config/tracker_default.yaml).
+absl::Status LoadLoopClosureConfig(const std::string& path, const YAML::Node& node, RunConfig* config) {
+  if (!node.IsMap()) return absl::InvalidArgumentError(path + ": loop_closure: expected a mapping");
+  LoopClosureOptions& l = config->loops;
+  using Setter = std::function<void(const YAML::Node&)>;
+  const std::map<std::string, Setter> setters = {
+      {"enabled", [&](const YAML::Node& v) { config->loop_closure = v.as<bool>(); }},
+      {"synchronous", [&](const YAML::Node& v) { config->loop_closure_synchronous = v.as<bool>(); }},
+      {"max_flow_distance", [&](const YAML::Node& v) { l.detection.max_flow_distance = v.as<double>(); }},
+      {"max_rotation_deg", [&](const YAML::Node& v) { l.detection.max_rotation_deg = v.as<double>(); }},
+      {"min_index_gap", [&](const YAML::Node& v) { l.detection.min_index_gap = v.as<int64_t>(); }},
+      {"min_keyframes", [&](const YAML::Node& v) { l.detection.min_keyframes = v.as<int64_t>(); }},
+      {"max_candidates", [&](const YAML::Node& v) { l.detection.max_candidates = v.as<int64_t>(); }},
+      {"suppression_radius", [&](const YAML::Node& v) { l.detection.suppression_radius = v.as<int64_t>(); }},
+      {"min_mean_weight", [&](const YAML::Node& v) { l.verification.min_mean_weight = v.as<double>(); }},
+      {"min_new_loops", [&](const YAML::Node& v) { l.min_new_loops = v.as<int64_t>(); }},
+      {"pgba_iterations", [&](const YAML::Node& v) { l.pgba.solver.max_iterations = v.as<int>(); }},
+      {"pgba_robust_loss_scale",
+       [&](const YAML::Node& v) { l.pgba.reprojection.robust_loss_scale = v.as<double>(); }},
+      {"normalize_loop_weights", [&](const YAML::Node& v) { l.pgba.normalize_loop_weights = v.as<bool>(); }},
+  };
+  try {
+    for (const auto& entry : node) {
+      const std::string key = entry.first.as<std::string>();
+      auto setter = setters.find(key);
+      if (setter == setters.end()) {
+        return absl::InvalidArgumentError(
+            absl::StrFormat("%s:%d: unknown key 'loop_closure.%s'", path, entry.first.Mark().line + 1, key));
+      }
+      setter->second(entry.second);
+    }
+  } catch (const YAML::Exception& e) {
+    return absl::InvalidArgumentError(absl::StrFormat("%s: loop_closure: %s", path, e.what()));
+  }
+  return absl::OkStatus();
+}
 
 // The `mapper:` section (deploy/config/mapper_default.yaml).
 absl::Status LoadMapperConfig(const std::string& path, const YAML::Node& node, RunMappingOptions* mapping) {
@@ -179,6 +224,10 @@ absl::Status LoadConfig(const std::string& path, RunConfig* config) {
         RETURN_IF_ERROR(LoadMapperConfig(path, value, &config->mapping));
         continue;
       }
+      if (key == "loop_closure") {
+        RETURN_IF_ERROR(LoadLoopClosureConfig(path, value, config));
+        continue;
+      }
       if (key == "robust_loss") {
         auto loss = robust_losses.find(value.as<std::string>());
         if (loss == robust_losses.end()) {
@@ -293,10 +342,14 @@ int RunGroundTruthMapping(DatasetReader& reader, const Prepare& prepare, const P
 int Run(const std::string& dataset, const std::string& format, const std::string& calib,
         const std::string& out_dir, const std::vector<std::string>& config_paths,
         const std::string& device_text, int64_t max_frames, int stride, bool refine, bool mesh, bool gt_poses,
-        bool gt_depth) {
+        bool gt_depth, const std::string& loop_closure) {
   RunConfig config;
   for (const std::string& config_path : config_paths) {  // later files override earlier ones
     if (absl::Status status = LoadConfig(config_path, &config); !status.ok()) return Fail(status);
+  }
+  if (!loop_closure.empty()) config.loop_closure = loop_closure == "on";
+  if (config.loop_closure) {
+    if (absl::Status s = config.loops.Validate(); !s.ok()) return Fail(s);
   }
   absl::StatusOr<torch::Device> device = ParseDevice(device_text);
   if (!device.ok()) return Fail(device.status());
@@ -379,6 +432,93 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   std::ofstream frame_log(out_dir + "/frames.tsv");
   frame_log << "# frame\ttimestamp_ns\tkeyframe\tmean_flow\tflow_weight\tstate\tkeyframes\tms\n";
 
+  // Loop closure (paper Sec. III-B): a LoopClosure beside the frontend (or in its thread when synchronous),
+  // fed with snapshots after keyframes; its corrections are applied as they arrive. loops.txt logs them.
+  std::unique_ptr<LoopClosureWorker> loop_worker;
+  std::unique_ptr<LoopClosure> loop_sync;
+  std::ofstream loop_log;
+  int64_t loops_accepted = 0, pgba_runs = 0;
+  double pgba_seconds = 0.0;
+  if (config.loop_closure) {
+    auto matcher = CorrelationMatcher::Create(config.frontend.matcher);
+    if (!matcher.ok()) return Fail(matcher.status());
+    auto closure = LoopClosure::Create(config.loops, *std::move(matcher));
+    if (!closure.ok()) return Fail(closure.status());
+    if (config.loop_closure_synchronous) {
+      loop_sync = *std::move(closure);
+    } else {
+      loop_worker = std::make_unique<LoopClosureWorker>(*std::move(closure));
+    }
+    loop_log.open(out_dir + "/loops.txt");
+    loop_log << "# loop <query_id> <match_id> <query_time_s> <match_time_s> <flow_distance> <rotation_deg> "
+                "<forward_weight> <backward_weight>\n"
+                "# pgba <keyframes> <loop_edges> <factors> <failed_factors> <reprojection_cost_before> "
+                "<reprojection_cost_after> <factor_cost_before> <factor_cost_after> <iterations> <seconds> "
+                "<factor_seconds> <max_abs_log_scale_correction>\n";
+  }
+  // Applies and logs one backend output.
+  auto handle_loop_output = [&](const absl::StatusOr<LoopClosureOutput>& output) -> absl::Status {
+    if (!output.ok()) return output.status();
+    for (const LoopEvent& e : output->accepted) {
+      loop_log << absl::StrFormat("loop %d %d %.6f %.6f %.3f %.2f %.3f %.3f\n", e.query_id, e.match_id,
+                                  e.query_timestamp_ns * 1e-9, e.match_timestamp_ns * 1e-9, e.flow_distance,
+                                  e.rotation_deg, e.forward_mean_weight, e.backward_mean_weight);
+      ++loops_accepted;
+    }
+    if (output->pgba.has_value()) {
+      const PgbaEvent& p = *output->pgba;
+      loop_log << absl::StrFormat("pgba %d %d %d %d %.6g %.6g %.6g %.6g %d %.3f %.3f %.4f\n", p.num_keyframes,
+                                  p.num_loop_edges, p.num_factors, p.num_failed_factors,
+                                  p.reprojection_cost_before, p.reprojection_cost_after, p.factor_cost_before,
+                                  p.factor_cost_after, p.iterations, p.seconds, p.factor_seconds,
+                                  p.max_scale_correction);
+      ++pgba_runs;
+      pgba_seconds += p.seconds;
+      RETURN_IF_ERROR(frontend.ApplyWorldCorrections(output->correction_ids, output->corrections));
+    }
+    loop_log.flush();
+    return absl::OkStatus();
+  };
+  // Synchronous backend step: search, then (when a PGBA became due) again with the edges.
+  auto run_loop_closure_sync = [&]() -> absl::Status {
+    ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend.Snapshot(loop_sync->wants_edges()));
+    RETURN_IF_ERROR(handle_loop_output(loop_sync->Process(snapshot)));
+    if (!loop_sync->wants_edges()) return absl::OkStatus();
+    ASSIGN_OR_RETURN(FrontendSnapshot with_edges, frontend.Snapshot(true));
+    return handle_loop_output(loop_sync->Process(with_edges));
+  };
+  auto after_keyframe = [&]() -> absl::Status {
+    if (frontend.state() != TrackingState::kTracking) return absl::OkStatus();
+    if (loop_sync != nullptr) return run_loop_closure_sync();
+    if (loop_worker == nullptr || loop_worker->busy()) return absl::OkStatus();
+    ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend.Snapshot(loop_worker->wants_edges()));
+    return loop_worker->Submit(std::move(snapshot));
+  };
+  auto poll_loop_closure = [&]() -> absl::Status {
+    if (loop_worker == nullptr) return absl::OkStatus();
+    for (const auto& output : loop_worker->TakeOutputs()) RETURN_IF_ERROR(handle_loop_output(output));
+    return absl::OkStatus();
+  };
+  // End of the sequence: the backend finishes, then searches the last keyframes and corrects once more.
+  auto finish_loop_closure = [&]() -> absl::Status {
+    if (loop_sync != nullptr) return run_loop_closure_sync();
+    if (loop_worker == nullptr) return absl::OkStatus();
+    for (int pass = 0; pass < 2; ++pass) {
+      loop_worker->WaitIdle();
+      RETURN_IF_ERROR(poll_loop_closure());
+      if (pass == 1 && !loop_worker->wants_edges()) break;
+      ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend.Snapshot(loop_worker->wants_edges()));
+      RETURN_IF_ERROR(loop_worker->Submit(std::move(snapshot)));
+    }
+    loop_worker->WaitIdle();
+    RETURN_IF_ERROR(poll_loop_closure());
+    if (!loop_worker->wants_edges()) return absl::OkStatus();
+    ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend.Snapshot(true));
+    RETURN_IF_ERROR(loop_worker->Submit(std::move(snapshot)));
+    loop_worker->WaitIdle();
+    return poll_loop_closure();
+  };
+
   Timer timer;
   int64_t frames = 0;
   RgbImage last_image;  // the last tracked frame (Frontend::Finish may make it a keyframe)
@@ -406,6 +546,10 @@ int Run(const std::string& dataset, const std::string& format, const std::string
         return Fail(absl::Status(s.code(), absl::StrCat(frame.source, ": ", s.message())));
       }
     }
+    if (absl::Status s = poll_loop_closure(); !s.ok()) return Fail(s);
+    if (result->is_keyframe) {
+      if (absl::Status s = after_keyframe(); !s.ok()) return Fail(s);
+    }
     last_image = *std::move(resized);
     frame_log << absl::StrFormat("%d\t%d\t%d\t%.3f\t%.1f\t%s\t%d\t%.1f\n", result->frame_index,
                                  frame.timestamp_ns, result->is_keyframe ? 1 : 0, result->mean_flow,
@@ -413,6 +557,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
                                  frontend.num_keyframes(), frame_timer.ElapsedMilliseconds());
     ++frames;
   }
+  if (absl::Status s = finish_loop_closure(); !s.ok()) return Fail(s);
   const double seconds = timer.ElapsedSeconds();
   if (frames == 0) return Fail(absl::InvalidArgumentError("the dataset yielded no frames"));
 
@@ -468,12 +613,17 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   summary << absl::StrFormat(
       "{\n  \"dataset\": \"%s\",\n  \"device\": \"%s\",\n  \"width\": %d,\n  \"height\": %d,\n"
       "  \"frames\": %d,\n  \"keyframes\": %d,\n  \"seconds\": %.3f,\n  \"fps\": %.3f,\n"
-      "  \"global_ba_seconds\": %.3f,\n  \"refine_seconds\": %.3f,\n  \"motion_filter_ms\": %.1f,\n  \"matcher_ms\": %.1f,\n  \"ba_ms\": "
-      "%.1f,\n  \"total_ms\": %.1f,\n  \"two_view_init\": %s,\n  \"two_view_init_message\": \"%s\"%s\n}\n",
+      "  \"global_ba_seconds\": %.3f,\n  \"refine_seconds\": %.3f,\n  \"motion_filter_ms\": %.1f,\n  "
+      "\"matcher_ms\": %.1f,\n  \"ba_ms\": "
+      "%.1f,\n  \"total_ms\": %.1f,\n  \"two_view_init\": %s,\n  \"two_view_init_message\": \"%s\",\n"
+      "  \"loop_closure\": %s,\n  \"loops_accepted\": %d,\n  \"pgba_runs\": %d,\n  \"pgba_seconds\": "
+      "%.3f%s\n}\n",
       dataset, device->str(), tracking_calibration->width, tracking_calibration->height, frames,
-      frontend.num_keyframes(), seconds, frames / seconds, global_ba_seconds, refine_seconds, stats.motion_filter_ms,
-      stats.matcher_ms, stats.ba_ms, stats.total_ms, stats.two_view_init_used ? "true" : "false",
-      absl::StrReplaceAll(stats.two_view_init_message, {{"\"", "'"}, {"\\", "/"}}), mapping_json);
+      frontend.num_keyframes(), seconds, frames / seconds, global_ba_seconds, refine_seconds,
+      stats.motion_filter_ms, stats.matcher_ms, stats.ba_ms, stats.total_ms,
+      stats.two_view_init_used ? "true" : "false",
+      absl::StrReplaceAll(stats.two_view_init_message, {{"\"", "'"}, {"\\", "/"}}),
+      config.loop_closure ? "true" : "false", loops_accepted, pgba_runs, pgba_seconds, mapping_json);
   std::printf("run_frames %lld keyframes %lld seconds %.3f fps %.3f out %s\n", static_cast<long long>(frames),
               static_cast<long long>(frontend.num_keyframes()), seconds, frames / seconds, out_dir.c_str());
   return 0;
@@ -489,7 +639,7 @@ int main(int argc, char** argv) {
   int64_t max_frames = -1;
   int stride = 1;
   bool no_refine = false, mesh = false;
-  std::string poses = "tracker", depth = "tracker";
+  std::string poses = "tracker", depth = "tracker", loop_closure;
   app.add_option("--dataset", dataset, "dataset folder or video file")->required();
   app.add_option("--format", format, "auto|replica|tum|scannet|folder|video")->capture_default_str();
   app.add_option("--calib", calib, "calib.txt overriding the dataset's intrinsics");
@@ -509,7 +659,11 @@ int main(int argc, char** argv) {
   app.add_option("--stride", stride, "use every n-th frame")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
+  app.add_option("--loop-closure", loop_closure,
+                 "on|off: loop detection and Sim(3) PGBA beside the tracker (default: the YAML's "
+                 "loop_closure.enabled, off)")
+      ->check(CLI::IsMember({"on", "off"}));
   CLI11_PARSE(app, argc, argv);
   return hislam::Run(dataset, format, calib, out_dir, config, device, max_frames, stride, !no_refine, mesh,
-                     poses == "gt", depth == "gt");
+                     poses == "gt", depth == "gt", loop_closure);
 }
