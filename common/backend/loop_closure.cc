@@ -17,6 +17,10 @@ absl::Status LoopClosureOptions::Validate() const {
   if (absl::Status s = detection.Validate(); !s.ok()) return s;
   if (absl::Status s = verification.Validate(); !s.ok()) return s;
   if (absl::Status s = pgba.Validate(); !s.ok()) return s;
+  if (unsettled_keyframes < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("LoopClosureOptions.unsettled_keyframes must be >= 0, got %d", unsettled_keyframes));
+  }
   if (min_new_loops < 1) {
     return absl::InvalidArgumentError(
         absl::StrFormat("LoopClosureOptions.min_new_loops must be >= 1, got %d", min_new_loops));
@@ -31,7 +35,7 @@ absl::StatusOr<std::unique_ptr<LoopClosure>> LoopClosure::Create(const LoopClosu
   return std::unique_ptr<LoopClosure>(new LoopClosure(options, std::move(matcher)));
 }
 
-absl::StatusOr<LoopClosureOutput> LoopClosure::Process(const FrontendSnapshot& snapshot) {
+absl::StatusOr<LoopClosureOutput> LoopClosure::Process(const FrontendSnapshot& snapshot, bool final) {
   const int64_t n = static_cast<int64_t>(snapshot.ids.size());
   if (!snapshot.camera_from_world.defined() || snapshot.camera_from_world.size(0) != n ||
       !snapshot.inverse_depths.defined() || snapshot.inverse_depths.size(0) != n ||
@@ -42,7 +46,7 @@ absl::StatusOr<LoopClosureOutput> LoopClosure::Process(const FrontendSnapshot& s
   LoopClosureOutput output;
   try {
     const at::NoGradGuard no_grad;
-    if (absl::Status s = Search(snapshot, &output); !s.ok()) return s;
+    if (absl::Status s = Search(snapshot, final, &output); !s.ok()) return s;
     if (absl::Status s = Correct(snapshot, &output); !s.ok()) return s;
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("LoopClosure::Process: ", e.what_without_backtrace()));
@@ -50,9 +54,10 @@ absl::StatusOr<LoopClosureOutput> LoopClosure::Process(const FrontendSnapshot& s
   return output;
 }
 
-absl::Status LoopClosure::Search(const FrontendSnapshot& snapshot, LoopClosureOutput* output) {
+absl::Status LoopClosure::Search(const FrontendSnapshot& snapshot, bool final, LoopClosureOutput* output) {
   const int64_t n = static_cast<int64_t>(snapshot.ids.size());
-  if (n == 0) return absl::OkStatus();
+  const int64_t searchable = final ? n : n - options_.unsettled_keyframes;
+  if (searchable <= 0) return absl::OkStatus();
   std::map<int64_t, int64_t> index_of;
   for (int64_t k = 0; k < n; ++k) index_of[snapshot.ids[k]] = k;
   // Pairs already closed, as snapshot indices (suppression of candidates next to them).
@@ -64,7 +69,7 @@ absl::Status LoopClosure::Search(const FrontendSnapshot& snapshot, LoopClosureOu
   const torch::Tensor intrinsics = snapshot.intrinsics8.view({1, 4}).expand({n, 4});
   std::vector<LoopCandidate> candidates;
   const int64_t radius = options_.detection.suppression_radius;
-  for (int64_t q = 0; q < n; ++q) {
+  for (int64_t q = 0; q < searchable; ++q) {
     if (snapshot.ids[q] <= last_searched_id_) continue;
     ++output->queries;
     absl::StatusOr<std::vector<LoopCandidate>> found = FindLoopCandidates(
@@ -79,7 +84,7 @@ absl::Status LoopClosure::Search(const FrontendSnapshot& snapshot, LoopClosureOu
       closed.push_back({c.query, c.match});  // suppresses its neighbours among later queries too
     }
   }
-  last_searched_id_ = std::max(last_searched_id_, snapshot.ids.back());
+  last_searched_id_ = std::max(last_searched_id_, snapshot.ids[searchable - 1]);
   output->candidates = static_cast<int64_t>(candidates.size());
   if (candidates.empty()) return absl::OkStatus();
   std::vector<const FrameFeatures*> features;

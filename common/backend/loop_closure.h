@@ -36,6 +36,11 @@ struct LoopClosureOptions {
   // A PGBA runs once at least this many loop pairs were accepted since the last one ("upon a few loop
   // closure candidates", Sec. III-B). Default 1: correct as soon as a loop is known. >= 1.
   int64_t min_new_loops = 1;
+  // The newest keyframes are not searched yet: the frontend may still drop them as redundant (it considers
+  // the second newest after every new keyframe), and a loop edge of a dropped keyframe is lost. Default 2.
+  // Measured on a generated two-lap room (320x240): 3 of the first 4 accepted pairs named keyframes that
+  // were dropped right after. >= 0.
+  int64_t unsettled_keyframes = 2;
 
   absl::Status Validate() const;
 };
@@ -75,9 +80,10 @@ class LoopClosure {
   static absl::StatusOr<std::unique_ptr<LoopClosure>> Create(const LoopClosureOptions& options,
                                                              std::unique_ptr<DenseMatcher> matcher);
 
-  // Searches the snapshot's keyframes newer than the last searched one and, when due and the snapshot has
-  // edges, runs the PGBA. Errors of the parts are passed on; the loops found so far are kept.
-  absl::StatusOr<LoopClosureOutput> Process(const FrontendSnapshot& snapshot);
+  // Searches the snapshot's keyframes newer than the last searched one, except the newest
+  // LoopClosureOptions::unsettled_keyframes unless `final`, and, when due and the snapshot has edges, runs
+  // the PGBA. Errors of the parts are passed on; the loops found so far are kept.
+  absl::StatusOr<LoopClosureOutput> Process(const FrontendSnapshot& snapshot, bool final = false);
 
   bool wants_edges() const { return pgba_due_.load(); }
   int64_t num_loop_pairs() const { return static_cast<int64_t>(loops_.size()); }
@@ -91,7 +97,7 @@ class LoopClosure {
   };
   LoopClosure(const LoopClosureOptions& options, std::unique_ptr<DenseMatcher> matcher)
       : options_(options), matcher_(std::move(matcher)) {}
-  absl::Status Search(const FrontendSnapshot& snapshot, LoopClosureOutput* output);
+  absl::Status Search(const FrontendSnapshot& snapshot, bool final, LoopClosureOutput* output);
   absl::Status Correct(const FrontendSnapshot& snapshot, LoopClosureOutput* output);
 
   LoopClosureOptions options_;

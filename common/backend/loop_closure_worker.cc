@@ -21,13 +21,14 @@ bool LoopClosureWorker::busy() const {
   return working_ || pending_.has_value();
 }
 
-absl::Status LoopClosureWorker::Submit(FrontendSnapshot snapshot) {
+absl::Status LoopClosureWorker::Submit(FrontendSnapshot snapshot, bool final) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     if (working_ || pending_.has_value()) {
       return absl::UnavailableError("LoopClosureWorker: busy with an earlier snapshot");
     }
     pending_ = std::move(snapshot);
+    pending_final_ = final;
   }
   wake_.notify_all();
   return absl::OkStatus();
@@ -51,10 +52,11 @@ void LoopClosureWorker::Run() {
     wake_.wait(lock, [this] { return stop_ || pending_.has_value(); });
     if (!pending_.has_value()) return;  // stopping with nothing left
     FrontendSnapshot snapshot = std::move(*pending_);
+    const bool final = pending_final_;
     pending_.reset();
     working_ = true;
     lock.unlock();
-    absl::StatusOr<LoopClosureOutput> output = closure_->Process(snapshot);
+    absl::StatusOr<LoopClosureOutput> output = closure_->Process(snapshot, final);
     lock.lock();
     outputs_.push_back(std::move(output));
     working_ = false;

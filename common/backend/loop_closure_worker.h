@@ -29,8 +29,8 @@ class LoopClosureWorker {
   bool busy() const;
   // Whether the next snapshot should carry the frontend's edges (a PGBA is due).
   bool wants_edges() const { return closure_->wants_edges(); }
-  // Unavailable while a snapshot is in progress (nothing is queued then).
-  absl::Status Submit(FrontendSnapshot snapshot);
+  // Unavailable while a snapshot is in progress (nothing is queued then). final: LoopClosure::Process's.
+  absl::Status Submit(FrontendSnapshot snapshot, bool final = false);
   // Outputs finished since the last call, in order.
   std::vector<absl::StatusOr<LoopClosureOutput>> TakeOutputs();
   // Blocks until the snapshot in progress (if any) is done.
@@ -44,6 +44,7 @@ class LoopClosureWorker {
   std::condition_variable wake_;
   std::condition_variable idle_;
   std::optional<FrontendSnapshot> pending_;
+  bool pending_final_ = false;
   bool working_ = false;
   bool stop_ = false;
   std::vector<absl::StatusOr<LoopClosureOutput>> outputs_;

@@ -9,8 +9,12 @@
 // j +- suppression_radius), at most max_candidates per query, and only once the buffer holds at least
 // min_keyframes keyframes. Verifying a candidate with the matcher, and the edges it adds, come after this.
 //
-// Defaults from HI-SLAM2's code (../shared/notes/reference.md): flow 22, rotation 120 degrees, gap 50,
-// search after 60 keyframes, 10 candidates.
+// Defaults: flow 22, rotation 120 degrees and 10 candidates from HI-SLAM2's code (../shared/notes/
+// reference.md); its gap of 50 keyframes and search after 60 are for ScanNet-size sequences with hundreds of
+// keyframes. Here the gap is the frontend's sliding window (25): pairs closer than that are the frontend's
+// own proximity edges. Measured on generated rooms at 320x240 (deploy/config/demo_cpu.yaml, window 10): a lap
+// has about 17 keyframes after redundancy removal, so 50 / 60 never found the first revisit (no loop in a
+// two-lap run); demo_cpu.yaml sets 12 / 15 for its window of 10.
 #pragma once
 
 #include <torch/types.h>
@@ -27,8 +31,8 @@ namespace hislam {
 struct LoopDetectionOptions {
   double max_flow_distance = 22.0;  // tau_flow, 1/8-resolution pixels; > 0
   double max_rotation_deg = 120.0;  // tau_ori, degrees; in (0, 180]
-  int64_t min_index_gap = 50;       // tau_temp, keyframes; >= 1
-  int64_t min_keyframes = 60;       // no search before the buffer holds this many; >= 0
+  int64_t min_index_gap = 25;       // tau_temp, keyframes; >= 1
+  int64_t min_keyframes = 30;       // no search before the buffer holds this many; >= 0
   int64_t max_candidates = 10;      // per query keyframe; >= 1
   int64_t suppression_radius = 2;   // a chosen candidate suppresses its neighbours within this; >= 0
   FrameDistanceOptions distance;    // symmetric by default, as DROID's loop search

@@ -18,6 +18,10 @@ absl::Status RelativePoseFactorOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrFormat("RelativePoseFactorOptions.min_observations must be >= 7, got %d", min_observations));
   }
+  if (!(scale_information_from_rotation >= 0.0) || !std::isfinite(scale_information_from_rotation)) {
+    return absl::InvalidArgumentError(
+        "RelativePoseFactorOptions.scale_information_from_rotation must be finite and >= 0");
+  }
   if (!(min_scale_information >= 0.0) || !std::isfinite(min_scale_information)) {
     return absl::InvalidArgumentError(
         "RelativePoseFactorOptions.min_scale_information must be finite and >= 0");
@@ -64,14 +68,29 @@ absl::StatusOr<std::vector<absl::StatusOr<RelativePoseFactorResult>>> EstimateRe
     DenseBaState state;
     state.poses = at::stack({camera_i_from_world, camera_j_from_world}, 1).reshape({2 * e, 7}).clone();
     state.disps = at::stack({inverse_depths_i, inverse_depths_i}, 1).reshape({2 * e, h, w}).clone();
-    std::vector<int64_t> free_poses;
-    for (int64_t k = 0; k < e; ++k) free_poses.push_back(2 * k + 1);
-    // The last iteration's update dT enters the residual formula: run all but one iteration, linearise, take
-    // the last step here.
-    DenseBaOptions ba = options.ba;
-    if (ba.iterations > 1) {
-      ba.iterations -= 1;
-      if (absl::Status s = PoseOnlyBundleAdjust(problem, free_poses, ba, &state); !s.ok()) return s;
+    // The last iteration's update dT enters the residual formula: run all but one iteration here, linearise,
+    // take the last step below. Each edge's pose j gets its own damped 6x6 Gauss-Newton step, batched on the
+    // device (one PoseOnlyBundleAdjust over all 2E poses would factorise a dense 6E x 6E system that is
+    // block diagonal: measured 17.7 s for 200 edges of 48x64 on 2 CPU cores).
+    const torch::Tensor free_rows = problem.jj;
+    const torch::Tensor eye = at::eye(6, inverse_depths_i.options().dtype(torch::kFloat64));
+    for (int iteration = 0; iteration + 1 < options.ba.iterations; ++iteration) {
+      DenseBaLinearization step_lin;
+      if (absl::Status s = LinearizeDenseBa(problem, options.ba, state, &step_lin); !s.ok()) return s;
+      const torch::Tensor jac = step_lin.jacobian_j.reshape({e, -1, 6});
+      const torch::Tensor weighted_jac =
+          (jac * step_lin.weights.reshape({e, -1}).unsqueeze(-1)).transpose(1, 2);
+      const torch::Tensor normal = at::matmul(weighted_jac, jac).to(torch::kFloat64);
+      const torch::Tensor rhs =
+          at::matmul(weighted_jac, step_lin.residuals.reshape({e, -1, 1})).to(torch::kFloat64);
+      // Levenberg-Marquardt damping as the frontend's pose-only BA (relative lm, additive ep).
+      const torch::Tensor damped =
+          normal + options.ba.pose_damping_lm * normal * eye + options.ba.pose_damping_ep * eye;
+      torch::Tensor step = at::linalg_solve(damped, rhs).squeeze(-1);
+      step = at::where(at::isfinite(step), step, at::zeros_like(step)).to(state.poses.scalar_type());
+      const torch::Tensor updated =
+          lie::Se3Compose(lie::Se3Exp(step), state.poses.index_select(0, free_rows));
+      state.poses.index_copy_(0, free_rows, updated);
     }
     DenseBaLinearization lin;
     if (absl::Status s = LinearizeDenseBa(problem, options.ba, state, &lin); !s.ok()) return s;
@@ -162,6 +181,11 @@ absl::StatusOr<std::vector<absl::StatusOr<RelativePoseFactorResult>>> EstimateRe
         const Eigen::Vector3d unit = t / length;
         scale_information =
             std::max(scale_information, length * length * unit.dot(information.topLeftCorner<3, 3>() * unit));
+      }
+      if (options.scale_information_from_rotation > 0.0) {
+        scale_information =
+            std::max(scale_information, options.scale_information_from_rotation *
+                                            information.bottomRightCorner<3, 3>().trace() / 3.0);
       }
       result.factor.information(6, 6) = scale_information;
       results[k] = std::move(result);

@@ -11,14 +11,19 @@
 // The factor is returned in the pose graph's convention (sim3_pose_graph.h): nodes are world_from_camera,
 // the measurement is camera_i_from_camera_j with scale 1, and its information is the inverse of Sigma_rel
 // for [v; omega] (the graph's residual of the j side is, to first order, minus the left perturbation of
-// camera_j_from_world that the dense BA uses). The pair's fit says nothing about the
-// relative scale of the two keyframes' depths (the measurement has scale 1): the scale row of the information
-// gets only min_scale_information. The relative scale is held by the translation rows of the two directions
-// of an edge, each in its source keyframe's depth units. Optionally (scale_information_from_translation) the
-// scale row gets the information a scale change would have through the translation's length,
-// |t|^2 (unit t)^T Lambda_v (unit t); but that claims "relative scale 1", which a drifted estimate violates
-// along the whole chain: measured on PgbaTest's 24-keyframe loop with a 25 % scale drift, the corrected
-// poses were off by 1.7 cm and 2.6 % in scale with it, and recovered to 1e-14 without.
+// camera_j_from_world that the dense BA uses). The pair's fit says nothing about the relative scale of
+// the two keyframes' depths (the measurement has scale 1), yet the frontend optimised those depths jointly,
+// so they ARE consistent: "relative scale 1" is a measurement. Its information (the scale row) is
+// scale_information_from_rotation times the mean of the rotation rows' information, at least
+// min_scale_information; optionally
+// (scale_information_from_translation) at least what a scale change costs through the translation's length,
+// |t|^2 (unit t)^T Lambda_v (unit t). Why not leave the scale to the translations of the two directions: for
+// the short baselines of neighbouring keyframes their lengths hardly fix it, and on a generated two-lap room
+// (320x240, no final global BA) the PGBA then moved single keyframes' scales by up to a factor 4 and doubled
+// the ATE. The price: a drift made exactly of consistent depth scalings (PgbaTest: 32 cm, 25 % scale over 24
+// keyframes) is spread over the chain instead of removed exactly; left after the PGBA with a factor of 1 /
+// 1e-2 / 1e-3 / 1e-4: 15 cm / 4.7 cm / 6.4 mm / 0.7 mm and 24.7 / 7.4 / 0.95 / 0.1 % scale. Default 1e-3:
+// with it a 1.39 log-scale jump (the factor 4 above) costs what a 2.5 degree rotation error would.
 #pragma once
 
 #include <torch/types.h>
@@ -46,6 +51,7 @@ struct RelativePoseFactorOptions {
   bool divide_by_redundancy = false;    // see the file comment
   double min_scale_information = 1e-6;  // floor of the scale row's information; >= 0
   bool scale_information_from_translation = false;  // see the file comment
+  double scale_information_from_rotation = 1e-3;    // see the file comment; >= 0 (0: off)
 
   absl::Status Validate() const;
 };

@@ -11,3 +11,7 @@ mapper:
   log2_table_size: 14
   finest_cell_size_m: 0.06
   voxel_size_m: 0.04
+# Loop closure with the demo's window of 10 keyframes: a generated lap at 320x240 has about 17 keyframes.
+loop_closure:
+  min_index_gap: 12
+  min_keyframes: 15

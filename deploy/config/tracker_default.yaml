@@ -77,22 +77,26 @@ global_shift_min_overlap: 0.3
 # Loop-closure backend (paper Sec. III-B; common/backend/loop_closure.h). hislam_run --loop-closure on|off
 # overrides `enabled`.
 loop_closure:
-  enabled: false
+  enabled: true
   # Run the backend in the tracker's thread after every keyframe (reproducible runs) instead of its own
   # thread beside it (the real-time mode: tracking never waits for it).
   synchronous: false
-  # Candidate criteria (HI-SLAM2's values): induced-flow frame distance below tau_flow (1/8 pixels),
-  # orientation difference below tau_ori (degrees), index gap at least tau_temp (keyframes); search only once
-  # the buffer holds min_keyframes; at most max_candidates per keyframe, a chosen pair suppressing pairs within
-  # suppression_radius keyframes of it (also against loops found earlier).
+  # Candidate criteria: induced-flow frame distance below tau_flow (1/8 pixels), orientation difference below
+  # tau_ori (degrees), index gap at least tau_temp (keyframes); search only once the buffer holds
+  # min_keyframes; at most max_candidates per keyframe, a chosen pair suppressing pairs within
+  # suppression_radius keyframes of it (also against loops found earlier). Flow, rotation and candidates are
+  # HI-SLAM2's; its gap 50 / start 60 suit sequences of hundreds of keyframes: here the gap is the sliding
+  # window (pairs closer are the frontend's), since a generated room's lap has only ~17-35 keyframes.
   max_flow_distance: 22.0
   max_rotation_deg: 120.0
-  min_index_gap: 50
-  min_keyframes: 60
+  min_index_gap: 25
+  min_keyframes: 30
   max_candidates: 10
   suppression_radius: 2
   # Verification: the matcher's mean confidence in both directions of a candidate pair.
   min_mean_weight: 0.25
+  # Keyframes this close to the newest are searched later (the frontend may still drop them as redundant).
+  unsettled_keyframes: 2
   # PGBA (Eq. 6) once this many new loop pairs were accepted; Levenberg-Marquardt iterations; Huber scale of
   # the loop edges' reprojection terms (1/8 pixels); loop edges weighted like relative-pose factors of the
   # same quality (divided by their fit's weighted residual, Eq. 5).

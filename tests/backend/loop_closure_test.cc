@@ -16,6 +16,7 @@
 #include "common/tracking/correlation_matcher.h"
 #include "common/tracking/reprojection.h"
 #include "tests/test_util/synth_inverse_depth.h"
+#include "tests/test_util/two_lap_sequence.h"
 
 namespace hislam {
 namespace {
@@ -33,13 +34,7 @@ struct Scene {
 // times its scale); the chain edges (k, k +- 1) carry the exact correspondences, as the frontend would have
 // measured them, and so does the edge set of the snapshot.
 Scene MakeScene(const Eigen::Matrix<double, 7, 1>& drift, int num_keyframes) {
-  SynthOptions synth;
-  synth.seed = 7;
-  synth.num_frames = 2 * kLapFrames;
-  synth.path.num_loops = 2;
-  synth.camera.width = kWidth;
-  synth.camera.height = kHeight;
-  synth.scene.texel_size_m = 0.01;
+  const SynthOptions synth = testing::TwoLapSynthOptions(kWidth, kHeight, 2 * kLapFrames);
   auto sequence = SyntheticSequence::Create(synth);
   EXPECT_TRUE(sequence.ok()) << sequence.status();
   auto matcher = CorrelationMatcher::Create(CorrelationMatcherOptions());
@@ -114,7 +109,7 @@ TEST(LoopClosureTest, FindsTheRevisitsAndCorrectsTheDrift) {
   ASSERT_TRUE(matcher.ok());
   auto closure = LoopClosure::Create(TestOptions(), *std::move(matcher));
   ASSERT_TRUE(closure.ok()) << closure.status();
-  auto output = (*closure)->Process(scene.snapshot);
+  auto output = (*closure)->Process(scene.snapshot, /*final=*/true);
   ASSERT_TRUE(output.ok()) << output.status();
   EXPECT_EQ(output->queries, 2 * kPerLap);
   ASSERT_FALSE(output->accepted.empty());
@@ -142,7 +137,7 @@ TEST(LoopClosureTest, FindsTheRevisitsAndCorrectsTheDrift) {
   EXPECT_LT(corrected, 0.3 * drifted);
 
   // Searched keyframes are not searched again, and without new loops no PGBA runs.
-  auto again = (*closure)->Process(scene.snapshot);
+  auto again = (*closure)->Process(scene.snapshot, /*final=*/true);
   ASSERT_TRUE(again.ok());
   EXPECT_EQ(again->queries, 0);
   EXPECT_FALSE(again->pgba.has_value());
@@ -159,7 +154,7 @@ TEST(LoopClosureTest, AcceptsNoLoopWithoutARevisit) {
   ASSERT_TRUE(matcher.ok());
   auto closure = LoopClosure::Create(options, *std::move(matcher));
   ASSERT_TRUE(closure.ok());
-  auto output = (*closure)->Process(scene.snapshot);
+  auto output = (*closure)->Process(scene.snapshot, /*final=*/true);
   ASSERT_TRUE(output.ok()) << output.status();
   std::printf("no revisit: %lld candidates, %zu accepted\n", static_cast<long long>(output->candidates),
               output->accepted.size());
@@ -176,7 +171,7 @@ TEST(LoopClosureWorkerTest, ProcessesSnapshotsInItsOwnThread) {
   ASSERT_TRUE(closure.ok());
   LoopClosureWorker worker(*std::move(closure));
   EXPECT_FALSE(worker.wants_edges());
-  ASSERT_TRUE(worker.Submit(scene.snapshot).ok());
+  ASSERT_TRUE(worker.Submit(scene.snapshot, /*final=*/true).ok());
   worker.WaitIdle();
   EXPECT_FALSE(worker.busy());
   auto outputs = worker.TakeOutputs();

@@ -100,12 +100,12 @@ TEST(LoopDetectionTest, RejectsBadInput) {
   bad = LoopDetectionOptions{};
   bad.max_candidates = 0;
   EXPECT_FALSE(FindLoopCandidates(kf.poses, kf.inverse_depths, kf.intrinsics, 69, bad).ok());
-  // Identical poses everywhere: keyframes 0-19 all overlap perfectly (distance 0); ties go to the older one
-  // and suppression (radius 2) keeps every third: 0, 3, ..., 18.
+  // Identical poses everywhere: keyframes 0-44 (gap 25) all overlap perfectly (distance 0); ties go to the
+  // older one, suppression (radius 2) keeps every third and the cap 10: 0, 3, ..., 27.
   auto all = FindLoopCandidates(kf.poses, kf.inverse_depths, kf.intrinsics, 69);
   ASSERT_TRUE(all.ok()) << all.status();
-  ASSERT_EQ(all->size(), 7u);
-  for (size_t k = 0; k < 7; ++k) EXPECT_EQ((*all)[k].match, static_cast<int64_t>(3 * k));
+  ASSERT_EQ(all->size(), 10u);
+  for (size_t k = 0; k < 10; ++k) EXPECT_EQ((*all)[k].match, static_cast<int64_t>(3 * k));
 }
 
 }  // namespace

@@ -12,6 +12,7 @@
 #include "common/synth/sequence.h"
 #include "common/tracking/correlation_matcher.h"
 #include "tests/test_util/synth_inverse_depth.h"
+#include "tests/test_util/two_lap_sequence.h"
 
 namespace hislam {
 namespace {
@@ -28,13 +29,7 @@ struct Views {
 // Ground-truth poses and 1/8 inverse depths (ray through each 1/8 pixel's full-resolution centre) of the
 // given frames of a two-lap generated sequence (200 frames: frame k and k + 100 are one lap apart).
 Views RenderViews(const std::vector<int>& frames, DenseMatcher& matcher) {
-  SynthOptions synth;
-  synth.seed = 7;
-  synth.num_frames = 200;
-  synth.path.num_loops = 2;
-  synth.camera.width = kWidth;
-  synth.camera.height = kHeight;
-  synth.scene.texel_size_m = 0.01;
+  const SynthOptions synth = testing::TwoLapSynthOptions(kWidth, kHeight, 200);
   auto sequence = SyntheticSequence::Create(synth);
   EXPECT_TRUE(sequence.ok()) << sequence.status();
   const PinholeIntrinsics& k = (*sequence)->calibration().intrinsics;

@@ -30,3 +30,9 @@ endif()
 add_executable(hislam_bench_pose_graph bench_pose_graph.cc)
 target_link_libraries(hislam_bench_pose_graph PRIVATE hislam_backend hislam_core)
 target_compile_options(hislam_bench_pose_graph PRIVATE -Wall -Wextra -Wno-unused-parameter)
+
+# Loop-closure PGBA (dense loop terms + relative-pose factors) on drifted loops, CPU or CUDA.
+add_executable(hislam_bench_pgba bench_pgba.cc)
+target_include_directories(hislam_bench_pgba PRIVATE ${HISLAM_CLI11_INCLUDE})
+target_link_libraries(hislam_bench_pgba PRIVATE hislam_backend_tensor hislam_core)
+target_compile_options(hislam_bench_pgba PRIVATE -Wall -Wextra -Wno-unused-parameter)

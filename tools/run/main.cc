@@ -52,7 +52,7 @@ struct RunConfig {
   FrontendOptions frontend;
   ResizeOptions resize;
   RunMappingOptions mapping;
-  bool loop_closure = false;
+  bool loop_closure = true;  // loop_closure.enabled
   // Run the backend in the frontend's thread after every keyframe (reproducible) instead of beside it.
   bool loop_closure_synchronous = false;
   LoopClosureOptions loops;
@@ -74,6 +74,7 @@ absl::Status LoadLoopClosureConfig(const std::string& path, const YAML::Node& no
       {"suppression_radius", [&](const YAML::Node& v) { l.detection.suppression_radius = v.as<int64_t>(); }},
       {"min_mean_weight", [&](const YAML::Node& v) { l.verification.min_mean_weight = v.as<double>(); }},
       {"min_new_loops", [&](const YAML::Node& v) { l.min_new_loops = v.as<int64_t>(); }},
+      {"unsettled_keyframes", [&](const YAML::Node& v) { l.unsettled_keyframes = v.as<int64_t>(); }},
       {"pgba_iterations", [&](const YAML::Node& v) { l.pgba.solver.max_iterations = v.as<int>(); }},
       {"pgba_robust_loss_scale",
        [&](const YAML::Node& v) { l.pgba.reprojection.robust_loss_scale = v.as<double>(); }},
@@ -480,16 +481,16 @@ int Run(const std::string& dataset, const std::string& format, const std::string
     return absl::OkStatus();
   };
   // Synchronous backend step: search, then (when a PGBA became due) again with the edges.
-  auto run_loop_closure_sync = [&]() -> absl::Status {
+  auto run_loop_closure_sync = [&](bool final) -> absl::Status {
     ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend.Snapshot(loop_sync->wants_edges()));
-    RETURN_IF_ERROR(handle_loop_output(loop_sync->Process(snapshot)));
+    RETURN_IF_ERROR(handle_loop_output(loop_sync->Process(snapshot, final)));
     if (!loop_sync->wants_edges()) return absl::OkStatus();
     ASSIGN_OR_RETURN(FrontendSnapshot with_edges, frontend.Snapshot(true));
-    return handle_loop_output(loop_sync->Process(with_edges));
+    return handle_loop_output(loop_sync->Process(with_edges, final));
   };
   auto after_keyframe = [&]() -> absl::Status {
     if (frontend.state() != TrackingState::kTracking) return absl::OkStatus();
-    if (loop_sync != nullptr) return run_loop_closure_sync();
+    if (loop_sync != nullptr) return run_loop_closure_sync(false);
     if (loop_worker == nullptr || loop_worker->busy()) return absl::OkStatus();
     ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend.Snapshot(loop_worker->wants_edges()));
     return loop_worker->Submit(std::move(snapshot));
@@ -501,22 +502,18 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   };
   // End of the sequence: the backend finishes, then searches the last keyframes and corrects once more.
   auto finish_loop_closure = [&]() -> absl::Status {
-    if (loop_sync != nullptr) return run_loop_closure_sync();
+    if (loop_sync != nullptr) return run_loop_closure_sync(true);
     if (loop_worker == nullptr) return absl::OkStatus();
-    for (int pass = 0; pass < 2; ++pass) {
-      loop_worker->WaitIdle();
-      RETURN_IF_ERROR(poll_loop_closure());
-      if (pass == 1 && !loop_worker->wants_edges()) break;
-      ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend.Snapshot(loop_worker->wants_edges()));
-      RETURN_IF_ERROR(loop_worker->Submit(std::move(snapshot)));
-    }
     loop_worker->WaitIdle();
     RETURN_IF_ERROR(poll_loop_closure());
-    if (!loop_worker->wants_edges()) return absl::OkStatus();
-    ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend.Snapshot(true));
-    RETURN_IF_ERROR(loop_worker->Submit(std::move(snapshot)));
-    loop_worker->WaitIdle();
-    return poll_loop_closure();
+    for (int pass = 0; pass < 2; ++pass) {  // search the last keyframes, then the PGBA if that made one due
+      if (pass == 1 && !loop_worker->wants_edges()) break;
+      ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend.Snapshot(loop_worker->wants_edges()));
+      RETURN_IF_ERROR(loop_worker->Submit(std::move(snapshot), /*final=*/true));
+      loop_worker->WaitIdle();
+      RETURN_IF_ERROR(poll_loop_closure());
+    }
+    return absl::OkStatus();
   };
 
   Timer timer;
@@ -556,6 +553,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
                                  result->flow_weight, TrackingStateName(result->state),
                                  frontend.num_keyframes(), frame_timer.ElapsedMilliseconds());
     ++frames;
+    if (frames % 10 == 0) frame_log.flush();  // progress visible while a long run goes on
   }
   if (absl::Status s = finish_loop_closure(); !s.ok()) return Fail(s);
   const double seconds = timer.ElapsedSeconds();
@@ -661,7 +659,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--loop-closure", loop_closure,
                  "on|off: loop detection and Sim(3) PGBA beside the tracker (default: the YAML's "
-                 "loop_closure.enabled, off)")
+                 "loop_closure.enabled, on)")
       ->check(CLI::IsMember({"on", "off"}));
   CLI11_PARSE(app, argc, argv);
   return hislam::Run(dataset, format, calib, out_dir, config, device, max_frames, stride, !no_refine, mesh,
