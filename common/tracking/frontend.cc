@@ -52,6 +52,10 @@ absl::Status FrontendOptions::Validate() const {
   RETURN_IF_ERROR(Positive(pose_only_iterations, "pose_only_iterations"));
   RETURN_IF_ERROR(Positive(max_edge_age, "max_edge_age"));
   RETURN_IF_ERROR(Positive(refine_passes, "refine_passes"));
+  if (!(min_track_support >= 0.0 && min_track_support <= 1.0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FrontendOptions.min_track_support must be in [0, 1], got ", min_track_support));
+  }
   if (retrack_passes < 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("FrontendOptions.retrack_passes must be >= 0, got ", retrack_passes));
@@ -352,13 +356,20 @@ absl::Status Frontend::TrackAgainstKeyframes(int64_t first, int64_t second, int 
   problem.ii = torch::tensor(ii, longs).to(options_.device);
   problem.jj = torch::tensor(jj, longs).to(options_.device);
   RETURN_IF_ERROR(PoseOnlyPasses(features, free_poses, passes, /*match_first=*/true, &problem, &state));
+  // Support per frame: the better of its two edges' confident share of pixels (edges 2k and 2k+1).
+  const torch::Tensor edge_support =
+      problem.weights.mean(-1).sum({1, 2}).to(torch::kCPU, torch::kFloat64) / static_cast<double>(h * w);
+  const torch::Tensor frame_support = std::get<0>(edge_support.view({count, 2}).max(1)).contiguous();
+  const double* support = frame_support.data_ptr<double>();
   const int64_t reference_id = buffer_.ids()[first];
   ASSIGN_OR_RETURN(std::vector<Se3d> all, lie::Se3FromTensor(state.poses));
   ASSIGN_OR_RETURN(std::vector<Se3d> before, lie::Se3FromTensor(initial));
   for (int64_t k = 0; k < count; ++k) {
-    // Degenerate frames (no confident match to either keyframe) keep their first estimate.
+    // Degenerate frames (no confident match to either keyframe, or too few matched pixels to trust the
+    // fit) keep their first estimate.
     const bool finite = all[2 + k].translation().allFinite() && all[2 + k].rotation().Log().allFinite();
-    const Se3d& pose = finite ? all[2 + k] : before[2 + k];
+    const bool supported = std::isfinite(support[k]) && support[k] >= options_.min_track_support;
+    const Se3d& pose = finite && supported ? all[2 + k] : before[2 + k];
     FrameRecord& record = frames_[(*frames)[k].record];
     record.reference_id = reference_id;
     record.camera_from_reference = pose * all[0].Inverse();

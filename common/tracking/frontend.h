@@ -77,6 +77,13 @@ struct FrontendOptions {
   // (frames between two keyframes 27 frames apart were 5-9 cm off: one match from the interpolated start
   // was not enough), 9.7 mm with 3; the pass costs about 0.3 s per frame on 2 CPU cores.
   int refine_passes = 3;
+  // A frame tracked against two keyframes (RefineFramePose, and the retrack of frames pending at a new
+  // keyframe) keeps its starting pose (the keyframes' interpolation when refining) unless at least this
+  // share of its 1/8-resolution pixels is matched with confidence (sum over pixels of the mean coordinate
+  // weight, best of its two edges, over the pixel count). Default 0.05. Measured (generated two-lap room,
+  // 320x240, every 3rd frame): a frame facing a texture-less wall close up had 1.3 % support (typical 35-45
+  // %) and its pose-only fit ended 44 cm off, which alone raised the full ATE from ~1 cm to 3.4 cm.
+  double min_track_support = 0.05;
   // Final global BA (GlobalBundleAdjust; DROID runs its backend over all keyframes before filling in the
   // trajectory): update steps over every keyframe with the first fixed, edges from the temporal radius and
   // from frame distances below global_ba_proximity_threshold (1/8 pixels; DROID's backend 22) with NMS

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <torch/cuda.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -210,6 +211,54 @@ TEST(FrontendTest, FinishInitialisesAClipShorterThanTheWarmUp) {
   std::printf("short clip: %lld keyframes, keyframe ATE %.4f m\n",
               static_cast<long long>((*frontend)->num_keyframes()), evaluation->ate_m.rmse);
   EXPECT_LT(evaluation->ate_m.rmse, 0.02);
+}
+
+// Largest distance of a refined non-keyframe from the geodesic interpolation of the final keyframes around it
+// (the refinement's starting pose), over the frames strictly between two keyframes.
+double MaxDistanceFromKeyframeInterpolation(double min_track_support) {
+  auto sequence = MakeSequence(300);
+  if (sequence == nullptr) return -1.0;
+  FrontendOptions options = FastOptions();
+  options.min_track_support = min_track_support;
+  auto frontend = Frontend::Create(options, sequence->calibration());
+  if (!frontend.ok()) return -1.0;
+  std::vector<RgbImage> images;
+  std::vector<int64_t> stamps;
+  for (int i = 0; i < 16; ++i) {
+    auto frame = sequence->RenderFrame(i);
+    if (!frame.ok() || !(*frontend)->Track(frame->timestamp_ns, frame->rgb).ok()) return -1.0;
+    images.push_back(frame->rgb);
+    stamps.push_back(frame->timestamp_ns);
+  }
+  if (!(*frontend)->Finish(&images.back()).ok()) return -1.0;
+  for (size_t i = 0; i < images.size(); ++i) {
+    if (!(*frontend)->RefineFramePose(stamps[i], images[i]).ok()) return -1.0;
+  }
+  const Trajectory keyframes = (*frontend)->KeyframeTrajectory();
+  double largest = 0.0;
+  for (const StampedPose& pose : (*frontend)->FullTrajectory()) {
+    for (size_t k = 0; k + 1 < keyframes.size(); ++k) {
+      const int64_t t0 = keyframes[k].timestamp_ns, t1 = keyframes[k + 1].timestamp_ns;
+      if (!(t0 < pose.timestamp_ns && pose.timestamp_ns < t1)) continue;
+      const double alpha = static_cast<double>(pose.timestamp_ns - t0) / static_cast<double>(t1 - t0);
+      const Se3d& a = keyframes[k].world_from_camera;
+      const Se3d expected = a * Se3d::Exp(alpha * (a.Inverse() * keyframes[k + 1].world_from_camera).Log());
+      largest = std::max(largest, (expected.translation() - pose.world_from_camera.translation()).norm());
+    }
+  }
+  return largest;
+}
+
+TEST(FrontendTest, RefinementKeepsTheInterpolatedStartOfFramesWithTooLittleMatchSupport) {
+  // No frame reaches full support, so every refined frame stays at its start; with the default the fits
+  // move the frames off the interpolation (the check can fail).
+  const double kept = MaxDistanceFromKeyframeInterpolation(1.0);
+  const double refined = MaxDistanceFromKeyframeInterpolation(FrontendOptions().min_track_support);
+  std::printf("refined frames off the keyframe interpolation: %.6f m (support 1), %.6f m (default)\n", kept,
+              refined);
+  ASSERT_GE(kept, 0.0);
+  EXPECT_LT(kept, 1e-5);
+  EXPECT_GT(refined, 1e-4);
 }
 
 TEST(FrontendTest, SnapshotsAndAppliesAWorldCorrectionToEveryPose) {
