@@ -287,11 +287,13 @@ absl::StatusOr<std::string> WriteMappingOutputs(RunMapping& mapping, const Front
               static_cast<long long>(summary.keyframes), static_cast<long long>(summary.iterations),
               mesh.faces.size(), summary.rendered_depth_l1_m);
   return absl::StrFormat(
-      ",\n  \"map_keyframes\": %d,\n  \"map_iterations\": %d,\n  \"map_bounds_growths\": %d,\n"
+      ",\n  \"map_keyframes\": %d,\n  \"map_iterations\": %d,\n  \"map_global_updates\": %d,\n"
+      "  \"map_bounds_growths\": %d,\n"
       "  \"mapping_seconds\": %.3f,\n  \"mapping_ms_per_10_iterations\": %.2f,\n  \"mesh_seconds\": %.3f,\n"
       "  \"mesh_vertices\": %d,\n  \"mesh_faces\": %d,\n  \"rendered_depth_l1_m\": %.5f,\n"
       "  \"rendered_depth_pixels\": %d",
-      summary.keyframes, summary.iterations, stats.bounds_growths, summary.mapping_seconds,
+      summary.keyframes, summary.iterations, stats.global_updates, stats.bounds_growths,
+      summary.mapping_seconds,
       summary.iterations > 0 ? 1e4 * summary.mapping_seconds / summary.iterations : 0.0, summary.mesh_seconds,
       mesh.vertices.size(), mesh.faces.size(), summary.rendered_depth_l1_m, summary.rendered_depth_pixels);
 }
@@ -477,6 +479,8 @@ int Run(const std::string& dataset, const std::string& format, const std::string
       ++pgba_runs;
       pgba_seconds += p.seconds;
       RETURN_IF_ERROR(frontend.ApplyWorldCorrections(output->correction_ids, output->corrections));
+      // One global update event: the map takes every keyframe's corrected pose and depth at once.
+      if (mapping != nullptr) RETURN_IF_ERROR(mapping->OnGlobalUpdate(frontend));
     }
     loop_log.flush();
     return absl::OkStatus();

@@ -72,7 +72,19 @@ absl::Status RunMapping::OnTrackedFrame(const Frontend& frontend, const TrackRes
   return RunSchedule();
 }
 
-absl::Status RunMapping::SyncFromFrontend(const Frontend& frontend) {
+absl::Status RunMapping::OnGlobalUpdate(const Frontend& frontend) {
+  if (map_->num_keyframes() == 0 || frontend.state() != TrackingState::kTracking) return absl::OkStatus();
+  std::vector<std::pair<int64_t, Se3d>> poses;
+  RETURN_IF_ERROR(SyncFromFrontend(frontend, &poses));
+  if (poses.empty()) return absl::OkStatus();
+  // The poses are already in the map (the sync upserted them with their rescaled depths); SetPoses makes
+  // the change one global-update event with its iterations.
+  RETURN_IF_ERROR(map_->SetPoses(poses));
+  return RunSchedule();
+}
+
+absl::Status RunMapping::SyncFromFrontend(const Frontend& frontend,
+                                          std::vector<std::pair<int64_t, Se3d>>* poses) {
   ASSIGN_OR_RETURN(std::vector<KeyframeState> states, frontend.buffer().ToKeyframeStates());
   if (states.empty()) return absl::OkStatus();
   const bool mixed = options_.ground_truth_poses || options_.ground_truth_depth;
@@ -142,7 +154,10 @@ absl::Status RunMapping::SyncFromFrontend(const Frontend& frontend) {
     keyframes.push_back(std::move(keyframe));
   }
   RETURN_IF_ERROR(DropInconsistentDepths(tracker_depth, &keyframes));
-  for (const MapKeyframe& keyframe : keyframes) RETURN_IF_ERROR(map_->UpsertKeyframe(keyframe));
+  for (const MapKeyframe& keyframe : keyframes) {
+    RETURN_IF_ERROR(map_->UpsertKeyframe(keyframe));
+    if (poses != nullptr) poses->emplace_back(keyframe.id, keyframe.world_from_camera);
+  }
   for (const int64_t id : map_->keyframe_ids()) {
     if (current.count(id) == 0) RETURN_IF_ERROR(map_->RemoveKeyframe(id));
   }

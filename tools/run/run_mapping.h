@@ -83,6 +83,11 @@ class RunMapping {
   // for and the frame lacks it.
   absl::Status OnTrackedFrame(const Frontend& frontend, const TrackResult& result, int64_t timestamp_ns,
                               const std::optional<DepthImage>& gt_depth, const std::optional<Se3d>& gt_pose);
+  // After the frontend applied a global update (the loop-closure backend's PGBA corrections, tracker mode):
+  // every keyframe's latest pose and depth go to the map as one global update, which owes the map
+  // iterations_after_global_update iterations (paper Sec. III-C: 50), run here. Nothing happens before
+  // the first keyframe was mapped.
+  absl::Status OnGlobalUpdate(const Frontend& frontend);
   // Ground-truth mode: the frame with its ground truth (required).
   absl::Status OnGroundTruthFrame(int64_t timestamp_ns, const RgbImage& image, const DepthImage& depth,
                                   const Se3d& world_from_camera);
@@ -98,7 +103,10 @@ class RunMapping {
   };
   RunMapping(const RunMappingOptions& options, const CameraCalibration& calibration)
       : options_(options), calibration_(calibration) {}
-  absl::Status SyncFromFrontend(const Frontend& frontend);
+  // Upserts every keyframe of the frontend (and removes those it dropped); their map poses go to `poses`
+  // when given.
+  absl::Status SyncFromFrontend(const Frontend& frontend,
+                                std::vector<std::pair<int64_t, Se3d>>* poses = nullptr);
   // Zeroes the tracker depths (keyframes at the given indices, in buffer order) that fail the
   // multi-view consistency check.
   absl::Status DropInconsistentDepths(const std::vector<size_t>& tracker_depth,
