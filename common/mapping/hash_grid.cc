@@ -200,12 +200,19 @@ torch::Tensor HashGridEncode(const torch::Tensor& unit_points, const torch::Tens
     return at::cat(parts, 0);
   }
   const HashGridCorners corners = CornerMajorCorners(unit_points.to(table.scalar_type()), resolutions, rows);
-  // One gather over all levels: level l's rows start at l * T of the flattened table. The table is gathered
-  // feature-major ([F, L * T], columns), so that the interpolation below again runs over long rows.
+  // One gather over all levels: level l's rows start at l * T of the flattened table. Each feature is
+  // gathered into its own long row ([F, 8 * N * L]), so that the interpolation below runs over long rows.
   const torch::Tensor level_offset = (at::arange(levels, resolutions.options()) * rows).view({1, 1, levels});
   const torch::Tensor flat_index = (corners.indices + level_offset).reshape({-1});  // [8 * N * L]
-  const torch::Tensor columns = table.permute({2, 0, 1}).reshape({features, levels * rows});
-  const torch::Tensor gathered = columns.index_select(1, flat_index).view({features, 8, n * levels});
+  const torch::Tensor entries = table.reshape({-1});  // [L * T * F], row (l * T + t) * F + f
+  // One 1-D gather per feature row: the backward of a 1-D index_select is a plain scatter-add loop, while
+  // libtorch 1.13's CPU backward of a gather along dim 1 of a 2-D tensor dispatches one tiny add per index
+  // (8 * N * L of them), which made the CPU backward 3x slower than the forward.
+  std::vector<torch::Tensor> rows_gathered;
+  rows_gathered.reserve(features);
+  const torch::Tensor first_entry = flat_index * features;
+  for (int64_t f = 0; f < features; ++f) rows_gathered.push_back(entries.index_select(0, first_entry + f));
+  const torch::Tensor gathered = at::stack(rows_gathered).view({features, 8, n * levels});
   // Trilinear interpolation: sum over the 8 corners.
   const torch::Tensor interpolated =
       (gathered * corners.weights.view({1, 8, n * levels})).sum(1);  // [F, N*L]
