@@ -325,10 +325,11 @@ absl::Status Frontend::RetrackPendingFrames() {
   pending_.clear();
   const int64_t n = buffer_.size();
   if (pending.empty() || n < 2 || options_.retrack_passes == 0) return absl::OkStatus();
-  return TrackAgainstKeyframes(n - 2, n - 1, options_.retrack_passes, &pending);
+  // No support check online: the pending frames' starting poses are the motion filter's, no better.
+  return TrackAgainstKeyframes(n - 2, n - 1, options_.retrack_passes, /*min_support=*/0.0, &pending);
 }
 
-absl::Status Frontend::TrackAgainstKeyframes(int64_t first, int64_t second, int passes,
+absl::Status Frontend::TrackAgainstKeyframes(int64_t first, int64_t second, int passes, double min_support,
                                              std::vector<PendingFrame>* frames) {
   // Poses: [first keyframe, second keyframe, frame 0, frame 1, ...]; edges from both keyframes to each frame.
   const int64_t count = static_cast<int64_t>(frames->size());
@@ -368,7 +369,7 @@ absl::Status Frontend::TrackAgainstKeyframes(int64_t first, int64_t second, int 
     // Degenerate frames (no confident match to either keyframe, or too few matched pixels to trust the
     // fit) keep their first estimate.
     const bool finite = all[2 + k].translation().allFinite() && all[2 + k].rotation().Log().allFinite();
-    const bool supported = std::isfinite(support[k]) && support[k] >= options_.min_track_support;
+    const bool supported = std::isfinite(support[k]) && support[k] >= min_support;
     const Se3d& pose = finite && supported ? all[2 + k] : before[2 + k];
     FrameRecord& record = frames_[(*frames)[k].record];
     record.reference_id = reference_id;
@@ -408,7 +409,7 @@ absl::Status Frontend::RefineFramePose(int64_t timestamp_ns, const RgbImage& ima
     std::vector<PendingFrame> frames;
     frames.push_back(
         {record, std::move(features), lie::Se3ToTensor(world_from_camera.Inverse(), FloatOptions())});
-    return TrackAgainstKeyframes(first, second, options_.refine_passes, &frames);
+    return TrackAgainstKeyframes(first, second, options_.refine_passes, options_.min_track_support, &frames);
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("Frontend::RefineFramePose: ", e.what_without_backtrace()));
   }

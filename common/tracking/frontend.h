@@ -77,11 +77,11 @@ struct FrontendOptions {
   // (frames between two keyframes 27 frames apart were 5-9 cm off: one match from the interpolated start
   // was not enough), 9.7 mm with 3; the pass costs about 0.3 s per frame on 2 CPU cores.
   int refine_passes = 3;
-  // A frame tracked against two keyframes (RefineFramePose, and the retrack of frames pending at a new
-  // keyframe) keeps its starting pose (the keyframes' interpolation when refining) unless at least this
-  // share of its 1/8-resolution pixels is matched with confidence (sum over pixels of the mean coordinate
-  // weight, best of its two edges, over the pixel count). Default 0.05. Measured (generated two-lap room,
-  // 320x240, every 3rd frame): a frame facing a texture-less wall close up had 1.3 % support (typical 35-45
+  // A frame refined against two keyframes (RefineFramePose) keeps its starting pose (the keyframes'
+  // interpolation) unless at least this share of its 1/8-resolution pixels is matched with confidence (sum
+  // over pixels of the mean coordinate weight, best of its two edges, over the pixel count). Default 0.05.
+  // Measured (generated two-lap room, 320x240, every 3rd frame): a frame facing a texture-less wall close up
+  // had 1.3 % support (typical 35-45
   // %) and its pose-only fit ended 44 cm off, which alone raised the full ATE from ~1 cm to 3.4 cm.
   double min_track_support = 0.05;
   // Final global BA (GlobalBundleAdjust; DROID runs its backend over all keyframes before filling in the
@@ -295,8 +295,9 @@ class Frontend {
   absl::Status RetrackPendingFrames();
   struct PendingFrame;
   // Pose-only BA of frames against keyframes (buffer indices) first and second, `passes` rematches; the
-  // frames' records then refer to `first`.
-  absl::Status TrackAgainstKeyframes(int64_t first, int64_t second, int passes,
+  // frames' records then refer to `first`. A frame whose better edge has under min_support of its pixels
+  // matched with confidence keeps its starting pose.
+  absl::Status TrackAgainstKeyframes(int64_t first, int64_t second, int passes, double min_support,
                                      std::vector<PendingFrame>* frames);
   absl::Status NormalizeScale();
   // world_from_camera of one frame from its record; `keyframes` is KeyframeTrajectory() (for warm-up frames).

@@ -61,8 +61,7 @@ refine_from_interpolation: true
 # Passes (rematch + pose-only BA) of that second pass per frame (1 pass left frames between keyframes far
 # apart 5-9 cm off on Augmented ICL-NUIM).
 refine_passes: 3
-# A frame tracked against two keyframes (that pass, and the retrack of pending frames at a new keyframe) keeps
-# its starting pose unless at least this share of its 1/8 pixels is matched with confidence (best of its two
+# That pass keeps a frame at its starting pose (the interpolation) unless at least this share of its 1/8 pixels is matched with confidence (best of its two
 # edges; typical 35-45 %; a frame facing a texture-less wall close up had 1.3 % and its fit ended 44 cm off).
 min_track_support: 0.05
 
