@@ -81,8 +81,8 @@ struct FrontendOptions {
   // interpolation) unless at least this share of its 1/8-resolution pixels is matched with confidence (sum
   // over pixels of the mean coordinate weight, best of its two edges, over the pixel count). Default 0.05.
   // Measured (generated two-lap room, 320x240, every 3rd frame): a frame facing a texture-less wall close up
-  // had 1.3 % support (typical 35-45
-  // %) and its pose-only fit ended 44 cm off, which alone raised the full ATE from ~1 cm to 3.4 cm.
+  // had 1.3 % support (typical 35-45 %) and its pose-only fit ended 44 cm off, which alone raised the full
+  // ATE from 12.1 mm to 33.7 mm.
   double min_track_support = 0.05;
   // Final global BA (GlobalBundleAdjust; DROID runs its backend over all keyframes before filling in the
   // trajectory): update steps over every keyframe with the first fixed, edges from the temporal radius and

@@ -61,8 +61,9 @@ refine_from_interpolation: true
 # Passes (rematch + pose-only BA) of that second pass per frame (1 pass left frames between keyframes far
 # apart 5-9 cm off on Augmented ICL-NUIM).
 refine_passes: 3
-# That pass keeps a frame at its starting pose (the interpolation) unless at least this share of its 1/8 pixels is matched with confidence (best of its two
-# edges; typical 35-45 %; a frame facing a texture-less wall close up had 1.3 % and its fit ended 44 cm off).
+# That pass keeps a frame at its starting pose (the interpolation) unless at least this share of its 1/8
+# pixels is matched with confidence (best of its two edges; typical 35-45 %; a frame facing a texture-less
+# wall close up had 1.3 % and its fit ended 44 cm off).
 min_track_support: 0.05
 
 # Matcher search: weight of the quadratic penalty on the distance from the current reprojection.
