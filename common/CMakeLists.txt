@@ -1,6 +1,6 @@
 # The SLAM library. Nothing in here includes gRPC or protobuf.
 # Layers, each linking only those before it:
-#   core -> geometry -> camera -> io -> {datasets, synth, eval, meshing}
+#   core -> geometry -> camera -> io -> {datasets, synth, eval, meshing, priors}
 #   geometry and camera also build *_tensor shared libraries (libtorch): batched math on torch::Tensor
 add_subdirectory(core)
 add_subdirectory(geometry)
@@ -10,6 +10,7 @@ add_subdirectory(datasets)
 add_subdirectory(synth)
 add_subdirectory(eval)
 add_subdirectory(meshing)
+add_subdirectory(priors)
 add_subdirectory(tracking)
 add_subdirectory(mapping)
 add_subdirectory(backend)

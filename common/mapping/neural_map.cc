@@ -180,6 +180,14 @@ absl::Status NeuralMap::CheckKeyframe(const MapKeyframe& keyframe) const {
   if (keyframe.depth_variance.defined() && keyframe.depth_variance.sizes() != depth.sizes()) {
     return absl::InvalidArgumentError(where + "depth_variance must have the depth's shape");
   }
+  if (keyframe.normal_prior.defined() &&
+      (keyframe.normal_prior.dim() != 3 || keyframe.normal_prior.size(0) != calibration_.height ||
+       keyframe.normal_prior.size(1) != calibration_.width || keyframe.normal_prior.size(2) != 3 ||
+       !keyframe.normal_prior.is_floating_point() ||
+       !torch::isfinite(keyframe.normal_prior).all().item<bool>())) {
+    return absl::InvalidArgumentError(absl::StrCat(where, "normal_prior must be a finite float [",
+                                                   calibration_.height, ", ", calibration_.width, ", 3]"));
+  }
   // Replacing the only keyframe may change the grid and the variance convention.
   const bool replaces_only_keyframe = keyframes_.size() == 1 && keyframes_.count(keyframe.id) == 1;
   if (!keyframes_.empty() && !replaces_only_keyframe) {
@@ -282,6 +290,14 @@ absl::Status NeuralMap::UpsertKeyframe(const MapKeyframe& keyframe) {
     entry.depth = depth.contiguous();
     if (keyframe.depth_variance.defined())
       entry.variance = keyframe.depth_variance.to(device_, torch::kFloat32).contiguous();
+    if (keyframe.normal_prior.defined()) {
+      // int8 keeps the direction within half a degree at a quarter of float's memory.
+      entry.normals = (keyframe.normal_prior.to(device_, torch::kFloat32) * 127.0f)
+                          .round()
+                          .clamp(-127, 127)
+                          .to(torch::kInt8)
+                          .contiguous();
+    }
     entry.bounds = KeyframeBounds(entry.world_from_camera, entry.depth);
     const bool is_new = keyframes_.count(keyframe.id) == 0;
     keyframes_[keyframe.id] = std::move(entry);
@@ -338,14 +354,28 @@ void NeuralMap::RestackPoses() {
 
 void NeuralMap::Restack() {
   stacked_.ids = keyframe_ids();
-  std::vector<torch::Tensor> images, depths, variances;
+  std::vector<torch::Tensor> images, depths, variances, normals;
   bool with_variance = true;
+  stacked_.has_normals = false;
   for (const int64_t id : stacked_.ids) {
     const Entry& e = keyframes_[id];
     images.push_back(e.image);
     depths.push_back(e.depth);
     with_variance = with_variance && e.variance.defined();
     if (e.variance.defined()) variances.push_back(e.variance);
+    stacked_.has_normals = stacked_.has_normals || e.normals.defined();
+  }
+  if (stacked_.has_normals) {
+    for (const int64_t id : stacked_.ids) {
+      const Entry& e = keyframes_[id];
+      normals.push_back(e.normals.defined()
+                            ? e.normals
+                            : torch::zeros({calibration_.height, calibration_.width, 3},
+                                           torch::TensorOptions().dtype(torch::kInt8).device(device_)));
+    }
+    stacked_.normals = torch::stack(normals).reshape({-1, 3});
+  } else {
+    stacked_.normals = torch::Tensor();
   }
   stacked_.images = torch::stack(images).permute({0, 2, 3, 1}).to(torch::kFloat32).div(255.0).contiguous();
   stacked_.depths = torch::stack(depths).contiguous();
@@ -421,8 +451,8 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
       py = torch::cat({py, y});
     }
     const torch::Tensor kl = kf.to(torch::kInt64), xl = px.to(torch::kInt64), yl = py.to(torch::kInt64);
-    const torch::Tensor colour =
-        stacked_.images.reshape({-1, 3}).index_select(0, (kl * height + yl) * width + xl);
+    const torch::Tensor pixel_index = (kl * height + yl) * width + xl;
+    const torch::Tensor colour = stacked_.images.reshape({-1, 3}).index_select(0, pixel_index);
     // Depth grid coordinates of the pixel centre (pixel centres at integers on both grids).
     const torch::Tensor gx = (px + 0.5) * (static_cast<double>(w) / width) - 0.5;
     const torch::Tensor gy = (py + 0.5) * (static_cast<double>(h) / height) - 0.5;
@@ -442,11 +472,22 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
     ASSIGN_OR_RETURN(torch::Tensor z, SampleDepthsAlongRays(sampling, depth, generator_));
     const torch::Tensor points =
         (origin.unsqueeze(1) + direction.unsqueeze(1) * z.unsqueeze(-1)).reshape({-1, 3});
-    ASSIGN_OR_RETURN(FieldSamples field, field_->Query(points, /*need_gradient=*/false));
+    // Eq. (13) needs the SDF gradient (rendered normals) only when some keyframe has a normal prior.
+    const bool with_normals = stacked_.has_normals && options_.losses.normal_weight > 0.0;
+    ASSIGN_OR_RETURN(FieldSamples field, field_->Query(points, /*need_gradient=*/with_normals));
     const torch::Tensor sdf = field.sdf.view({rays, samples});
-    ASSIGN_OR_RETURN(RenderedRays rendered,
-                     RenderRays(options_.rendering, z, sdf, field.rgb.view({rays, samples, 3})));
+    ASSIGN_OR_RETURN(
+        RenderedRays rendered,
+        RenderRays(options_.rendering, z, sdf, field.rgb.view({rays, samples, 3}),
+                   with_normals ? SdfNormals(field.gradient).view({rays, samples, 3}) : torch::Tensor()));
     MappingLossInputs in;
+    if (with_normals) {
+      // The camera-frame prior turned into the world with the keyframe's current rotation.
+      const torch::Tensor camera_normal =
+          stacked_.normals.index_select(0, pixel_index).to(torch::kFloat32) / 127.0f;  // [R, 3]
+      in.prior_normal = (rotation * camera_normal.unsqueeze(1)).sum(-1);
+      in.rendered_normal = rendered.normal;
+    }
     in.rendered_colour = rendered.colour;
     in.target_colour = colour;
     in.rendered_depth = rendered.depth;

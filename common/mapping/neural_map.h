@@ -116,6 +116,11 @@ struct MapKeyframe {
   torch::Tensor image;           // [3, H, W] uint8 RGB at the map's calibration
   torch::Tensor depth;           // [h, w] float metres (0 or non-finite: invalid); h <= H, w <= W
   torch::Tensor depth_variance;  // [h, w] relative variance of the depth, optional (undefined: uniform)
+  // [H, W, 3] float monocular normal prior in the camera frame (unit vectors, zero = none), optional. The
+  // map rotates it into the world with the keyframe's current pose at every iteration (Eq. 13: "N is
+  // transformed from the local coordinate frame to the global one using the currently estimated poses"),
+  // so a global update turns the normals with the poses.
+  torch::Tensor normal_prior;
 };
 
 // The tracker's inverse depth [h, w] and its variance (optional) as a map depth in metres of the map:
@@ -196,6 +201,7 @@ class NeuralMap {
     torch::Tensor image;         // [3, H, W] uint8 on the device
     torch::Tensor depth;         // [h, w] float on the device, 0 = invalid
     torch::Tensor variance;      // [h, w] float on the device, raw (undefined: none)
+    torch::Tensor normals;       // [H, W, 3] int8 (n * 127) camera frame on the device (undefined: none)
     Eigen::AlignedBox3d bounds;  // of the back-projected depths (robust)
   };
   // Stacked per-keyframe tensors for sampling, rebuilt when keyframes change.
@@ -207,6 +213,8 @@ class NeuralMap {
     torch::Tensor certainty;     // [K * h * w] 1 / variance (0 where invalid)
     torch::Tensor rotations;     // [K, 3, 3] world_from_camera
     torch::Tensor translations;  // [K, 3]
+    torch::Tensor normals;       // [K * H * W, 3] int8 camera-frame normal priors (zero rows: none)
+    bool has_normals = false;    // any keyframe has a normal prior
   };
 
   NeuralMap(const NeuralMapOptions& options, const CameraCalibration& calibration, torch::Device device);

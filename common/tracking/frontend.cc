@@ -61,6 +61,11 @@ absl::Status FrontendOptions::Validate() const {
         absl::StrCat("FrontendOptions.retrack_passes must be >= 0, got ", retrack_passes));
   }
   RETURN_IF_ERROR(two_view.Validate());
+  RETURN_IF_ERROR(jdsa.Validate());
+  if (jdsa_first_step < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FrontendOptions.jdsa_first_step must be >= 0, got ", jdsa_first_step));
+  }
   if (global_ba_steps < 0 || global_ba_nms_radius < 0 || !(global_ba_proximity_threshold > 0.0) ||
       !std::isfinite(global_ba_proximity_threshold)) {
     return absl::InvalidArgumentError(
@@ -123,6 +128,7 @@ absl::StatusOr<std::unique_ptr<Frontend>> Frontend::Create(const FrontendOptions
     effective.buffer.dtype = options.dtype;
     effective.buffer.image_height = calibration.height;
     effective.buffer.image_width = calibration.width;
+    effective.buffer.num_prior_parameters = options.jdsa.num_parameters();
     effective.graph.device = options.device;
     effective.graph.dtype = options.dtype;
     effective.graph.depth_height = calibration.height / 8;
@@ -153,7 +159,8 @@ absl::Status Frontend::CheckImage(const RgbImage& image, const char* caller) con
   return absl::OkStatus();
 }
 
-absl::StatusOr<TrackResult> Frontend::Track(int64_t timestamp_ns, const RgbImage& image) {
+absl::StatusOr<TrackResult> Frontend::Track(int64_t timestamp_ns, const RgbImage& image,
+                                            const PriorSource& priors) {
   RETURN_IF_ERROR(CheckImage(image, "Frontend::Track"));
   if (!frames_.empty() && timestamp_ns <= frames_.back().timestamp_ns) {
     return absl::InvalidArgumentError(absl::StrCat("Frontend::Track: timestamp ", timestamp_ns,
@@ -161,12 +168,15 @@ absl::StatusOr<TrackResult> Frontend::Track(int64_t timestamp_ns, const RgbImage
                                                    frames_.back().timestamp_ns));
   }
   Timer total;
+  current_priors_ = priors;
   try {
     absl::StatusOr<TrackResult> result = TrackImpl(timestamp_ns, RgbImageToTensor(image, options_.device));
     stats_.total_ms += total.ElapsedMilliseconds();
+    current_priors_ = nullptr;
     return result;
   } catch (const c10::Error& e) {
     stats_.total_ms += total.ElapsedMilliseconds();
+    current_priors_ = nullptr;
     return absl::InternalError(absl::StrCat("Frontend::Track: ", e.what_without_backtrace()));
   }
 }
@@ -252,7 +262,8 @@ absl::StatusOr<int64_t> Frontend::InsertKeyframe(int64_t timestamp_ns, const tor
   const int64_t id = buffer_.ids().back();
   RETURN_IF_ERROR(AddEdgesForNewKeyframe());
   RETURN_IF_ERROR(UpdateLoop(std::max<int64_t>(0, buffer_.size() - options_.graph.window_size),
-                             options_.iterations, options_.ba.num_fixed_poses));
+                             options_.iterations, options_.ba.num_fixed_poses,
+                             std::min(options_.jdsa_first_step, options_.iterations - 1)));
   RETURN_IF_ERROR(RetrackPendingFrames());
   RETURN_IF_ERROR(MaybeRemoveKeyframe());
   return id;
@@ -427,6 +438,7 @@ absl::Status Frontend::AddKeyframe(int64_t timestamp_ns, const torch::Tensor& im
     const torch::Tensor median = buffer_.inverse_depths()[buffer_.size() - 1].median();
     input.inverse_depth = median.expand({buffer_.options().depth_height(), buffer_.options().depth_width()});
   }
+  AttachPriors(&input);
   ASSIGN_OR_RETURN(int64_t index, buffer_.Append(input));
   if (!initialized_) warmup_matches_.push_back(check.match);
   previous_match_ = MatchResult();
@@ -455,8 +467,11 @@ absl::Status Frontend::Initialize() {
     if (!two_view.ok() && !absl::IsFailedPrecondition(two_view)) return two_view;
   }
   warmup_matches_.clear();
-  // Without the two-view start all poses start equal: only the first is the gauge (a second fixed pose would pin a zero baseline).
-  RETURN_IF_ERROR(UpdateLoop(0, options_.init_iterations, /*num_fixed_poses=*/1));
+  // Without the two-view start all poses start equal: only the first is the gauge (a second fixed pose would
+  // pin a zero baseline). No JDSA step forced here: a short initialisation's poses are too rough for the
+  // prior's scales (measured: 2 initialisation steps with the JDSA in the second ended 4.9 cm off on a
+  // 24-frame clip, against 2.9 mm without; with the default 8 steps and the JDSA from the 3rd, 1.7 mm).
+  RETURN_IF_ERROR(UpdateLoop(0, options_.init_iterations, /*num_fixed_poses=*/1, options_.jdsa_first_step));
   RETURN_IF_ERROR(NormalizeScale());
   initialized_ = true;
   return absl::OkStatus();
@@ -559,6 +574,7 @@ absl::Status Frontend::NormalizeScale() {
     return absl::InternalError(absl::StrCat("Frontend: mean inverse depth after initialisation is ", s));
   }
   disps.div_(s);
+  buffer_.prior_parameters().div_(s);  // s_i prior + o_i tracks the inverse depth it is aligned to
   buffer_.camera_from_world().narrow(-1, 0, 3).mul_(s);
   for (FrameRecord& record : frames_) record.camera_from_reference.translation() *= s;
   for (auto& removed : removed_) removed.second.second.translation() *= s;
@@ -580,9 +596,12 @@ absl::Status Frontend::AddEdgesForNewKeyframe() {
   return absl::OkStatus();
 }
 
-absl::Status Frontend::Finish(const RgbImage* last_frame) {
+absl::Status Frontend::Finish(const RgbImage* last_frame, const PriorSource& last_priors) {
   try {
-    if (last_frame != nullptr) RETURN_IF_ERROR(PromoteLastFrame(*last_frame));
+    current_priors_ = last_priors;
+    const absl::Status promoted = last_frame != nullptr ? PromoteLastFrame(*last_frame) : absl::OkStatus();
+    current_priors_ = nullptr;
+    RETURN_IF_ERROR(promoted);
     if (!initialized_ && buffer_.size() >= 3) RETURN_IF_ERROR(Initialize());
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("Frontend::Finish: ", e.what_without_backtrace()));
@@ -638,17 +657,19 @@ absl::Status Frontend::GlobalBundleAdjust() {
                      FrameDistanceMatrix(buffer_.camera_from_world(), buffer_.inverse_depths(),
                                          buffer_.DepthIntrinsics(), all, all, options_.frame_distance));
     RETURN_IF_ERROR(graph.AddProximityEdges(0, 0, distance).status());
-    return UpdateLoopOnGraph(&graph, 0, options_.global_ba_steps, /*num_fixed_poses=*/1);
+    return UpdateLoopOnGraph(&graph, 0, options_.global_ba_steps, /*num_fixed_poses=*/1,
+                             options_.jdsa_first_step);
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("Frontend::GlobalBundleAdjust: ", e.what_without_backtrace()));
   }
 }
 
-absl::Status Frontend::UpdateLoop(int64_t begin, int steps, int num_fixed_poses) {
-  return UpdateLoopOnGraph(&graph_, begin, steps, num_fixed_poses);
+absl::Status Frontend::UpdateLoop(int64_t begin, int steps, int num_fixed_poses, int jdsa_from_step) {
+  return UpdateLoopOnGraph(&graph_, begin, steps, num_fixed_poses, jdsa_from_step);
 }
 
-absl::Status Frontend::UpdateLoopOnGraph(KeyframeGraph* graph, int64_t begin, int steps, int num_fixed_poses) {
+absl::Status Frontend::UpdateLoopOnGraph(KeyframeGraph* graph, int64_t begin, int steps, int num_fixed_poses,
+                                         int jdsa_from_step) {
   const int64_t n = buffer_.size();
   ASSIGN_OR_RETURN(KeyframeEdgeSelection active, graph->ActiveEdgesInWindow(begin, n));
   if (active.ii.numel() == 0) return absl::OkStatus();
@@ -695,6 +716,11 @@ absl::Status Frontend::UpdateLoopOnGraph(KeyframeGraph* graph, int64_t begin, in
       const torch::Tensor variance = summary.depth_variance.to(window.depth_variances.scalar_type());
       window.depth_variances.copy_(torch::where(torch::isfinite(variance), variance, window.depth_variances));
     }
+    // Eq. (3): alternate the BA with the JDSA on the same factors, poses fixed.
+    if (options_.use_depth_priors && step >= jdsa_from_step) {
+      RETURN_IF_ERROR(RunJdsa(problem, begin, &state, window.depth_variances,
+                              /*update_variance=*/summary.depth_variance.defined()));
+    }
   }
   // The BA updates its state in place; should it ever return new tensors, write them into the buffer.
   if (state.poses.data_ptr() != window.camera_from_world.data_ptr())
@@ -707,6 +733,67 @@ absl::Status Frontend::UpdateLoopOnGraph(KeyframeGraph* graph, int64_t begin, in
   all_targets.index_copy_(0, index, targets.to(all_targets.scalar_type()));
   all_weights.index_copy_(0, index, weights.to(all_weights.scalar_type()));
   return graph->UpdateMeasurements(all_targets, all_weights);
+}
+
+void Frontend::AttachPriors(KeyframeInput* input) {
+  if (!current_priors_) return;
+  auto fail = [&](const absl::Status& status) {
+    ++stats_.prior_failures;
+    stats_.last_prior_error = status.ToString();
+  };
+  absl::StatusOr<MonocularPriors> priors = current_priors_();
+  if (!priors.ok()) return fail(priors.status());
+  if (!priors->has_depth() && !priors->has_normals()) return;
+  if (priors->width != calibration_.width || priors->height != calibration_.height) {
+    return fail(absl::InvalidArgumentError(absl::StrCat("priors are ", priors->width, "x", priors->height,
+                                                        ", expected the tracking resolution ",
+                                                        calibration_.width, "x", calibration_.height)));
+  }
+  if (const absl::Status valid = priors->Validate(); !valid.ok()) return fail(valid);
+  const int64_t height = calibration_.height, width = calibration_.width;
+  if (priors->has_depth()) {
+    // Mean inverse depth of each 8 x 8 block (the BA grid), where at least half of the block has a prior.
+    const torch::Tensor full =
+        torch::from_blob(priors->inverse_depth.data(), {height / 8, 8, width / 8, 8}, torch::kFloat32);
+    const torch::Tensor valid = (full > 0).to(torch::kFloat32);
+    const torch::Tensor count = valid.sum({1, 3});
+    const torch::Tensor grid = torch::where(count >= 32, (full * valid).sum({1, 3}) / count.clamp_min(1.0f),
+                                            torch::zeros_like(count));
+    if ((grid > 0).any().item<bool>()) {
+      input->inverse_depth_prior = grid.to(FloatOptions());
+      ++stats_.keyframes_with_depth_prior;
+    }
+  }
+  if (priors->has_normals()) {
+    input->normal_prior =
+        torch::from_blob(priors->normals.data(), {height, width, 3}, torch::kFloat32).clone();
+    ++stats_.keyframes_with_normal_prior;
+  }
+}
+
+absl::Status Frontend::RunJdsa(const DenseBaProblem& problem, int64_t begin, DenseBaState* state,
+                               const torch::Tensor& depth_variances, bool update_variance) {
+  const int64_t n = state->disps.size(0);
+  const torch::Tensor prior = buffer_.prior_inverse_depths().narrow(0, begin, n);
+  const JdsaPriors priors{prior, prior > 0};
+  if (!priors.valid.any().item<bool>()) return absl::OkStatus();
+  // A view of the buffer's parameters: the JDSA updates them in place.
+  JdsaState jdsa_state{state->poses, state->disps, buffer_.prior_parameters().narrow(0, begin, n)};
+  JdsaSummary summary;
+  Timer timer;
+  const absl::Status status =
+      JointDepthScaleAdjust(problem, priors, options_.ba, options_.jdsa, &jdsa_state, &summary);
+  stats_.jdsa_ms += timer.ElapsedMilliseconds();
+  ++stats_.jdsa_calls;
+  RETURN_IF_ERROR(status);
+  if (update_variance && summary.prior_information.defined()) {
+    // The prior's information adds to the BA marginal's (a diagonal approximation that ignores the scale's
+    // coupling), so texture-less pixels the prior explains are no longer treated as unknown by the mapper.
+    const torch::Tensor information = summary.prior_information.to(depth_variances.scalar_type());
+    depth_variances.copy_(
+        torch::where(information > 0, 1.0 / (1.0 / depth_variances + information), depth_variances));
+  }
+  return absl::OkStatus();
 }
 
 absl::Status Frontend::MaybeRemoveKeyframe() {
@@ -837,6 +924,7 @@ absl::Status Frontend::ApplyWorldCorrections(const std::vector<int64_t>& ids,
     const torch::Tensor s = torch::tensor(scales, torch::kFloat64).to(FloatOptions()).view({-1, 1, 1});
     buffer_.inverse_depths().div_(s);
     buffer_.depth_variances().div_(s * s);
+    buffer_.prior_parameters().div_(s.view({-1, 1}));
     // Relative poses stored against keyframes (frames, removed keyframes): translations in the reference's
     // depth units, which the correction of the live keyframe at the end of the reference chain rescales.
     auto root_scale = [&](int64_t id) {

@@ -26,6 +26,7 @@
 #include <torch/types.h>
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -37,9 +38,11 @@
 #include "common/geometry/se3.h"
 #include "common/geometry/sim3.h"
 #include "common/io/trajectory.h"
+#include "common/priors/monocular_priors.h"
 #include "common/tracking/correlation_matcher.h"
 #include "common/tracking/dense_ba.h"
 #include "common/tracking/frame_distance.h"
+#include "common/tracking/jdsa.h"
 #include "common/tracking/keyframe_buffer.h"
 #include "common/tracking/keyframe_graph.h"
 #include "common/tracking/motion_filter.h"
@@ -64,6 +67,18 @@ struct FrontendOptions {
   bool compute_depth_variance = true;
   // Keyframe storage (device/dtype/size are set by the frontend).
   KeyframeBufferOptions buffer;
+
+  // Joint depth and scale adjustment with the keyframes' monocular depth priors (HI-SLAM Eq. 2-3): when
+  // keyframes of the optimised window have priors, every update step from jdsa_first_step on (0-based)
+  // runs one JDSA call (poses fixed) after its BA; a new keyframe's last step always does (the demo's CPU
+  // settings run only 2 steps per keyframe), the initialisation's and the final global BA's only from
+  // jdsa_first_step on. Why not from the first step: HI-SLAM2 uses the prior from the 3rd
+  // update iteration on, once the BA has pulled a new keyframe's depth near the scene (the JDSA starts each
+  // prior's scale from the median ratio to that depth). Off: priors are stored and handed on (normals) but
+  // the depth prior is not used.
+  bool use_depth_priors = true;
+  int jdsa_first_step = 2;
+  JdsaOptions jdsa;
 
   // Once initialised, decide keyframes by the mean flow that the frame's tracked pose induces on the last
   // keyframe (its depth) instead of the matcher's confidence-weighted flow from the pixel grid; the
@@ -162,7 +177,19 @@ struct FrontendStats {
   // The warm-up's two-view start: whether it was used; the pair it used, or why it was not used.
   bool two_view_init_used = false;
   std::string two_view_init_message;
+  // Monocular priors: keyframes that got a depth / normal prior, JDSA calls and their time, and the prior
+  // source's failures (the keyframe is then kept without priors) with the last message.
+  int64_t keyframes_with_depth_prior = 0;
+  int64_t keyframes_with_normal_prior = 0;
+  int64_t jdsa_calls = 0;
+  double jdsa_ms = 0.0;
+  int64_t prior_failures = 0;
+  std::string last_prior_error;
 };
+
+// Monocular priors of the frame being tracked, at tracking resolution (the image's size): called only when
+// the frame becomes a keyframe, so that a prior network runs once per keyframe, not per frame.
+using PriorSource = std::function<absl::StatusOr<MonocularPriors>()>;
 
 // What the loop-closure backend reads of the frontend, taken at one moment (Frontend::Snapshot): copies of
 // the keyframe states, so that the frontend can go on while the backend works on them. Indices are the
@@ -191,7 +218,9 @@ class Frontend {
   // One frame at tracking resolution (calibration size), timestamps strictly increasing.
   // InvalidArgument for a wrong image size or non-increasing timestamp; errors of the components are
   // passed on (the frontend stays usable: the frame is then not recorded).
-  absl::StatusOr<TrackResult> Track(int64_t timestamp_ns, const RgbImage& image);
+  // priors (optional): the frame's monocular priors, fetched if it becomes a keyframe (see PriorSource).
+  absl::StatusOr<TrackResult> Track(int64_t timestamp_ns, const RgbImage& image,
+                                    const PriorSource& priors = nullptr);
 
   // Bundle adjustment over all current keyframes (FrontendOptions::global_ba_*), for the end of a sequence
   // (hislam_run calls it before RefineFramePose unless disabled): the sliding window only ever optimised 25
@@ -206,7 +235,8 @@ class Frontend {
   // that never completed (fewer than warmup_keyframes keyframes, at least 3) is initialised from the
   // keyframes there are, so that a short clip still gets poses, and GlobalBundleAdjust() runs.
   // hislam_run calls it after the last frame.
-  absl::Status Finish(const RgbImage* last_frame = nullptr);
+  // last_priors: the last frame's priors, as for Track().
+  absl::Status Finish(const RgbImage* last_frame = nullptr, const PriorSource& last_priors = nullptr);
 
   // Second pass (DROID's trajectory filler): tracks an already tracked frame again against the two current
   // keyframes around it in time, with their final depths, starting from its current pose. Call it for the
@@ -286,10 +316,12 @@ class Frontend {
   // FrontendOptions::two_view_init); FailedPrecondition leaves them untouched.
   absl::Status InitializeFromTwoViews();
   absl::Status AddEdgesForNewKeyframe();
-  // `steps` update steps over the keyframes [begin, size()), the first num_fixed_poses of them fixed.
-  absl::Status UpdateLoop(int64_t begin, int steps, int num_fixed_poses);
+  // `steps` update steps over the keyframes [begin, size()), the first num_fixed_poses of them fixed; steps
+  // from jdsa_from_step on (0-based) also run the JDSA where the window has depth priors.
+  absl::Status UpdateLoop(int64_t begin, int steps, int num_fixed_poses, int jdsa_from_step);
   // The same on the edges of `graph` (the frontend's own, or GlobalBundleAdjust's).
-  absl::Status UpdateLoopOnGraph(KeyframeGraph* graph, int64_t begin, int steps, int num_fixed_poses);
+  absl::Status UpdateLoopOnGraph(KeyframeGraph* graph, int64_t begin, int steps, int num_fixed_poses,
+                                 int jdsa_from_step);
   absl::Status MaybeRemoveKeyframe();
   // Tracks the pending frames against the last two keyframes and clears them.
   absl::Status RetrackPendingFrames();
@@ -300,6 +332,13 @@ class Frontend {
   absl::Status TrackAgainstKeyframes(int64_t first, int64_t second, int passes, double min_support,
                                      std::vector<PendingFrame>* frames);
   absl::Status NormalizeScale();
+  // The current frame's priors (current_priors_) converted for the buffer; leaves `input` without priors
+  // when there are none or they fail (counted in the stats).
+  void AttachPriors(KeyframeInput* input);
+  // One JDSA call on a window's BA problem (poses fixed) when it has depth priors; JDSA's prior information
+  // is folded into the variances when `update_variance`.
+  absl::Status RunJdsa(const DenseBaProblem& problem, int64_t begin, DenseBaState* state,
+                       const torch::Tensor& depth_variances, bool update_variance);
   // world_from_camera of one frame from its record; `keyframes` is KeyframeTrajectory() (for warm-up frames).
   Se3d FrameWorldFromCamera(const FrameRecord& record, const Trajectory& keyframes) const;
   // Pose of a keyframe id, following removed keyframes to their references.
@@ -331,6 +370,7 @@ class Frontend {
   MatchResult previous_match_;            // match of the previous frame against the last keyframe (its start)
   torch::Tensor last_camera_from_world_;  // [7] pose of the previous frame (initial guess)
   bool initialized_ = false;
+  PriorSource current_priors_;  // set during Track() / Finish()
   int64_t correction_version_ = 0;
   FrontendStats stats_;
 };

@@ -1,6 +1,7 @@
 #include "common/tracking/keyframe_buffer.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <utility>
 
@@ -79,6 +80,9 @@ absl::Status KeyframeBufferOptions::Validate() const {
   if (!IsFloating(dtype)) {
     return absl::InvalidArgumentError("KeyframeBufferOptions::dtype must be float32 or float64");
   }
+  if (num_prior_parameters < 2) {
+    return absl::InvalidArgumentError("KeyframeBufferOptions::num_prior_parameters must be >= 2");
+  }
   if (image_height <= 0 || image_width <= 0 || image_height % kKeyframeDepthDownsampling != 0 ||
       image_width % kKeyframeDepthDownsampling != 0) {
     return absl::InvalidArgumentError(absl::StrCat("KeyframeBufferOptions::image_height/image_width (",
@@ -101,6 +105,8 @@ absl::StatusOr<KeyframeBuffer> KeyframeBuffer::Create(const KeyframeBufferOption
     buffer.images_ = torch::zeros({cap, 3, options.image_height, options.image_width},
                                   torch::TensorOptions().device(options.device).dtype(torch::kUInt8));
     buffer.intrinsics_ = torch::zeros({cap, 4}, real);
+    buffer.prior_inverse_depths_ = torch::zeros({cap, options.depth_height(), options.depth_width()}, real);
+    buffer.prior_parameters_ = torch::full({cap, options.num_prior_parameters}, NAN, real);
     buffer.capacity_ = cap;
   } catch (const c10::Error& e) {
     return absl::InternalError(
@@ -117,6 +123,8 @@ absl::Status KeyframeBuffer::Reserve(int64_t new_capacity) {
     depth_variances_ = Regrow(depth_variances_, new_capacity, size_);
     images_ = Regrow(images_, new_capacity, size_);
     intrinsics_ = Regrow(intrinsics_, new_capacity, size_);
+    prior_inverse_depths_ = Regrow(prior_inverse_depths_, new_capacity, size_);
+    prior_parameters_ = Regrow(prior_parameters_, new_capacity, size_);
   } catch (const c10::Error& e) {
     return absl::ResourceExhaustedError(absl::StrCat("KeyframeBuffer: growing to ", new_capacity,
                                                      " keyframes failed: ", e.what_without_backtrace()));
@@ -140,6 +148,16 @@ absl::StatusOr<int64_t> KeyframeBuffer::Append(const KeyframeInput& keyframe) {
     }
     if (keyframe.depth_variance.defined()) {
       RETURN_IF_ERROR(CheckTensor(keyframe.depth_variance, "depth_variance", {h, w}, true));
+    }
+    if (keyframe.inverse_depth_prior.defined()) {
+      RETURN_IF_ERROR(CheckTensor(keyframe.inverse_depth_prior, "inverse_depth_prior", {h, w}, true));
+      if ((keyframe.inverse_depth_prior < 0).any().item<bool>()) {
+        return absl::InvalidArgumentError("KeyframeInput::inverse_depth_prior has negative values");
+      }
+    }
+    if (keyframe.normal_prior.defined()) {
+      RETURN_IF_ERROR(CheckTensor(keyframe.normal_prior, "normal_prior",
+                                  {options_.image_height, options_.image_width, 3}, true));
     }
   } catch (const c10::Error& e) {
     return absl::InvalidArgumentError(absl::StrCat("KeyframeBuffer::Append: ", e.what_without_backtrace()));
@@ -174,6 +192,20 @@ absl::StatusOr<int64_t> KeyframeBuffer::Append(const KeyframeInput& keyframe) {
     } else {
       depth_variances_[index].fill_(std::numeric_limits<double>::infinity());
     }
+    if (keyframe.inverse_depth_prior.defined()) {
+      prior_inverse_depths_[index].copy_(keyframe.inverse_depth_prior);
+    } else {
+      prior_inverse_depths_[index].zero_();
+    }
+    prior_parameters_[index].fill_(NAN);
+    torch::Tensor normals;
+    if (keyframe.normal_prior.defined()) {
+      normals = (keyframe.normal_prior.to(torch::kCPU, torch::kFloat32) * 127.0f)
+                    .round()
+                    .clamp(-127, 127)
+                    .to(torch::kInt8);
+    }
+    normal_priors_.push_back(normals);
   } catch (const c10::Error& e) {
     return absl::InvalidArgumentError(absl::StrCat("KeyframeBuffer::Append: ", e.what_without_backtrace()));
   }
@@ -200,14 +232,32 @@ absl::Status KeyframeBuffer::Remove(int64_t index) {
     ShiftDown(depth_variances_, index, size_);
     ShiftDown(images_, index, size_);
     ShiftDown(intrinsics_, index, size_);
+    ShiftDown(prior_inverse_depths_, index, size_);
+    ShiftDown(prior_parameters_, index, size_);
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("KeyframeBuffer::Remove: ", e.what_without_backtrace()));
   }
   ids_.erase(ids_.begin() + index);
   timestamps_ns_.erase(timestamps_ns_.begin() + index);
   features_.erase(features_.begin() + index);
+  normal_priors_.erase(normal_priors_.begin() + index);
   --size_;
   return absl::OkStatus();
+}
+
+int64_t KeyframeBuffer::num_depth_priors() const {
+  if (size_ == 0) return 0;
+  return (prior_inverse_depths() > 0).flatten(1).any(1).sum().item<int64_t>();
+}
+
+torch::Tensor KeyframeBuffer::normal_prior(int64_t index) const {
+  HISLAM_CHECK(index >= 0 && index < size_);
+  const torch::Tensor& stored = normal_priors_[index];
+  if (!stored.defined()) return {};
+  // Renormalised after the int8 round trip.
+  const torch::Tensor n = stored.to(torch::kFloat32);
+  const torch::Tensor norm = n.norm(2, -1, /*keepdim=*/true);
+  return torch::where(norm > 0.5f, n / norm.clamp_min(1e-6f), torch::zeros_like(n));
 }
 
 torch::Tensor KeyframeBuffer::DepthIntrinsics() const {
@@ -296,6 +346,16 @@ absl::StatusOr<KeyframeState> KeyframeBuffer::ToKeyframeState(int64_t index) con
     state.image.width = static_cast<int>(options_.image_width);
     state.image.height = static_cast<int>(options_.image_height);
     state.image.pixels.assign(rgb.data_ptr<uint8_t>(), rgb.data_ptr<uint8_t>() + rgb.numel());
+
+    const torch::Tensor prior = prior_inverse_depths_[index].to(torch::kCPU, torch::kFloat32).contiguous();
+    if ((prior > 0).any().item<bool>()) {
+      state.inverse_depth_prior.emplace(prior.data_ptr<float>(), prior.data_ptr<float>() + prior.numel());
+    }
+    const torch::Tensor normals = normal_prior(index);
+    if (normals.defined()) {
+      const torch::Tensor c = normals.contiguous();
+      state.normal_prior.emplace(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+    }
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("KeyframeBuffer::ToKeyframeState: ", e.what_without_backtrace()));
   }

@@ -40,6 +40,9 @@ struct KeyframeBufferOptions {
   // No default: must be set.
   int64_t image_height = 0;
   int64_t image_width = 0;
+  // Parameters of each keyframe's depth-prior alignment (JdsaOptions::num_parameters(): the scale nodes and
+  // the offset). Default 2 (one scale and one offset, the paper's Eq. 2).
+  int64_t num_prior_parameters = 2;
 
   absl::Status Validate() const;
   int64_t depth_height() const { return image_height / kKeyframeDepthDownsampling; }
@@ -59,6 +62,10 @@ struct KeyframeInput {
   // weight 1/variance is zero until BA provides one).
   torch::Tensor depth_variance;
   std::map<std::string, torch::Tensor> features;  // opaque cache filled by the matcher (may be empty)
+  // Optional monocular priors (HI-SLAM Eq. 2, 13). [h, w] inverse depth on the 1/8 grid, relative scale, 0 =
+  // no prior at the pixel; [H, W, 3] camera-frame unit normals at tracking resolution, zero = none.
+  torch::Tensor inverse_depth_prior;
+  torch::Tensor normal_prior;
 };
 
 // Views [end - begin, ...] of the keyframes [begin, end), sharing memory with the buffer.
@@ -101,6 +108,16 @@ class KeyframeBuffer {
   torch::Tensor depth_variances() const { return depth_variances_.narrow(0, 0, size_); }
   torch::Tensor images() const { return images_.narrow(0, 0, size_); }
   torch::Tensor intrinsics() const { return intrinsics_.narrow(0, 0, size_); }
+  // Depth priors of all keyframes (views): [size(), h, w] inverse depth, 0 where a keyframe has none, and
+  // [size(), num_prior_parameters] their alignment (scale nodes, offset; NaN until the JDSA estimates it).
+  torch::Tensor prior_inverse_depths() const { return prior_inverse_depths_.narrow(0, 0, size_); }
+  torch::Tensor prior_parameters() const { return prior_parameters_.narrow(0, 0, size_); }
+  // Number of current keyframes that have a depth prior.
+  int64_t num_depth_priors() const;
+  // The keyframe's normal prior, [H, W, 3] float32 on the host; undefined when it has none. Stored as int8
+  // (direction error under 0.5 degrees) because full-resolution float normals would be the largest part of
+  // the buffer.
+  torch::Tensor normal_prior(int64_t index) const;
   // Intrinsics of the 1/8 depth grid, [size(), 4] (a new tensor): ScaleIntrinsics(k, 1/8, 1/8).
   torch::Tensor DepthIntrinsics() const;
 
@@ -142,6 +159,10 @@ class KeyframeBuffer {
   torch::Tensor depth_variances_;  // [cap, h, w]
   torch::Tensor images_;           // [cap, 3, H, W] uint8
   torch::Tensor intrinsics_;       // [cap, 4]
+  torch::Tensor prior_inverse_depths_;  // [cap, h, w], 0 = no prior
+  torch::Tensor prior_parameters_;      // [cap, num_prior_parameters], NaN = not estimated
+  // Per keyframe [H, W, 3] int8 (n * 127) on the host, or undefined.
+  std::vector<torch::Tensor> normal_priors_;
   std::vector<int64_t> ids_;
   std::vector<int64_t> timestamps_ns_;
   std::vector<std::map<std::string, torch::Tensor>> features_;

@@ -78,6 +78,31 @@ global_shift_margin: 0.05
 global_shift_min: 2
 global_shift_min_overlap: 0.3
 
+# Monocular priors (paper Eq. 2-3; common/tracking/jdsa.h), used when hislam_run gets --priors DIR or
+# --prior-model FILE; --jdsa on|off overrides use_depth_priors. JDSA: keyframe depths and each prior's scale
+# and offset adjusted jointly with the poses fixed, alternating with the BA in every update step from
+# jdsa_first_step on (0-based; HI-SLAM2 starts at the 3rd iteration; the last step always runs it).
+# jdsa_prior_weight is alpha of Eq. 3 in the BA's scaled-information units (HI-SLAM2: 0.001 Replica, 0.01
+# ScanNet); jdsa_scale_grid_size 1 = one scale per keyframe (paper), 2 = HI-SLAM2's 2x2 bilinear grid.
+use_depth_priors: true
+jdsa_first_step: 2
+jdsa_prior_weight: 0.001
+jdsa_iterations: 1
+jdsa_scale_grid_size: 1
+# Prior folders (common/priors/monocular_priors.h): depth PNGs hold depth x prior_depth_units (any unit:
+# the scale is estimated), or inverse depth when prior_depth_is_inverse.
+prior_depth_is_inverse: false
+prior_depth_units: 1000.0
+# Prior networks (TorchScript, common/priors/prior_model.h): input size (0 x 0 = the tracking image's),
+# per-channel normalisation of the [0, 1] RGB input, and the output conventions. Defaults: Omnidata
+# (384 x 384, [-1, 1] input, depth output, normals in [0, 1]).
+prior_model_input_width: 384
+prior_model_input_height: 384
+prior_model_mean: [0.5, 0.5, 0.5]
+prior_model_stddev: [0.5, 0.5, 0.5]
+prior_model_inverse_depth: false
+prior_model_normals_in_unit_interval: true
+
 # Loop-closure backend (paper Sec. III-B; common/backend/loop_closure.h). hislam_run --loop-closure on|off
 # overrides `enabled`.
 loop_closure:

@@ -9,5 +9,5 @@ set_tests_properties(ToolsPipeline.GeneratesReadsAndEvaluatesASequence PROPERTIE
 add_test(NAME ToolsRun.TracksASequenceAndWritesItsOutputs
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_smoke_test.sh
                  $<TARGET_FILE:hislam_synth_tool> $<TARGET_FILE:hislam_run> $<TARGET_FILE:hislam_eval_tool>
-                 ${CMAKE_CURRENT_BINARY_DIR}/run_smoke)
+                 ${CMAKE_CURRENT_BINARY_DIR}/run_smoke $<TARGET_FILE:hislam_priors_tool>)
 set_tests_properties(ToolsRun.TracksASequenceAndWritesItsOutputs PROPERTIES TIMEOUT 300)

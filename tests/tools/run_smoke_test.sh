@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# usage: run_smoke_test.sh HISLAM_SYNTH HISLAM_RUN HISLAM_EVAL WORK_DIR
+# usage: run_smoke_test.sh HISLAM_SYNTH HISLAM_RUN HISLAM_EVAL WORK_DIR HISLAM_PRIORS
 # hislam_run end to end on a short generated sequence: every input frame gets a pose, the keyframe outputs and
 # summary are written, bad flags are refused. (Tracking accuracy is asserted by FrontendTest.)
 set -euo pipefail
-synth=$1 run=$2 eval=$3 work=$4
+synth=$1 run=$2 eval=$3 work=$4 priors=$5
 rm -rf "$work" && mkdir -p "$work"
 "$synth" --out "$work/seq" --frames 300 --width 256 --height 192 --seed 7 > /dev/null
 cat > "$work/fast.yaml" <<'YAML'
@@ -60,4 +60,19 @@ echo "mapper: {consistency_radius: 0}" > "$work/badcheck.yaml"
 if "$run" --dataset "$work/seq" --out "$work/x" --config "$work/badcheck.yaml" 2> "$work/badcheck.log"; then exit 1; fi
 grep -q "neighbour_radius" "$work/badcheck.log"
 if "$run" --dataset "$work/seq" --out "$work/x" --poses gt 2> /dev/null; then exit 1; fi
+# Monocular priors made from the ground truth: the JDSA runs, the prior normals reach the map, and
+# summary.json has the depth rows (aligned prior, BA only from the ablation frontend, BA + JDSA, rendered).
+"$priors" make --dataset "$work/seq" --out "$work/priors" --seed 2 > "$work/priors.log"
+grep -q '^frames 300' "$work/priors.log"
+[ -s "$work/priors/depth/frame000000.png" ] && [ -s "$work/priors/normal/frame000000.png" ]
+"$run" --dataset "$work/seq" --format replica --out "$work/jdsa" --config "$work/fast.yaml" \
+  --config "$work/map.yaml" --max-frames 24 --mesh --no-refine --priors "$work/priors" > "$work/jdsa.log"
+grep -q '^depth_l1_aligned_prior_m 0\.[0-9]* depth_l1_ba_only_m [0-9.]* depth_l1_ba_jdsa_m [0-9.]*$' "$work/jdsa.log"
+grep -q '"jdsa": true' "$work/jdsa/summary.json"
+grep -Eq '"keyframes_with_normal_prior": [1-9]' "$work/jdsa/summary.json"
+grep -Eq '"jdsa_calls": [1-9]' "$work/jdsa/summary.json"
+grep -q '"prior_failures": 0' "$work/jdsa/summary.json"
+grep -Eq '"rendered_depth_l1_m": [0-9]' "$work/jdsa/summary.json"
+if "$run" --dataset "$work/seq" --out "$work/x" --priors "$work/missing" 2> "$work/nopriors.log"; then exit 1; fi
+grep -q "not a folder" "$work/nopriors.log"
 echo "hislam_run smoke ok"

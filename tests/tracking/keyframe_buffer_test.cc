@@ -192,6 +192,50 @@ TEST_P(KeyframeBufferTest, RejectsBadInputAndOptions) {
   EXPECT_FALSE(KeyframeBuffer::Create(Options(0, 0)).ok());
 }
 
+TEST_P(KeyframeBufferTest, StoresPriorsShiftsThemOnRemovalAndExportsThem) {
+  auto buffer = KeyframeBuffer::Create(Options(2, 0));
+  ASSERT_TRUE(buffer.ok());
+  for (int n = 0; n < 3; ++n) {
+    KeyframeInput input = Input(n);
+    if (n != 1) {  // keyframe 1 has no priors
+      input.inverse_depth_prior = torch::full({kH / 8, kW / 8}, 0.1 * (n + 1), torch::kFloat32);
+      torch::Tensor normals = torch::zeros({kH, kW, 3}, torch::kFloat32);
+      normals.select(2, 2).fill_(-1.0);
+      if (n == 2) normals[0][0] = torch::tensor({0.6f, 0.0f, -0.8f});
+      input.normal_prior = normals;
+    }
+    ASSERT_TRUE(buffer->Append(input).ok());
+  }
+  EXPECT_EQ(buffer->num_depth_priors(), 2);
+  EXPECT_EQ(buffer->prior_parameters().size(1), 2);
+  EXPECT_FALSE(torch::isfinite(buffer->prior_parameters()).any().item<bool>());  // not estimated yet
+  EXPECT_FALSE(buffer->normal_prior(1).defined());
+  ASSERT_TRUE(buffer->Remove(0).ok());
+  EXPECT_EQ(buffer->num_depth_priors(), 1);
+  EXPECT_NEAR(buffer->prior_inverse_depths()[1][0][0].item<double>(), 0.3, 1e-6);
+  const torch::Tensor normals = buffer->normal_prior(1);
+  ASSERT_TRUE(normals.defined());
+  // int8 storage: directions within half a degree, unit length.
+  EXPECT_NEAR(normals[0][0][0].item<double>(), 0.6, 0.005);
+  EXPECT_NEAR(normals[0][0].norm().item<double>(), 1.0, 1e-5);
+  auto states = buffer->ToKeyframeStates();
+  ASSERT_TRUE(states.ok());
+  EXPECT_FALSE((*states)[0].inverse_depth_prior.has_value());
+  EXPECT_FALSE((*states)[0].normal_prior.has_value());
+  ASSERT_TRUE((*states)[1].inverse_depth_prior.has_value());
+  EXPECT_NEAR((*states)[1].inverse_depth_prior->at(0), 0.3, 1e-6);
+  ASSERT_TRUE((*states)[1].normal_prior.has_value());
+  EXPECT_EQ((*states)[1].normal_prior->size(), static_cast<size_t>(kH * kW * 3));
+
+  KeyframeInput negative = Input(5);
+  negative.inverse_depth_prior = torch::full({kH / 8, kW / 8}, -1.0, torch::kFloat32);
+  EXPECT_EQ(buffer->Append(negative).status().code(), absl::StatusCode::kInvalidArgument);
+  KeyframeInput wrong = Input(5);
+  wrong.normal_prior = torch::zeros({kH, kW}, torch::kFloat32);
+  EXPECT_EQ(buffer->Append(wrong).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(buffer->size(), 2);
+}
+
 INSTANTIATE_TEST_SUITE_P(Devices, KeyframeBufferTest, ::testing::Values(false, true),
                          [](const ::testing::TestParamInfo<bool>& info) {
                            return info.param ? "Cuda" : "Cpu";

@@ -22,6 +22,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <CLI/CLI.hpp>
+#include <array>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -38,11 +39,15 @@
 #include "common/core/status_macros.h"
 #include "common/core/timer.h"
 #include "common/datasets/dataset_factory.h"
+#include "common/eval/trajectory_metrics.h"
 #include "common/io/image_codec.h"
 #include "common/io/ply_io.h"
 #include "common/io/trajectory_io.h"
+#include "common/priors/monocular_priors.h"
+#include "common/priors/prior_model.h"
 #include "common/tracking/correlation_matcher.h"
 #include "common/tracking/frontend.h"
+#include "tools/run/keyframe_depth_evaluation.h"
 #include "tools/run/run_mapping.h"
 
 namespace hislam {
@@ -56,6 +61,8 @@ struct RunConfig {
   // Run the backend in the frontend's thread after every keyframe (reproducible) instead of beside it.
   bool loop_closure_synchronous = false;
   LoopClosureOptions loops;
+  PriorFolderOptions prior_folder;  // how --priors DIR is read
+  PriorModelOptions prior_model;    // how --prior-model FILE is run
 };
 
 // The `loop_closure:` section (deploy/config/tracker_default.yaml).
@@ -213,6 +220,26 @@ absl::Status LoadConfig(const std::string& path, RunConfig* config) {
       {"retrack_passes", [&](const YAML::Node& v) { f.retrack_passes = v.as<int>(); }},
       {"pose_only_iterations", [&](const YAML::Node& v) { f.pose_only_iterations = v.as<int>(); }},
       {"pose_only_rematches", [&](const YAML::Node& v) { f.pose_only_rematches = v.as<int>(); }},
+      {"use_depth_priors", [&](const YAML::Node& v) { f.use_depth_priors = v.as<bool>(); }},
+      {"jdsa_first_step", [&](const YAML::Node& v) { f.jdsa_first_step = v.as<int>(); }},
+      {"jdsa_prior_weight", [&](const YAML::Node& v) { f.jdsa.prior_weight = v.as<double>(); }},
+      {"jdsa_iterations", [&](const YAML::Node& v) { f.jdsa.iterations = v.as<int>(); }},
+      {"jdsa_scale_grid_size", [&](const YAML::Node& v) { f.jdsa.scale_grid_size = v.as<int>(); }},
+      {"prior_depth_is_inverse",
+       [&](const YAML::Node& v) { config->prior_folder.inverse_depth = v.as<bool>(); }},
+      {"prior_depth_units", [&](const YAML::Node& v) { config->prior_folder.depth_units = v.as<double>(); }},
+      {"prior_model_input_width",
+       [&](const YAML::Node& v) { config->prior_model.input_width = v.as<int>(); }},
+      {"prior_model_input_height",
+       [&](const YAML::Node& v) { config->prior_model.input_height = v.as<int>(); }},
+      {"prior_model_mean",
+       [&](const YAML::Node& v) { config->prior_model.mean = v.as<std::array<double, 3>>(); }},
+      {"prior_model_stddev",
+       [&](const YAML::Node& v) { config->prior_model.stddev = v.as<std::array<double, 3>>(); }},
+      {"prior_model_inverse_depth",
+       [&](const YAML::Node& v) { config->prior_model.inverse_depth_output = v.as<bool>(); }},
+      {"prior_model_normals_in_unit_interval",
+       [&](const YAML::Node& v) { config->prior_model.normals_in_unit_interval = v.as<bool>(); }},
   };
   const std::map<std::string, DenseBaOptions::RobustLoss> robust_losses = {
       {"none", DenseBaOptions::RobustLoss::kNone},
@@ -346,25 +373,45 @@ int RunGroundTruthMapping(DatasetReader& reader, const Prepare& prepare, const P
 int Run(const std::string& dataset, const std::string& format, const std::string& calib,
         const std::string& out_dir, const std::vector<std::string>& config_paths,
         const std::string& device_text, int64_t max_frames, int stride, bool refine, bool mesh, bool gt_poses,
-        bool gt_depth, const std::string& loop_closure) {
+        bool gt_depth, const std::string& loop_closure, const std::string& priors_dir,
+        const std::string& prior_model_path, const std::string& jdsa, const std::string& depth_ablation) {
   RunConfig config;
   for (const std::string& config_path : config_paths) {  // later files override earlier ones
     if (absl::Status status = LoadConfig(config_path, &config); !status.ok()) return Fail(status);
   }
   if (!loop_closure.empty()) config.loop_closure = loop_closure == "on";
+  if (!jdsa.empty()) config.frontend.use_depth_priors = jdsa == "on";
+  if (!priors_dir.empty() && !prior_model_path.empty()) {
+    return Fail(absl::InvalidArgumentError("--priors and --prior-model exclude each other"));
+  }
+  const bool with_priors = !priors_dir.empty() || !prior_model_path.empty();
+  if (!priors_dir.empty()) {
+    if (absl::Status s = config.prior_folder.Validate(); !s.ok()) return Fail(s);
+    if (!std::filesystem::is_directory(priors_dir)) {
+      return Fail(absl::NotFoundError("--priors " + priors_dir + ": not a folder"));
+    }
+  }
   if (config.loop_closure) {
     if (absl::Status s = config.loops.Validate(); !s.ok()) return Fail(s);
   }
   absl::StatusOr<torch::Device> device = ParseDevice(device_text);
   if (!device.ok()) return Fail(device.status());
   config.frontend.device = *device;
+  config.prior_model.device = *device;
+  std::unique_ptr<PriorModel> prior_model;
+  if (!prior_model_path.empty()) {
+    absl::StatusOr<std::unique_ptr<PriorModel>> loaded =
+        PriorModel::Load(prior_model_path, config.prior_model);
+    if (!loaded.ok()) return Fail(loaded.status());
+    prior_model = *std::move(loaded);
+  }
 
   DatasetOptions dataset_options;
   dataset_options.calibration_path = calib;
   dataset_options.max_frames = max_frames;
   dataset_options.stride = stride;
-  // Monocular tracking; the depth is read only for the map's ground-truth input and its evaluation.
-  dataset_options.load_depth = mesh;
+  // Monocular tracking; the depth is read only for the map's ground-truth input and the evaluations.
+  dataset_options.load_depth = mesh || with_priors;
   if ((gt_poses || gt_depth) && !mesh) {
     return Fail(absl::InvalidArgumentError("--poses gt / --depth gt feed the map: they need --mesh"));
   }
@@ -430,6 +477,52 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   auto frontend_or = Frontend::Create(config.frontend, *tracking_calibration);
   if (!frontend_or.ok()) return Fail(frontend_or.status());
   Frontend& frontend = **frontend_or;
+
+  // Monocular priors (--priors DIR): read when a frame becomes a keyframe, brought to the tracking
+  // resolution with the image's resize. With the JDSA on, a second frontend without it tracks the same
+  // frames (--depth-ablation, default on) so that summary.json has the paper's "BA only" row beside
+  // "BA + JDSA" (Tab. V); it has no loop closure and no map.
+  if (with_priors && undistortion) {
+    return Fail(absl::UnimplementedError(
+        "--priors with a distorted calibration: undistort the images and priors first"));
+  }
+  const bool ablation_wanted = depth_ablation.empty() ? true : depth_ablation == "on";
+  std::unique_ptr<Frontend> ablation;
+  if (with_priors && ablation_wanted && config.frontend.use_depth_priors) {
+    FrontendOptions ba_only = config.frontend;
+    ba_only.use_depth_priors = false;
+    auto ablation_or = Frontend::Create(ba_only, *tracking_calibration);
+    if (!ablation_or.ok()) return Fail(ablation_or.status());
+    ablation = *std::move(ablation_or);
+  }
+  auto prior_source = [&](const Frame& frame, const RgbImage& tracking_image) -> PriorSource {
+    if (!with_priors) return nullptr;
+    const std::string stem = std::filesystem::path(frame.source).stem().string();
+    const int64_t index = frame.index;
+    // Both frontends may ask for the same frame: read (or predict) it once.
+    auto cache = std::make_shared<std::optional<absl::StatusOr<MonocularPriors>>>();
+    std::shared_ptr<const RgbImage> image =
+        prior_model != nullptr ? std::make_shared<const RgbImage>(tracking_image) : nullptr;
+    return [&, stem, index, cache, image]() -> absl::StatusOr<MonocularPriors> {
+      if (!cache->has_value()) {
+        absl::StatusOr<MonocularPriors> read =
+            prior_model != nullptr ? prior_model->Predict(*image)
+                                   : ReadPriorFolderFrame(priors_dir, stem, index, config.prior_folder);
+        if (read.ok() && prior_model == nullptr) read = ApplyResize(*read, *geometry);
+        if (!read.ok()) {
+          read = absl::Status(read.status().code(),
+                              absl::StrCat("priors of ", stem, ": ", read.status().message()));
+        }
+        *cache = std::move(read);
+      }
+      return **cache;
+    };
+  };
+  // Ground truth for the keyframe depth evaluation (with priors): poses of every frame, depth of the
+  // keyframes of either frontend and of the last frame (which Finish may promote).
+  Trajectory ground_truth;
+  std::map<int64_t, DepthImage> keyframe_ground_truth_depth;
+  std::optional<DepthImage> last_depth;
 
   // Per-frame log (frames.tsv): what the motion filter saw and what the frontend decided, for diagnosis.
   std::filesystem::create_directories(out_dir);
@@ -524,6 +617,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   Timer timer;
   int64_t frames = 0;
   RgbImage last_image;  // the last tracked frame (Frontend::Finish may make it a keyframe)
+  PriorSource last_priors;
   while (true) {
     auto next = reader.Next();
     if (!next.ok()) return Fail(next.status());
@@ -532,10 +626,29 @@ int Run(const std::string& dataset, const std::string& format, const std::string
     absl::StatusOr<RgbImage> resized = prepare(std::move(frame.rgb));
     if (!resized.ok()) return Fail(resized.status());
     Timer frame_timer;
-    absl::StatusOr<TrackResult> result = frontend.Track(frame.timestamp_ns, *resized);
+    const PriorSource priors = prior_source(frame, *resized);
+    absl::StatusOr<TrackResult> result = frontend.Track(frame.timestamp_ns, *resized, priors);
     if (!result.ok()) {
       return Fail(
           absl::Status(result.status().code(), absl::StrCat(frame.source, ": ", result.status().message())));
+    }
+    if (with_priors) {
+      bool keyframe = result->is_keyframe;
+      if (ablation != nullptr) {
+        absl::StatusOr<TrackResult> other = ablation->Track(frame.timestamp_ns, *resized, priors);
+        if (!other.ok()) {
+          return Fail(absl::Status(other.status().code(), absl::StrCat(frame.source, " (BA-only ablation): ",
+                                                                       other.status().message())));
+        }
+        keyframe = keyframe || other->is_keyframe;
+      }
+      if (frame.world_from_camera.has_value())
+        ground_truth.push_back({frame.timestamp_ns, *frame.world_from_camera});
+      absl::StatusOr<std::optional<DepthImage>> depth = prepare_depth(frame.depth);
+      if (!depth.ok()) return Fail(depth.status());
+      last_depth = *depth;
+      if (keyframe && depth->has_value()) keyframe_ground_truth_depth[frame.timestamp_ns] = **depth;
+      last_priors = priors;
     }
     if (mapping != nullptr) {
       // Only keyframes keep their ground-truth depth: undistort and resize just those.
@@ -568,8 +681,14 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   // non-keyframe is tracked again against the final keyframes around it. Not counted in fps (the online
   // poses were already produced).
   Timer global_ba_timer;
-  if (absl::Status s = frontend.Finish(&last_image); !s.ok()) return Fail(s);
+  if (absl::Status s = frontend.Finish(&last_image, last_priors); !s.ok()) return Fail(s);
   const double global_ba_seconds = global_ba_timer.ElapsedSeconds();
+  if (ablation != nullptr) {
+    if (absl::Status s = ablation->Finish(&last_image, last_priors); !s.ok()) return Fail(s);
+  }
+  if (with_priors && last_depth.has_value() && frontend.num_frames() > 0) {
+    keyframe_ground_truth_depth[frontend.FullTrajectory().back().timestamp_ns] = *last_depth;
+  }
   double refine_seconds = 0.0;
   if (refine) {
     Timer refine_timer;
@@ -612,6 +731,50 @@ int Run(const std::string& dataset, const std::string& format, const std::string
     mapping_json = *written;
   }
   const FrontendStats& stats = frontend.stats();
+  std::string priors_json;
+  if (with_priors) {
+    // HI-SLAM Tab. V's depth rows: aligned prior, BA only, BA + JDSA (rendered: mapping's
+    // rendered_depth_l1_m).
+    auto json = [](double value) {
+      return value >= 0.0 ? absl::StrFormat("%.5f", value) : std::string("null");
+    };
+    double aligned_prior = -1.0, oracle_prior = -1.0, ba_only = -1.0, ba_jdsa = -1.0, ate = -1.0,
+           ba_only_ate = -1.0;
+    absl::StatusOr<KeyframeDepthEvaluation> evaluated =
+        EvaluateKeyframeDepths(frontend, keyframe_ground_truth_depth, ground_truth);
+    if (!evaluated.ok()) {
+      std::fprintf(stderr, "hislam_run: keyframe depth evaluation: %s\n",
+                   evaluated.status().ToString().c_str());
+    } else {
+      aligned_prior = evaluated->aligned_prior_l1_m;
+      oracle_prior = evaluated->oracle_prior_l1_m;
+      (config.frontend.use_depth_priors ? ba_jdsa : ba_only) = evaluated->estimate_l1_m;
+      ate = evaluated->keyframe_ate_m;
+    }
+    if (ablation != nullptr) {
+      absl::StatusOr<KeyframeDepthEvaluation> other =
+          EvaluateKeyframeDepths(*ablation, keyframe_ground_truth_depth, ground_truth);
+      if (other.ok()) {
+        ba_only = other->estimate_l1_m;
+        ba_only_ate = other->keyframe_ate_m;
+      }
+    }
+    priors_json = absl::StrFormat(
+        ",\n  \"priors\": \"%s\",\n  \"jdsa\": %s,\n  \"keyframes_with_depth_prior\": %d,\n"
+        "  \"keyframes_with_normal_prior\": %d,\n  \"prior_failures\": %d,\n  \"last_prior_error\": \"%s\",\n"
+        "  \"jdsa_calls\": %d,\n  \"jdsa_ms\": %.1f,\n  \"depth_l1_aligned_prior_m\": %s,\n"
+        "  \"depth_l1_prior_aligned_to_ground_truth_m\": %s,\n"
+        "  \"depth_l1_ba_only_m\": %s,\n  \"depth_l1_ba_jdsa_m\": %s,\n  \"keyframe_ate_m\": %s,\n"
+        "  \"ba_only_keyframe_ate_m\": %s,\n  \"ba_only_keyframes\": %d",
+        priors_dir.empty() ? prior_model_path : priors_dir,
+        config.frontend.use_depth_priors ? "true" : "false", stats.keyframes_with_depth_prior,
+        stats.keyframes_with_normal_prior, stats.prior_failures,
+        absl::StrReplaceAll(stats.last_prior_error, {{"\"", "'"}, {"\\", "/"}}), stats.jdsa_calls,
+        stats.jdsa_ms, json(aligned_prior), json(oracle_prior), json(ba_only), json(ba_jdsa), json(ate),
+        json(ba_only_ate), ablation != nullptr ? ablation->num_keyframes() : 0);
+    std::printf("depth_l1_aligned_prior_m %s depth_l1_ba_only_m %s depth_l1_ba_jdsa_m %s\n",
+                json(aligned_prior).c_str(), json(ba_only).c_str(), json(ba_jdsa).c_str());
+  }
   std::ofstream summary(out_dir + "/summary.json");
   summary << absl::StrFormat(
       "{\n  \"dataset\": \"%s\",\n  \"device\": \"%s\",\n  \"width\": %d,\n  \"height\": %d,\n"
@@ -620,13 +783,14 @@ int Run(const std::string& dataset, const std::string& format, const std::string
       "\"matcher_ms\": %.1f,\n  \"ba_ms\": "
       "%.1f,\n  \"total_ms\": %.1f,\n  \"two_view_init\": %s,\n  \"two_view_init_message\": \"%s\",\n"
       "  \"loop_closure\": %s,\n  \"loops_accepted\": %d,\n  \"pgba_runs\": %d,\n  \"pgba_seconds\": "
-      "%.3f%s\n}\n",
+      "%.3f%s%s\n}\n",
       dataset, device->str(), tracking_calibration->width, tracking_calibration->height, frames,
       frontend.num_keyframes(), seconds, frames / seconds, global_ba_seconds, refine_seconds,
       stats.motion_filter_ms, stats.matcher_ms, stats.ba_ms, stats.total_ms,
       stats.two_view_init_used ? "true" : "false",
       absl::StrReplaceAll(stats.two_view_init_message, {{"\"", "'"}, {"\\", "/"}}),
-      config.loop_closure ? "true" : "false", loops_accepted, pgba_runs, pgba_seconds, mapping_json);
+      config.loop_closure ? "true" : "false", loops_accepted, pgba_runs, pgba_seconds, priors_json,
+      mapping_json);
   std::printf("run_frames %lld keyframes %lld seconds %.3f fps %.3f out %s\n", static_cast<long long>(frames),
               static_cast<long long>(frontend.num_keyframes()), seconds, frames / seconds, out_dir.c_str());
   return 0;
@@ -642,7 +806,7 @@ int main(int argc, char** argv) {
   int64_t max_frames = -1;
   int stride = 1;
   bool no_refine = false, mesh = false;
-  std::string poses = "tracker", depth = "tracker", loop_closure;
+  std::string poses = "tracker", depth = "tracker", loop_closure, priors, prior_model, jdsa, depth_ablation;
   app.add_option("--dataset", dataset, "dataset folder or video file")->required();
   app.add_option("--format", format, "auto|replica|tum|scannet|folder|video")->capture_default_str();
   app.add_option("--calib", calib, "calib.txt overriding the dataset's intrinsics");
@@ -666,7 +830,21 @@ int main(int argc, char** argv) {
                  "on|off: loop detection and Sim(3) PGBA beside the tracker (default: the YAML's "
                  "loop_closure.enabled, on)")
       ->check(CLI::IsMember({"on", "off"}));
+  app.add_option("--priors", priors,
+                 "prior folder: depth/<stem>.png|npy and normal/<stem>.png|npy per frame "
+                 "(common/priors/monocular_priors.h)");
+  app.add_option("--prior-model", prior_model,
+                 "TorchScript prior network (common/priors/prior_model.h; README: exporting Omnidata); its "
+                 "input settings are the YAML's prior_model_* keys");
+  app.add_option("--jdsa", jdsa,
+                 "on|off: joint depth and scale adjustment with the depth priors (default: "
+                 "the YAML's use_depth_priors, on)")
+      ->check(CLI::IsMember({"on", "off"}));
+  app.add_option("--depth-ablation", depth_ablation,
+                 "on|off: with --priors and the JDSA on, also track without the JDSA for the BA-only depth "
+                 "row of summary.json (default on)")
+      ->check(CLI::IsMember({"on", "off"}));
   CLI11_PARSE(app, argc, argv);
   return hislam::Run(dataset, format, calib, out_dir, config, device, max_frames, stride, !no_refine, mesh,
-                     poses == "gt", depth == "gt", loop_closure);
+                     poses == "gt", depth == "gt", loop_closure, priors, prior_model, jdsa, depth_ablation);
 }

@@ -125,6 +125,12 @@ absl::Status RunMapping::SyncFromFrontend(const Frontend& frontend,
                                      ? *truth->world_from_camera
                                      : Transform(to_map, s.world_from_camera);
     keyframe.image = RgbImageToTensor(s.image);
+    if (s.normal_prior.has_value()) {
+      keyframe.normal_prior =
+          torch::from_blob(const_cast<float*>(s.normal_prior->data()),
+                           {s.calibration.height, s.calibration.width, 3}, torch::kFloat32)
+              .clone();
+    }
     if (options_.ground_truth_depth && truth != nullptr && !truth->depth.empty()) {
       keyframe.depth = DepthImageToTensor(truth->depth);
     } else {
