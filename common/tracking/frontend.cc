@@ -379,7 +379,7 @@ absl::Status Frontend::TrackAgainstKeyframes(int64_t first, int64_t second, int 
   for (int64_t k = 0; k < count; ++k) {
     // Degenerate frames (no confident match to either keyframe, or too few matched pixels to trust the
     // fit) keep their first estimate.
-    const bool finite = all[2 + k].translation().allFinite() && all[2 + k].rotation().Log().allFinite();
+    const bool finite = all[2 + k].AllFinite();
     const bool supported = std::isfinite(support[k]) && support[k] >= min_support;
     const Se3d& pose = finite && supported ? all[2 + k] : before[2 + k];
     FrameRecord& record = frames_[(*frames)[k].record];

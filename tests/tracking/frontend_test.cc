@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <memory>
 #include <vector>
 
@@ -19,7 +20,7 @@ namespace {
 constexpr int kWidth = 256;
 constexpr int kHeight = 192;
 
-bool Finite(const Se3d& pose) { return pose.translation().allFinite() && pose.rotation().Log().allFinite(); }
+bool Finite(const Se3d& pose) { return pose.AllFinite(); }
 
 // A short arc (the first frames of a one-loop path around the room) with plenty of texture.
 std::unique_ptr<SyntheticSequence> MakeSequence(int loop_frames) {
@@ -315,6 +316,114 @@ TEST(FrontendTest, SnapshotsAndAppliesAWorldCorrectionToEveryPose) {
 }
 
 // On CPU, and on CUDA when available (device-agnostic frontend).
+// A monocular prior as the JDSA sees one: the frame's true inverse depth with a per-frame scale and offset
+// and a smooth 3 % ripple, prior = (1 / depth - offset) / scale * (1 + ripple).
+MonocularPriors DistortedPrior(const DepthImage& depth, int frame) {
+  const double scale = 0.6 + 0.35 * (frame % 5), offset = 0.02 * ((frame % 3) - 1);
+  MonocularPriors priors;
+  priors.width = depth.width;
+  priors.height = depth.height;
+  priors.inverse_depth.assign(priors.PixelCount(), 0.0f);
+  for (int y = 0; y < depth.height; ++y) {
+    for (int x = 0; x < depth.width; ++x) {
+      const float z = depth.at(x, y);
+      if (!(z > 0)) continue;
+      const double ripple = 0.03 * std::sin(0.05 * x + 0.3 * frame) * std::cos(0.04 * y);
+      const double value = (1.0 / z - offset) / scale * (1.0 + ripple);
+      if (value > 0)
+        priors.inverse_depth[static_cast<size_t>(y) * depth.width + x] = static_cast<float>(value);
+    }
+  }
+  return priors;
+}
+
+// Mean |depth - truth| (metres, the keyframe trajectory's Sim(3) scale, depths clamped to 10 m) of the
+// keyframes' 1/8-grid depths, truth at each grid pixel's centre (8 x + 3.5, 8 y + 3.5).
+double KeyframeDepthL1(const Frontend& frontend, const Trajectory& reference,
+                       const std::map<int64_t, DepthImage>& truth) {
+  auto alignment = EvaluateTrajectory(reference, frontend.KeyframeTrajectory());
+  EXPECT_TRUE(alignment.ok()) << alignment.status();
+  if (!alignment.ok()) return INFINITY;
+  const torch::Tensor disps =
+      frontend.buffer().inverse_depths().to(torch::kCPU, torch::kFloat64).contiguous();
+  double sum = 0.0;
+  int64_t count = 0;
+  for (int64_t k = 0; k < frontend.num_keyframes(); ++k) {
+    const DepthImage& depth = truth.at(frontend.buffer().timestamps_ns()[k]);
+    const torch::Tensor row = disps[k];
+    auto d = row.accessor<double, 2>();
+    for (int64_t y = 0; y < disps.size(1); ++y) {
+      for (int64_t x = 0; x < disps.size(2); ++x) {
+        const double z = 0.25 * (depth.at(8 * x + 3, 8 * y + 3) + depth.at(8 * x + 4, 8 * y + 3) +
+                                 depth.at(8 * x + 3, 8 * y + 4) + depth.at(8 * x + 4, 8 * y + 4));
+        if (!(z > 0) || !(d[y][x] > 0)) continue;
+        sum += std::abs(std::min(alignment->scale() / d[y][x], 10.0) - z);
+        ++count;
+      }
+    }
+  }
+  return count > 0 ? sum / count : INFINITY;
+}
+
+TEST(FrontendTest, JdsaWithDepthPriorsLowersKeyframeDepthErrorOnTexturelessSurfaces) {
+  constexpr int kFrames = 30;
+  SynthOptions synth;
+  synth.seed = 7;
+  synth.num_frames = 300;
+  synth.camera.width = kWidth;
+  synth.camera.height = kHeight;
+  synth.scene.texel_size_m = 0.01;
+  synth.scene.textureless_fraction = 0.4;
+  auto sequence = SyntheticSequence::Create(synth);
+  ASSERT_TRUE(sequence.ok()) << sequence.status();
+  FrontendOptions options = FastOptions();
+  options.init_iterations = 8;  // the JDSA joins the initialisation from its 3rd step
+  std::unique_ptr<Frontend> frontends[2];
+  for (int jdsa = 0; jdsa < 2; ++jdsa) {
+    options.use_depth_priors = jdsa == 1;
+    auto frontend = Frontend::Create(options, (*sequence)->calibration());
+    ASSERT_TRUE(frontend.ok()) << frontend.status();
+    frontends[jdsa] = std::move(*frontend);
+  }
+  Trajectory reference;
+  std::map<int64_t, DepthImage> truth;
+  RgbImage last;
+  PriorSource last_priors;
+  for (int i = 0; i < kFrames; ++i) {
+    auto frame = (*sequence)->RenderFrame(i);
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    const DepthImage depth = frame->depth;
+    const PriorSource priors = [depth, i]() -> absl::StatusOr<MonocularPriors> {
+      return DistortedPrior(depth, i);
+    };
+    for (auto& frontend : frontends)
+      ASSERT_TRUE(frontend->Track(frame->timestamp_ns, frame->rgb, priors).ok());
+    reference.push_back({frame->timestamp_ns, frame->world_from_camera});
+    truth[frame->timestamp_ns] = frame->depth;
+    last = frame->rgb;
+    last_priors = priors;
+  }
+  for (auto& frontend : frontends) ASSERT_TRUE(frontend->Finish(&last, last_priors).ok());
+  const FrontendStats& stats = frontends[1]->stats();
+  EXPECT_EQ(stats.keyframes_with_depth_prior, stats.keyframes_added);
+  EXPECT_EQ(stats.prior_failures, 0) << stats.last_prior_error;
+  EXPECT_GT(stats.jdsa_calls, 0);
+  EXPECT_EQ(frontends[0]->stats().jdsa_calls, 0);
+  // The prior scales were estimated for every keyframe.
+  EXPECT_TRUE(torch::isfinite(frontends[1]->buffer().prior_parameters()).all().item<bool>());
+
+  const double ba_only = KeyframeDepthL1(*frontends[0], reference, truth);
+  const double with_jdsa = KeyframeDepthL1(*frontends[1], reference, truth);
+  auto ate_ba = EvaluateTrajectory(reference, frontends[0]->KeyframeTrajectory());
+  auto ate_jdsa = EvaluateTrajectory(reference, frontends[1]->KeyframeTrajectory());
+  ASSERT_TRUE(ate_ba.ok() && ate_jdsa.ok());
+  std::printf("jdsa: keyframe depth L1 BA only %.4f m, BA + JDSA %.4f m; keyframe ATE %.4f m / %.4f m\n",
+              ba_only, with_jdsa, ate_ba->ate_m.rmse, ate_jdsa->ate_m.rmse);
+  // The bounds: depth L1 at most 0.8 x BA only, ATE not worse (within 2 mm of noise).
+  EXPECT_LT(with_jdsa, 0.8 * ba_only);
+  EXPECT_LT(ate_jdsa->ate_m.rmse, ate_ba->ate_m.rmse + 0.002);
+}
+
 TEST(FrontendTest, KeepsPosesFiniteOnBlackAndRepeatedFrames) {
   auto sequence = MakeSequence(300);
   ASSERT_NE(sequence, nullptr);
