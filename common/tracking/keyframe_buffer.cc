@@ -350,6 +350,11 @@ absl::StatusOr<KeyframeState> KeyframeBuffer::ToKeyframeState(int64_t index) con
     const torch::Tensor prior = prior_inverse_depths_[index].to(torch::kCPU, torch::kFloat32).contiguous();
     if ((prior > 0).any().item<bool>()) {
       state.inverse_depth_prior.emplace(prior.data_ptr<float>(), prior.data_ptr<float>() + prior.numel());
+      const torch::Tensor alignment = prior_parameters_[index].to(torch::kCPU, torch::kFloat32).contiguous();
+      if (torch::isfinite(alignment).all().item<bool>()) {
+        state.prior_alignment.assign(alignment.data_ptr<float>(),
+                                     alignment.data_ptr<float>() + alignment.numel());
+      }
     }
     const torch::Tensor normals = normal_prior(index);
     if (normals.defined()) {

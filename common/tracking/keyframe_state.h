@@ -41,6 +41,9 @@ struct KeyframeState {
   // because that is where JDSA (HI-SLAM Eq. 3-4) compares it with the BA depth. Relative: its scale and
   // offset are unknown and are not applied here. depth_width * depth_height values.
   std::optional<std::vector<float>> inverse_depth_prior;
+  // The JDSA's alignment of that prior (Eq. 2: the scale nodes of its grid, row-major, then the offset), in
+  // the map's current scale; empty until the JDSA has estimated it.
+  std::vector<float> prior_alignment;
 
   // Monocular normal prior (HI-SLAM Eq. 13) at tracking resolution, because the mapper supervises rendered
   // normals per image pixel: camera-frame unit normals, 3 floats (x, y, z) per pixel, row-major,

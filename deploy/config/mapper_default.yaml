@@ -62,6 +62,9 @@ mapper:
   # the check, 3.37 cm with it; precision 81.8 -> 88.6 %; completion ratio of the observed ground truth
   # 66.0 -> 52.8 % (the dropped depths leave holes).
   max_relative_depth_variance: 4.0
+  # With depth priors, a depth within prior_agreement (relative) of its JDSA-aligned prior is kept whatever
+  # its BA variance (a texture-less pixel the prior placed; 0: no exception).
+  prior_agreement: 0.05
   consistency_radius: 2
   consistency_max_relative_difference: 0.1
   consistency_min_views: 1

@@ -150,6 +150,7 @@ absl::Status LoadMapperConfig(const std::string& path, const YAML::Node& node, R
       {"seed", [&](const YAML::Node& v) { m.seed = v.as<uint64_t>(); }},
       {"max_relative_depth_variance",
        [&](const YAML::Node& v) { mapping->max_relative_depth_variance = v.as<double>(); }},
+      {"prior_agreement", [&](const YAML::Node& v) { mapping->prior_agreement = v.as<double>(); }},
       {"nominal_median_depth_m",
        [&](const YAML::Node& v) { mapping->nominal_median_depth_m = v.as<double>(); }},
       {"consistency_radius",

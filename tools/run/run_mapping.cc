@@ -14,6 +14,7 @@
 #include "common/core/timer.h"
 #include "common/geometry/umeyama.h"
 #include "common/mapping/depth_consistency.h"
+#include "common/tracking/jdsa.h"
 
 namespace hislam {
 namespace {
@@ -148,8 +149,21 @@ absl::Status RunMapping::SyncFromFrontend(const Frontend& frontend,
         const torch::Tensor finite = torch::isfinite(variance) & (variance > 0);
         if (finite.any().item<bool>()) {
           const double median = variance.masked_select(finite).median().item<double>();
-          const torch::Tensor uncertain =
+          torch::Tensor uncertain =
               finite.logical_not() | (variance > options_.max_relative_depth_variance * median);
+          if (options_.prior_agreement > 0.0 && s.inverse_depth_prior.has_value() &&
+              !s.prior_alignment.empty()) {
+            const torch::Tensor prior = torch::from_blob(const_cast<float*>(s.inverse_depth_prior->data()),
+                                                         {1, s.depth_height, s.depth_width}, torch::kFloat32);
+            const torch::Tensor alignment =
+                torch::from_blob(const_cast<float*>(s.prior_alignment.data()),
+                                 {1, static_cast<int64_t>(s.prior_alignment.size())}, torch::kFloat32);
+            const torch::Tensor aligned = AlignedPriorInverseDepths(prior, alignment)[0];
+            const torch::Tensor agrees =
+                (prior[0] > 0) & (aligned > 0) &
+                ((inverse - aligned).abs() <= options_.prior_agreement * aligned.abs());
+            uncertain = uncertain & agrees.logical_not();
+          }
           depth.depth.masked_fill_(uncertain, 0.0f);
         }
       }

@@ -47,6 +47,11 @@ struct RunMappingOptions {
   // Tracker depths whose BA variance exceeds this multiple of the keyframe's median variance are not mapped
   // (texture-less or barely observed pixels, whose inverse depth the BA leaves near its start). 0: keep all.
   double max_relative_depth_variance = 4.0;
+  // ... except where the keyframe has a JDSA-aligned depth prior that agrees with the depth within this
+  // relative difference (0: no exception). Why: a texture-less pixel's BA variance stays high even when the
+  // JDSA has placed it on the prior (the prior's information alpha is small next to a matched pixel's), so
+  // the variance rule alone would drop exactly the depths the prior recovered.
+  double prior_agreement = 0.05;
   // Tracker depths that the neighbouring keyframes do not confirm are not mapped either
   // (common/mapping/depth_consistency.h; min_consistent_views 0 maps them all). Ground-truth depths are
   // never filtered.
