@@ -14,6 +14,7 @@
 #include "common/geometry/se3.h"
 #include "common/synth/sequence.h"
 #include "common/synth/synth_options.h"
+#include "tests/test_util/synth_inverse_depth.h"
 
 namespace hislam {
 namespace {
@@ -34,7 +35,7 @@ constexpr double kTrueOffset[kFrames] = {0.05, -0.03, 0.0, 0.08};
 struct Scene {
   PinholeIntrinsics k8;
   std::vector<Se3d> camera_from_world;
-  std::vector<std::vector<double>> depth;  // [frame][y * kW + x] at the 1/8 pixel centres
+  std::vector<std::vector<double>> depth;  // [frame][y * kW + x] along the rays of the 1/8 pixel centres
 };
 
 const Scene& GroundTruth() {
@@ -53,16 +54,10 @@ const Scene& GroundTruth() {
       auto frame = (*sequence)->RenderFrame(2 * f);
       HISLAM_CHECK_MSG(frame.ok(), frame.status().ToString().c_str());
       s->camera_from_world.push_back(frame->world_from_camera.Inverse());
+      const torch::Tensor inverse =
+          testing::GroundTruthInverseDepth8(**sequence, frame->world_from_camera, kH, kW);
       std::vector<double> d(kW * kH);
-      for (int y = 0; y < kH; ++y) {
-        for (int x = 0; x < kW; ++x) {
-          double sum = 0;
-          for (int dy = 3; dy <= 4; ++dy) {
-            for (int dx = 3; dx <= 4; ++dx) sum += frame->depth.at(8 * x + dx, 8 * y + dy);
-          }
-          d[y * kW + x] = sum / 4;
-        }
-      }
+      for (int p = 0; p < kW * kH; ++p) d[p] = 1.0 / inverse.view({-1})[p].item<double>();
       s->depth.push_back(d);
     }
     return s;
