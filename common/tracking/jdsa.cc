@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -105,9 +106,11 @@ absl::Status JointDepthScaleAdjust(const DenseBaProblem& problem, const JdsaPrio
   }
   try {
     // The BA's own validation of the reprojection problem (shapes, indices, intrinsics).
-    DenseBaLinearization check;
-    RETURN_IF_ERROR(LinearizeDenseBa(problem, ba_options, DenseBaState{state->poses, state->disps}, &check,
-                                     /*with_jacobians=*/false));
+    // The first iteration's linearisation, taken before anything changes: it also runs the BA's validation of
+    // the reprojection problem (shapes, indices, intrinsics), so a bad problem leaves the state untouched.
+    DenseBaLinearization first;
+    RETURN_IF_ERROR(LinearizeDenseBa(problem, ba_options, DenseBaState{state->poses, state->disps}, &first,
+                                     /*with_jacobians=*/true));
     const torch::NoGradGuard no_grad;
     const double alpha = options.prior_weight;
     const torch::Tensor ii = problem.ii;
@@ -135,9 +138,11 @@ absl::Status JointDepthScaleAdjust(const DenseBaProblem& problem, const JdsaPrio
       return 0.5 * (reprojection + alpha * prior_residual().square().sum()).item<double>();
     };
     for (int iter = 0; iter < options.iterations; ++iter) {
-      DenseBaLinearization lin;
-      RETURN_IF_ERROR(
-          LinearizeDenseBa(problem, ba_options, DenseBaState{state->poses, state->disps}, &lin, true));
+      DenseBaLinearization lin = std::move(first);
+      if (iter > 0) {
+        RETURN_IF_ERROR(
+            LinearizeDenseBa(problem, ba_options, DenseBaState{state->poses, state->disps}, &lin, true));
+      }
       if (iter == 0) local.initial_cost = cost(lin);
       const torch::Tensor wjz = lin.weights * lin.jacobian_disp;  // [E, P, 2]
       const torch::Tensor c =

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "common/core/status_macros.h"
@@ -66,11 +67,16 @@ absl::StatusOr<KeyframeDepthEvaluation> EvaluateKeyframeDepths(
       const float* a = aligned[k].data_ptr<float>();
       const float* p = prior[k].data_ptr<float>();
       const bool has_alignment = estimated[k].item<bool>();
+      std::vector<float> truth(static_cast<size_t>(h * w));  // the keyframe's ground truth on the 1/8 grid
+      for (int64_t y = 0; y < h; ++y) {
+        for (int64_t x = 0; x < w; ++x)
+          truth[y * w + x] = GridGroundTruth(it->second, static_cast<int>(x), static_cast<int>(y));
+      }
       // Least-squares s, o with s * prior + o = 1 / gt over the keyframe's pixels.
       double sp = 0, spp = 0, sg = 0, spg = 0, count = 0;
       for (int64_t y = 0; y < h; ++y) {
         for (int64_t x = 0; x < w; ++x) {
-          const float gt = GridGroundTruth(it->second, static_cast<int>(x), static_cast<int>(y));
+          const float gt = truth[y * w + x];
           const float q = p[y * w + x];
           if (!(gt > 0.0f) || !(q > 0.0f)) continue;
           sp += q, spp += double{q} * q, sg += 1.0 / gt, spg += q / gt, count += 1;
@@ -81,7 +87,7 @@ absl::StatusOr<KeyframeDepthEvaluation> EvaluateKeyframeDepths(
         const double scale = (count * spg - sp * sg) / det, offset = (sg - scale * sp) / count;
         for (int64_t y = 0; y < h; ++y) {
           for (int64_t x = 0; x < w; ++x) {
-            const float gt = GridGroundTruth(it->second, static_cast<int>(x), static_cast<int>(y));
+            const float gt = truth[y * w + x];
             const float q = p[y * w + x];
             const double inverse = scale * q + offset;
             if (!(gt > 0.0f) || !(q > 0.0f) || !(inverse > 0.0)) continue;
@@ -92,7 +98,7 @@ absl::StatusOr<KeyframeDepthEvaluation> EvaluateKeyframeDepths(
       }
       for (int64_t y = 0; y < h; ++y) {
         for (int64_t x = 0; x < w; ++x) {
-          const float gt = GridGroundTruth(it->second, static_cast<int>(x), static_cast<int>(y));
+          const float gt = truth[y * w + x];
           if (!(gt > 0.0f)) continue;
           const int64_t i = y * w + x;
           if (d[i] > 0.0f) {

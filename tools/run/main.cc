@@ -523,7 +523,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   // keyframes of either frontend and of the last frame (which Finish may promote).
   Trajectory ground_truth;
   std::map<int64_t, DepthImage> keyframe_ground_truth_depth;
-  std::optional<DepthImage> last_depth;
+  std::optional<DepthImage> last_raw_depth;  // the last frame's, as read
 
   // Per-frame log (frames.tsv): what the motion filter saw and what the frontend decided, for diagnosis.
   std::filesystem::create_directories(out_dir);
@@ -626,6 +626,16 @@ int Run(const std::string& dataset, const std::string& format, const std::string
     Frame& frame = **next;
     absl::StatusOr<RgbImage> resized = prepare(std::move(frame.rgb));
     if (!resized.ok()) return Fail(resized.status());
+    // The frame's ground-truth depth at tracking resolution, undistorted and resized once, and only when a
+    // keyframe (of either frontend, or of the map) needs it.
+    std::optional<std::optional<DepthImage>> prepared;
+    auto prepared_depth = [&]() -> absl::StatusOr<std::optional<DepthImage>> {
+      if (!prepared.has_value()) {
+        ASSIGN_OR_RETURN(std::optional<DepthImage> depth, prepare_depth(frame.depth));
+        prepared = std::move(depth);
+      }
+      return *prepared;
+    };
     Timer frame_timer;
     const PriorSource priors = prior_source(frame, *resized);
     absl::StatusOr<TrackResult> result = frontend.Track(frame.timestamp_ns, *resized, priors);
@@ -645,16 +655,17 @@ int Run(const std::string& dataset, const std::string& format, const std::string
       }
       if (frame.world_from_camera.has_value())
         ground_truth.push_back({frame.timestamp_ns, *frame.world_from_camera});
-      absl::StatusOr<std::optional<DepthImage>> depth = prepare_depth(frame.depth);
-      if (!depth.ok()) return Fail(depth.status());
-      last_depth = *depth;
-      if (keyframe && depth->has_value()) keyframe_ground_truth_depth[frame.timestamp_ns] = **depth;
+      if (keyframe) {
+        absl::StatusOr<std::optional<DepthImage>> depth = prepared_depth();
+        if (!depth.ok()) return Fail(depth.status());
+        if (depth->has_value()) keyframe_ground_truth_depth[frame.timestamp_ns] = **depth;
+      }
       last_priors = priors;
     }
     if (mapping != nullptr) {
       // Only keyframes keep their ground-truth depth: undistort and resize just those.
       absl::StatusOr<std::optional<DepthImage>> depth =
-          result->is_keyframe ? prepare_depth(frame.depth) : std::optional<DepthImage>();
+          result->is_keyframe ? prepared_depth() : std::optional<DepthImage>();
       if (!depth.ok()) return Fail(depth.status());
       if (absl::Status s =
               mapping->OnTrackedFrame(frontend, *result, frame.timestamp_ns, *depth, frame.world_from_camera);
@@ -667,6 +678,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
       if (absl::Status s = after_keyframe(); !s.ok()) return Fail(s);
     }
     last_image = *std::move(resized);
+    if (with_priors) last_raw_depth = std::move(frame.depth);
     frame_log << absl::StrFormat("%d\t%d\t%d\t%.3f\t%.1f\t%s\t%d\t%.1f\n", result->frame_index,
                                  frame.timestamp_ns, result->is_keyframe ? 1 : 0, result->mean_flow,
                                  result->flow_weight, TrackingStateName(result->state),
@@ -687,8 +699,11 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   if (ablation != nullptr) {
     if (absl::Status s = ablation->Finish(&last_image, last_priors); !s.ok()) return Fail(s);
   }
-  if (with_priors && last_depth.has_value() && frontend.num_frames() > 0) {
-    keyframe_ground_truth_depth[frontend.FullTrajectory().back().timestamp_ns] = *last_depth;
+  if (with_priors && frontend.num_frames() > 0) {
+    absl::StatusOr<std::optional<DepthImage>> depth = prepare_depth(last_raw_depth);
+    if (!depth.ok()) return Fail(depth.status());
+    if (depth->has_value())
+      keyframe_ground_truth_depth[frontend.FullTrajectory().back().timestamp_ns] = **depth;
   }
   double refine_seconds = 0.0;
   if (refine) {
