@@ -1,1 +1,15 @@
-# Thin clients that only talk to the services (hislam_client arrives with the services issue).
+# Thin clients: they talk to the services only (no torch, no SLAM code beyond reading datasets).
+if(NOT HISLAM_WITH_GRPC)
+  return()
+endif()
+add_library(hislam_slam_client STATIC slam_client.cc)
+target_include_directories(hislam_slam_client PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(hislam_slam_client PUBLIC hislam_grpc_api hislam_wire hislam_datasets hislam_io gRPC::grpc++)
+add_executable(hislam_client hislam_client.cc)
+target_include_directories(hislam_client PRIVATE ${HISLAM_CLI11_INCLUDE})
+target_link_libraries(hislam_client PRIVATE hislam_slam_client)
+add_executable(hislam_healthcheck hislam_healthcheck.cc)
+target_link_libraries(hislam_healthcheck PRIVATE hislam_grpc_api gRPC::grpc++)
+foreach(target hislam_slam_client hislam_client hislam_healthcheck)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wno-unused-parameter)
+endforeach()

@@ -15,3 +15,4 @@ add_subdirectory(tracking)
 add_subdirectory(mapping)
 add_subdirectory(backend)
 
+add_subdirectory(pipeline)

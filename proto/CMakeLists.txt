@@ -47,5 +47,7 @@ function(hislam_add_grpc_library)
     PROTOC_OUT_DIR ${HISLAM_PROTO_GEN_DIR})
 endfunction()
 
-# Service libraries go here, e.g.
-#   hislam_add_grpc_library(NAME hislam_grpc_tracker PROTOS hislam/v1/tracker_service.proto)
+# The services' API: the public Slam service (slam_service.proto), the internal Mapper service, and the
+# standard health-checking protocol for the project's clients.
+hislam_add_grpc_library(NAME hislam_grpc_api
+  PROTOS hislam/v1/slam_service.proto hislam/v1/mapper_service.proto grpc/health/v1/health.proto)

@@ -15,7 +15,9 @@ packages=(
   libpng-dev libturbojpeg0-dev
   libyaml-cpp-dev libcli11-dev libnanoflann-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev
-  python3 python3-numpy python3-scipy
+  python3 python3-numpy python3-scipy python3-yaml
+  # deploy/docker-compose*.yml are checked with `docker-compose config` (tests/deploy).
+  docker-compose
 )
 
 missing=()

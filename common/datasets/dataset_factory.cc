@@ -1,6 +1,7 @@
 #include "common/datasets/dataset_factory.h"
 
 #include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "common/core/status_macros.h"
@@ -16,7 +17,7 @@
 namespace hislam {
 
 absl::StatusOr<std::string> DetectDatasetFormat(const std::string& path) {
-  if (IsRegularFile(path)) return std::string("video");
+  if (IsRegularFile(path) || absl::StartsWith(path, "camera:")) return std::string("video");
   RETURN_IF_ERROR(RequireDirectory(path, "dataset"));
   if (IsRegularFile(JoinPath(path, "rgb.txt"))) return std::string("tum");
   if (IsDirectory(JoinPath(path, "results"))) return std::string("replica");

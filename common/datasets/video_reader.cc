@@ -8,8 +8,11 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 #include <optional>
+#include <string_view>
 #include <utility>
 
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/core/status_macros.h"
@@ -17,6 +20,8 @@
 
 namespace hislam {
 namespace {
+
+constexpr absl::string_view kCameraPrefix = "camera:";
 
 class VideoReader final : public DatasetReader {
  public:
@@ -52,7 +57,14 @@ class VideoReader final : public DatasetReader {
 
 absl::Status VideoReader::Open(const CalibrationLine& intrinsics, std::string calibration_source) {
   calibration_source_ = std::move(calibration_source);
-  if (!capture_.open(path_, cv::CAP_ANY) || !capture_.isOpened()) {
+  int camera_index = -1;
+  if (absl::StartsWith(path_, kCameraPrefix) &&
+      !absl::SimpleAtoi(absl::string_view(path_).substr(kCameraPrefix.size()), &camera_index)) {
+    return absl::InvalidArgumentError(absl::StrCat(path_, ": expected camera:<index>"));
+  }
+  const bool opened =
+      camera_index >= 0 ? capture_.open(camera_index, cv::CAP_ANY) : capture_.open(path_, cv::CAP_ANY);
+  if (!opened || !capture_.isOpened()) {
     return absl::InvalidArgumentError(
         absl::StrCat(path_, ": OpenCV cannot open the video (unsupported container or codec?)"));
   }
@@ -166,6 +178,20 @@ std::string VideoReader::Describe() const {
 absl::StatusOr<std::unique_ptr<DatasetReader>> OpenVideoDataset(const std::string& path,
                                                                 const DatasetOptions& options) {
   RETURN_IF_ERROR(options.Validate());
+  if (absl::StartsWith(path, kCameraPrefix)) {
+    // A live camera: no folder to look for calib.txt in, and no end (NumFrames unknown).
+    if (options.calibration_path.empty()) {
+      return absl::InvalidArgumentError(path + ": a camera needs a calibration file (--calib)");
+    }
+    ASSIGN_OR_RETURN(std::optional<CalibrationLine> calibration, ResolveCalibration(options, ""));
+    auto reader = std::make_unique<VideoReader>(path, options);
+    try {
+      RETURN_IF_ERROR(reader->Open(*calibration, options.calibration_path));
+    } catch (const cv::Exception& e) {
+      return absl::DataLossError(absl::StrCat(path, ": OpenCV error: ", e.what()));
+    }
+    return std::unique_ptr<DatasetReader>(std::move(reader));
+  }
   RETURN_IF_ERROR(RequireFile(path, "video file"));
   std::string folder = std::filesystem::path(path).parent_path().string();
   if (folder.empty()) folder = ".";

@@ -9,7 +9,8 @@
 // container's frame count (after stride / max_frames) when it reports one, which for some formats is an
 // estimate; a stream that ends (or stops decoding) early simply ends. Intrinsics:
 // DatasetOptions::calibration_path, else calib.txt next to the video, else an error. No depth or ground
-// truth.
+// truth. A path `camera:<index>` opens that camera (OpenCV's device index) instead of a file; it needs
+// DatasetOptions::calibration_path and runs until the camera stops delivering frames.
 #pragma once
 
 #include <memory>

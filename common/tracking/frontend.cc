@@ -66,10 +66,11 @@ absl::Status FrontendOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("FrontendOptions.jdsa_first_step must be >= 0, got ", jdsa_first_step));
   }
-  if (global_ba_steps < 0 || global_ba_nms_radius < 0 || !(global_ba_proximity_threshold > 0.0) ||
-      !std::isfinite(global_ba_proximity_threshold)) {
+  if (global_ba_steps < 0 || global_ba_nms_radius < 0 || global_ba_max_index_gap < 0 ||
+      !(global_ba_proximity_threshold > 0.0) || !std::isfinite(global_ba_proximity_threshold)) {
     return absl::InvalidArgumentError(
-        absl::StrCat("FrontendOptions: global_ba_steps and global_ba_nms_radius must be >= 0 and "
+        absl::StrCat("FrontendOptions: global_ba_steps, global_ba_nms_radius and global_ba_max_index_gap "
+                     "must be >= 0 and "
                      "global_ba_proximity_threshold finite and > 0, got ",
                      global_ba_steps, ", ", global_ba_nms_radius, ", ", global_ba_proximity_threshold));
   }
@@ -649,6 +650,7 @@ absl::Status Frontend::GlobalBundleAdjust() {
     graph_options.max_factors = 0;
     graph_options.proximity_threshold = options_.global_ba_proximity_threshold;
     graph_options.nms_radius = options_.global_ba_nms_radius;
+    graph_options.max_proximity_index_gap = options_.global_ba_max_index_gap;
     ASSIGN_OR_RETURN(KeyframeGraph graph, KeyframeGraph::Create(graph_options));
     for (int64_t k = 1; k < n; ++k) RETURN_IF_ERROR(graph.AddTemporalEdges(k).status());
     const torch::Tensor all =

@@ -56,6 +56,9 @@ absl::Status KeyframeGraphOptions::Validate() const {
     return absl::InvalidArgumentError("KeyframeGraphOptions::proximity_threshold must be >= 0");
   }
   if (nms_radius < 0) return absl::InvalidArgumentError("KeyframeGraphOptions::nms_radius must be >= 0");
+  if (max_proximity_index_gap < 0) {
+    return absl::InvalidArgumentError("KeyframeGraphOptions::max_proximity_index_gap must be >= 0 (0 = any)");
+  }
   if (max_factors < 0) {
     return absl::InvalidArgumentError("KeyframeGraphOptions::max_factors must be >= 0 (0 = no cap)");
   }
@@ -181,6 +184,7 @@ absl::StatusOr<int64_t> KeyframeGraph::AddProximityEdges(int64_t source_begin, i
       const int64_t j = target_begin + b;
       const double value = d[a * nj + b];
       if (j >= i - options_.temporal_radius) continue;
+      if (options_.max_proximity_index_gap > 0 && i - j > options_.max_proximity_index_gap) continue;
       if (!std::isfinite(value) || !(value < options_.proximity_threshold)) continue;
       candidates.emplace_back(value, i, j);
     }

@@ -30,6 +30,9 @@ struct KeyframeGraphOptions {
   // Non-maximum suppression radius in (i, j) index space: a candidate (i, j) is dropped when an edge (a, b)
   // exists or was selected with |i - a| <= r and |j - b| <= r. Default 1 (DROID).
   int64_t nms_radius = 1;
+  // Proximity candidates (i, j) need i - j <= this index gap; 0 = any gap. A frontend without a loop-closure
+  // backend sets it below the loop detector's tau_temp so that it adds no edges across revisits. Default 0.
+  int64_t max_proximity_index_gap = 0;
   // At most this many active (directed) edges; the oldest are made inactive beyond it. 0 = no cap.
   // Default 48 (DROID).
   int64_t max_factors = 48;

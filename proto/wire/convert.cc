@@ -570,6 +570,7 @@ absl::StatusOr<v1::KeyframeState> ToProto(const KeyframeState& keyframe,
     AppendLittleEndian(keyframe.normal_prior->data(), keyframe.normal_prior->size(),
                        result.mutable_normal_prior());
   }
+  for (const float value : keyframe.prior_alignment) result.add_prior_alignment(value);
   return result;
 }
 
@@ -625,7 +626,24 @@ absl::StatusOr<KeyframeState> FromProto(const v1::KeyframeState& keyframe) {
     RETURN_IF_ERROR(CheckUnitNormals(normals, width, field + ".normal_prior"));
     result.normal_prior = std::move(normals);
   }
+  RETURN_IF_ERROR(CheckPriorAlignment(keyframe.prior_alignment(), field + ".prior_alignment"));
+  result.prior_alignment.assign(keyframe.prior_alignment().begin(), keyframe.prior_alignment().end());
   return result;
+}
+
+absl::Status CheckPriorAlignment(const google::protobuf::RepeatedField<float>& alignment,
+                                 const std::string& field) {
+  // Empty, or the G x G scale nodes plus the offset, G in [1, 8] (JdsaOptions::scale_grid_size).
+  bool valid = alignment.empty();
+  for (int grid = 1; grid <= 8; ++grid) valid = valid || alignment.size() == grid * grid + 1;
+  if (!valid) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ": ", alignment.size(), " values, expected G * G + 1 (G in [1, 8]) or none"));
+  }
+  for (const float value : alignment) {
+    if (!std::isfinite(value)) return absl::InvalidArgumentError(field + ": non-finite value");
+  }
+  return absl::OkStatus();
 }
 
 v1::GlobalUpdate ToProto(const GlobalUpdate& update) {

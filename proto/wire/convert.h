@@ -102,6 +102,9 @@ absl::StatusOr<v1::KeyframeState> ToProto(const KeyframeState& keyframe,
 // Checks depth_width * 8 == calibration.width (likewise heights), every array's size, finite values,
 // inverse depth, variance and depth prior >= 0, normals of unit length (or zero), and the image size.
 absl::StatusOr<KeyframeState> FromProto(const v1::KeyframeState& keyframe);
+// A prior alignment (KeyframeState.prior_alignment): empty or G * G + 1 finite values, G in [1, 8].
+absl::Status CheckPriorAlignment(const google::protobuf::RepeatedField<float>& alignment,
+                                 const std::string& field);
 
 v1::GlobalUpdate ToProto(const GlobalUpdate& update);
 // version > previous_version, unique keyframe ids, depth_scale finite and > 0.

@@ -118,6 +118,24 @@ TEST_P(KeyframeGraphTest, ProximityRespectsThresholdAndTemporalBand) {
   EXPECT_EQ(Edges(graph2->active()), EdgeSet({{9, 3}, {3, 9}, {8, 0}, {0, 8}}));
 }
 
+TEST_P(KeyframeGraphTest, ProximitySkipsPairsBeyondTheMaximumIndexGap) {
+  KeyframeGraphOptions options = Options();
+  options.nms_radius = 0;
+  options.max_factors = 0;
+  options.max_proximity_index_gap = 5;
+  auto graph = KeyframeGraph::Create(options);
+  ASSERT_TRUE(graph.ok());
+  // (9, 4) is 5 apart: kept; (9, 3) and (9, 0) are a revisit apart: skipped whatever their distance.
+  torch::Tensor d = Distances(10, {{9, 4, 5.0}, {9, 3, 1.0}, {9, 0, 0.5}});
+  auto added = graph->AddProximityEdges(0, 0, d);
+  ASSERT_TRUE(added.ok()) << added.status();
+  EXPECT_EQ(*added, 2);
+  EXPECT_EQ(Edges(graph->active()), EdgeSet({{9, 4}, {4, 9}}));
+
+  options.max_proximity_index_gap = -1;
+  EXPECT_EQ(KeyframeGraph::Create(options).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST_P(KeyframeGraphTest, SuppressesNeighboursOfExistingAndSelectedEdges) {
   KeyframeGraphOptions options = Options();
   options.max_factors = 0;

@@ -44,6 +44,7 @@ KeyframeState MakeKeyframe(bool with_priors, uint32_t seed = 7) {
     std::vector<float> prior;
     for (int i = 0; i < 48; ++i) prior.push_back(uniform(rng));
     keyframe.inverse_depth_prior = prior;
+    keyframe.prior_alignment = {1.25f, -0.03f};
     std::vector<float> normals;
     for (int i = 0; i < 64 * 48; ++i) {
       Eigen::Vector3f n(normal(rng), normal(rng), normal(rng));
@@ -75,6 +76,7 @@ void ExpectSameKeyframeExceptImage(const KeyframeState& a, const KeyframeState& 
   EXPECT_EQ(a.depth_variance, b.depth_variance);
   EXPECT_EQ(a.inverse_depth_prior, b.inverse_depth_prior);
   EXPECT_EQ(a.normal_prior, b.normal_prior);
+  EXPECT_EQ(a.prior_alignment, b.prior_alignment);
 }
 
 TEST(KeyframeWireTest, RoundTripsExactlyWithAndWithoutPriors) {
@@ -160,6 +162,18 @@ TEST(KeyframeWireTest, RejectsNonFiniteAndNegativeValues) {
   (*keyframe.normal_prior)[3 * 70 + 1] = kNanF;
   EXPECT_THAT(FromProto(ToMessage(keyframe)).status().message(),
               HasSubstr("normal_prior: non-finite normal"));
+}
+
+TEST(KeyframeWireTest, RejectsPriorAlignmentOfWrongLengthOrNonFinite) {
+  KeyframeState keyframe = MakeKeyframe(true);
+  keyframe.prior_alignment = {1.0f, 2.0f, 3.0f};  // neither 1x1 nor 2x2 scale nodes plus the offset
+  absl::StatusOr<KeyframeState> back = FromProto(ToMessage(keyframe));
+  ASSERT_FALSE(back.ok());
+  EXPECT_THAT(back.status().message(), HasSubstr("prior_alignment: 3 values"));
+  keyframe.prior_alignment = {1.0f, 0.5f, 0.5f, 1.0f, std::nanf("")};
+  back = FromProto(ToMessage(keyframe));
+  ASSERT_FALSE(back.ok());
+  EXPECT_THAT(back.status().message(), HasSubstr("non-finite"));
 }
 
 TEST(KeyframeWireTest, RejectsNormalsThatAreNotUnitLength) {

@@ -82,7 +82,7 @@ int Fail(const char* command, const absl::Status& status) {
 }
 
 struct AteArgs {
-  std::string gt, est, align = "sim3", json;
+  std::string gt, est, align = "sim3", json, write_alignment;
   double max_dt = 0.01;
   double t_offset = 0.0;
   double gt_fps = 30.0;  // timestamps of a Redwood .log reference: frame index / fps
@@ -122,6 +122,16 @@ int RunAte(const AteArgs& args) {
   std::printf("rpe_trans_rmse_m %s\n", Num(rpe.count > 0 ? rpe.rmse : nan).c_str());
   std::printf("rpe_trans_mean_m %s\n", Num(rpe.count > 0 ? rpe.mean : nan).c_str());
   std::printf("rpe_pairs %lld\n", static_cast<long long>(rpe.count));
+  if (!args.write_alignment.empty()) {
+    // The same 4x4 format as hislam_run's mesh_gt_from_map.txt, so that a mesh in the estimate's frame (the
+    // services' meshes) can be scored with `hislam_eval mesh --transform`.
+    std::ofstream file(args.write_alignment);
+    file << "# reference_from_estimate similarity (row-major 4x4): hislam_eval mesh --transform\n";
+    const Eigen::Matrix4d m = result->reference_from_estimate.Matrix();
+    for (int r = 0; r < 4; ++r)
+      file << absl::StrFormat("%.9g %.9g %.9g %.9g\n", m(r, 0), m(r, 1), m(r, 2), m(r, 3));
+    if (!file) return Fail("ate", absl::InternalError("cannot write " + args.write_alignment));
+  }
 
   std::string segments_json;
   if (args.segment_frames > 0) {
@@ -361,6 +371,8 @@ int main(int argc, char** argv) {
           },
           "0 or >= 3"));
   ate_cmd->add_option("--json", ate.json, "also write the results as JSON to this file");
+  ate_cmd->add_option("--write-alignment", ate.write_alignment,
+                      "write the fitted reference_from_estimate similarity (4x4) to this file");
 
   MeshArgs mesh;
   CLI::App* mesh_cmd =

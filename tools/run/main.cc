@@ -15,7 +15,7 @@
 //   mesh_gt_from_map.txt  4x4 similarity map -> ground-truth world (for `hislam_eval mesh --transform`)
 // are written, and summary.json gains the mapping figures and the rendered-depth L1 at the keyframes.
 // --poses gt / --depth gt feed the map ground truth instead of tracker output (evaluation only; see
-// tools/run/run_mapping.h). Mapper settings: the `mapper:` section of the YAML (deploy/config/
+// common/pipeline/keyframe_mapping.h). Mapper settings: the `mapper:` section of the YAML (deploy/config/
 // mapper_default.yaml lists them).
 // It prints one machine-readable line: `run_frames <n> keyframes <n> seconds <t> fps <f> out <dir>`.
 #include <torch/cuda.h>
@@ -43,253 +43,16 @@
 #include "common/io/image_codec.h"
 #include "common/io/ply_io.h"
 #include "common/io/trajectory_io.h"
+#include "common/pipeline/keyframe_mapping.h"
+#include "common/pipeline/slam_config.h"
 #include "common/priors/monocular_priors.h"
 #include "common/priors/prior_model.h"
 #include "common/tracking/correlation_matcher.h"
 #include "common/tracking/frontend.h"
 #include "tools/run/keyframe_depth_evaluation.h"
-#include "tools/run/run_mapping.h"
 
 namespace hislam {
 namespace {
-
-struct RunConfig {
-  FrontendOptions frontend;
-  ResizeOptions resize;
-  RunMappingOptions mapping;
-  bool loop_closure = true;  // loop_closure.enabled
-  // Run the backend in the frontend's thread after every keyframe (reproducible) instead of beside it.
-  bool loop_closure_synchronous = false;
-  LoopClosureOptions loops;
-  PriorFolderOptions prior_folder;  // how --priors DIR is read
-  PriorModelOptions prior_model;    // how --prior-model FILE is run
-};
-
-// The `loop_closure:` section (deploy/config/tracker_default.yaml).
-absl::Status LoadLoopClosureConfig(const std::string& path, const YAML::Node& node, RunConfig* config) {
-  if (!node.IsMap()) return absl::InvalidArgumentError(path + ": loop_closure: expected a mapping");
-  LoopClosureOptions& l = config->loops;
-  using Setter = std::function<void(const YAML::Node&)>;
-  const std::map<std::string, Setter> setters = {
-      {"enabled", [&](const YAML::Node& v) { config->loop_closure = v.as<bool>(); }},
-      {"synchronous", [&](const YAML::Node& v) { config->loop_closure_synchronous = v.as<bool>(); }},
-      {"max_flow_distance", [&](const YAML::Node& v) { l.detection.max_flow_distance = v.as<double>(); }},
-      {"max_rotation_deg", [&](const YAML::Node& v) { l.detection.max_rotation_deg = v.as<double>(); }},
-      {"min_index_gap", [&](const YAML::Node& v) { l.detection.min_index_gap = v.as<int64_t>(); }},
-      {"min_keyframes", [&](const YAML::Node& v) { l.detection.min_keyframes = v.as<int64_t>(); }},
-      {"max_candidates", [&](const YAML::Node& v) { l.detection.max_candidates = v.as<int64_t>(); }},
-      {"suppression_radius", [&](const YAML::Node& v) { l.detection.suppression_radius = v.as<int64_t>(); }},
-      {"min_mean_weight", [&](const YAML::Node& v) { l.verification.min_mean_weight = v.as<double>(); }},
-      {"min_new_loops", [&](const YAML::Node& v) { l.min_new_loops = v.as<int64_t>(); }},
-      {"unsettled_keyframes", [&](const YAML::Node& v) { l.unsettled_keyframes = v.as<int64_t>(); }},
-      {"pgba_iterations", [&](const YAML::Node& v) { l.pgba.solver.max_iterations = v.as<int>(); }},
-      {"pgba_robust_loss_scale",
-       [&](const YAML::Node& v) { l.pgba.reprojection.robust_loss_scale = v.as<double>(); }},
-      {"normalize_loop_weights", [&](const YAML::Node& v) { l.pgba.normalize_loop_weights = v.as<bool>(); }},
-  };
-  try {
-    for (const auto& entry : node) {
-      const std::string key = entry.first.as<std::string>();
-      auto setter = setters.find(key);
-      if (setter == setters.end()) {
-        return absl::InvalidArgumentError(
-            absl::StrFormat("%s:%d: unknown key 'loop_closure.%s'", path, entry.first.Mark().line + 1, key));
-      }
-      setter->second(entry.second);
-    }
-  } catch (const YAML::Exception& e) {
-    return absl::InvalidArgumentError(absl::StrFormat("%s: loop_closure: %s", path, e.what()));
-  }
-  return absl::OkStatus();
-}
-
-// The `mapper:` section (deploy/config/mapper_default.yaml).
-absl::Status LoadMapperConfig(const std::string& path, const YAML::Node& node, RunMappingOptions* mapping) {
-  if (!node.IsMap()) return absl::InvalidArgumentError(path + ": mapper: expected a mapping");
-  NeuralMapOptions& m = mapping->map;
-  using Setter = std::function<void(const YAML::Node&)>;
-  const std::map<std::string, Setter> setters = {
-      {"rays_per_iteration", [&](const YAML::Node& v) { m.rays_per_iteration = v.as<int64_t>(); }},
-      {"certainty_fraction", [&](const YAML::Node& v) { m.certainty_fraction = v.as<double>(); }},
-      {"iterations_per_keyframe", [&](const YAML::Node& v) { m.iterations_per_keyframe = v.as<int>(); }},
-      {"iterations_after_global_update",
-       [&](const YAML::Node& v) { m.iterations_after_global_update = v.as<int>(); }},
-      {"final_iterations", [&](const YAML::Node& v) { mapping->final_iterations = v.as<int>(); }},
-      {"hash_grid_learning_rate", [&](const YAML::Node& v) { m.hash_grid_learning_rate = v.as<double>(); }},
-      {"network_learning_rate", [&](const YAML::Node& v) { m.network_learning_rate = v.as<double>(); }},
-      {"hash_levels", [&](const YAML::Node& v) { m.field.hash_grid.num_levels = v.as<int64_t>(); }},
-      {"hash_features_per_level",
-       [&](const YAML::Node& v) { m.field.hash_grid.features_per_level = v.as<int64_t>(); }},
-      {"log2_table_size", [&](const YAML::Node& v) { m.field.hash_grid.log2_table_size = v.as<int64_t>(); }},
-      {"base_resolution", [&](const YAML::Node& v) { m.field.hash_grid.base_resolution = v.as<int64_t>(); }},
-      {"finest_cell_size_m",
-       [&](const YAML::Node& v) { m.field.hash_grid.finest_cell_size_m = v.as<double>(); }},
-      {"truncation_m",
-       [&](const YAML::Node& v) {
-         m.losses.truncation_m = v.as<double>();
-         m.sampling.band_half_width_m = v.as<double>();
-         m.field.outside_sdf_m = v.as<double>();
-       }},
-      {"bell_width_m", [&](const YAML::Node& v) { m.rendering.bell_width_m = v.as<double>(); }},
-      {"band_samples", [&](const YAML::Node& v) { m.sampling.num_band_samples = v.as<int64_t>(); }},
-      {"uniform_samples", [&](const YAML::Node& v) { m.sampling.num_uniform_samples = v.as<int64_t>(); }},
-      {"near_m", [&](const YAML::Node& v) { m.sampling.near_m = v.as<double>(); }},
-      {"far_m", [&](const YAML::Node& v) { m.sampling.far_m = v.as<double>(); }},
-      {"colour_weight", [&](const YAML::Node& v) { m.losses.colour_weight = v.as<double>(); }},
-      {"depth_weight", [&](const YAML::Node& v) { m.losses.depth_weight = v.as<double>(); }},
-      {"normal_weight", [&](const YAML::Node& v) { m.losses.normal_weight = v.as<double>(); }},
-      {"sdf_weight", [&](const YAML::Node& v) { m.losses.sdf_weight = v.as<double>(); }},
-      {"free_space_weight", [&](const YAML::Node& v) { m.losses.free_space_weight = v.as<double>(); }},
-      {"max_depth_m", [&](const YAML::Node& v) { m.max_depth_m = v.as<double>(); }},
-      {"bounds_margin_m", [&](const YAML::Node& v) { m.bounds_margin_m = v.as<double>(); }},
-      {"bounds_growth_m", [&](const YAML::Node& v) { m.bounds_growth_m = v.as<double>(); }},
-      {"grown_normalization_extent_m",
-       [&](const YAML::Node& v) { m.grown_normalization_extent_m = v.as<double>(); }},
-      {"voxel_size_m", [&](const YAML::Node& v) { m.meshing.voxel_size = v.as<float>(); }},
-      {"cull_mesh", [&](const YAML::Node& v) { m.cull_mesh = v.as<bool>(); }},
-      {"seed", [&](const YAML::Node& v) { m.seed = v.as<uint64_t>(); }},
-      {"max_relative_depth_variance",
-       [&](const YAML::Node& v) { mapping->max_relative_depth_variance = v.as<double>(); }},
-      {"prior_agreement", [&](const YAML::Node& v) { mapping->prior_agreement = v.as<double>(); }},
-      {"nominal_median_depth_m",
-       [&](const YAML::Node& v) { mapping->nominal_median_depth_m = v.as<double>(); }},
-      {"consistency_radius",
-       [&](const YAML::Node& v) { mapping->depth_consistency.neighbour_radius = v.as<int>(); }},
-      {"consistency_max_relative_difference",
-       [&](const YAML::Node& v) { mapping->depth_consistency.max_relative_difference = v.as<double>(); }},
-      {"consistency_min_views",
-       [&](const YAML::Node& v) { mapping->depth_consistency.min_consistent_views = v.as<int>(); }},
-  };
-  for (const auto& entry : node) {
-    const std::string key = entry.first.as<std::string>();
-    auto setter = setters.find(key);
-    if (setter == setters.end()) {
-      return absl::InvalidArgumentError(
-          absl::StrFormat("%s:%d: unknown mapper key '%s'", path, entry.first.Mark().line + 1, key));
-    }
-    setter->second(entry.second);
-  }
-  RETURN_IF_ERROR(mapping->depth_consistency.Validate());
-  return mapping->map.Validate();
-}
-
-// Reads deploy/config/tracker_default.yaml-style files. Unknown keys are errors, so a typo never silently
-// falls back to a default.
-absl::Status LoadConfig(const std::string& path, RunConfig* config) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::Exception& e) {
-    return absl::InvalidArgumentError(absl::StrFormat("%s: %s", path, e.what()));
-  }
-  if (!root.IsDefined() || root.IsNull()) return absl::OkStatus();
-  if (!root.IsMap()) return absl::InvalidArgumentError(path + ": expected a mapping of keys to values");
-  FrontendOptions& f = config->frontend;
-  using Setter = std::function<void(const YAML::Node&)>;
-  const std::map<std::string, Setter> setters = {
-      {"resize_target_area", [&](const YAML::Node& v) { config->resize.target_area = v.as<double>(); }},
-      {"flow_threshold", [&](const YAML::Node& v) { f.motion_filter.flow_threshold = v.as<double>(); }},
-      {"warmup_keyframes", [&](const YAML::Node& v) { f.warmup_keyframes = v.as<int>(); }},
-      {"init_iterations", [&](const YAML::Node& v) { f.init_iterations = v.as<int>(); }},
-      {"global_ba_steps", [&](const YAML::Node& v) { f.global_ba_steps = v.as<int>(); }},
-      {"final_keyframe_flow", [&](const YAML::Node& v) { f.final_keyframe_flow = v.as<double>(); }},
-      {"global_ba_proximity_threshold",
-       [&](const YAML::Node& v) { f.global_ba_proximity_threshold = v.as<double>(); }},
-      {"two_view_init", [&](const YAML::Node& v) { f.two_view_init = v.as<bool>(); }},
-      {"two_view_min_parallax",
-       [&](const YAML::Node& v) { f.two_view.min_parallax_pixels = v.as<double>(); }},
-      {"refine_from_interpolation", [&](const YAML::Node& v) { f.refine_from_interpolation = v.as<bool>(); }},
-      {"refine_passes", [&](const YAML::Node& v) { f.refine_passes = v.as<int>(); }},
-      {"min_track_support", [&](const YAML::Node& v) { f.min_track_support = v.as<double>(); }},
-      {"iterations", [&](const YAML::Node& v) { f.iterations = v.as<int>(); }},
-      {"keyframe_removal_threshold",
-       [&](const YAML::Node& v) { f.keyframe_removal_threshold = v.as<double>(); }},
-      {"window_size", [&](const YAML::Node& v) { f.graph.window_size = v.as<int64_t>(); }},
-      {"proximity_threshold", [&](const YAML::Node& v) { f.graph.proximity_threshold = v.as<double>(); }},
-      {"max_factors", [&](const YAML::Node& v) { f.graph.max_factors = v.as<int64_t>(); }},
-      {"forward_backward", [&](const YAML::Node& v) { f.matcher.forward_backward = v.as<bool>(); }},
-      {"motion_prior_weight", [&](const YAML::Node& v) { f.matcher.motion_prior_weight = v.as<double>(); }},
-      {"global_shift_level", [&](const YAML::Node& v) { f.matcher.global_shift_level = v.as<int>(); }},
-      {"global_shift_radius", [&](const YAML::Node& v) { f.matcher.global_shift_radius = v.as<int>(); }},
-      {"global_shift_margin", [&](const YAML::Node& v) { f.matcher.global_shift_margin = v.as<double>(); }},
-      {"global_shift_min", [&](const YAML::Node& v) { f.matcher.global_shift_min = v.as<int>(); }},
-      {"global_shift_min_overlap",
-       [&](const YAML::Node& v) { f.matcher.global_shift_min_overlap = v.as<double>(); }},
-      {"num_fixed_poses", [&](const YAML::Node& v) { f.ba.num_fixed_poses = v.as<int>(); }},
-      {"ba_iterations", [&](const YAML::Node& v) { f.ba.iterations = v.as<int>(); }},
-      {"robust_loss_scale", [&](const YAML::Node& v) { f.ba.robust_loss_scale = v.as<double>(); }},
-      {"retrack_passes", [&](const YAML::Node& v) { f.retrack_passes = v.as<int>(); }},
-      {"pose_only_iterations", [&](const YAML::Node& v) { f.pose_only_iterations = v.as<int>(); }},
-      {"pose_only_rematches", [&](const YAML::Node& v) { f.pose_only_rematches = v.as<int>(); }},
-      {"use_depth_priors", [&](const YAML::Node& v) { f.use_depth_priors = v.as<bool>(); }},
-      {"jdsa_first_step", [&](const YAML::Node& v) { f.jdsa_first_step = v.as<int>(); }},
-      {"jdsa_prior_weight", [&](const YAML::Node& v) { f.jdsa.prior_weight = v.as<double>(); }},
-      {"jdsa_iterations", [&](const YAML::Node& v) { f.jdsa.iterations = v.as<int>(); }},
-      {"jdsa_scale_grid_size", [&](const YAML::Node& v) { f.jdsa.scale_grid_size = v.as<int>(); }},
-      {"prior_depth_is_inverse",
-       [&](const YAML::Node& v) { config->prior_folder.inverse_depth = v.as<bool>(); }},
-      {"prior_depth_units", [&](const YAML::Node& v) { config->prior_folder.depth_units = v.as<double>(); }},
-      {"prior_model_input_width",
-       [&](const YAML::Node& v) { config->prior_model.input_width = v.as<int>(); }},
-      {"prior_model_input_height",
-       [&](const YAML::Node& v) { config->prior_model.input_height = v.as<int>(); }},
-      {"prior_model_mean",
-       [&](const YAML::Node& v) { config->prior_model.mean = v.as<std::array<double, 3>>(); }},
-      {"prior_model_stddev",
-       [&](const YAML::Node& v) { config->prior_model.stddev = v.as<std::array<double, 3>>(); }},
-      {"prior_model_inverse_depth",
-       [&](const YAML::Node& v) { config->prior_model.inverse_depth_output = v.as<bool>(); }},
-      {"prior_model_normals_in_unit_interval",
-       [&](const YAML::Node& v) { config->prior_model.normals_in_unit_interval = v.as<bool>(); }},
-  };
-  const std::map<std::string, DenseBaOptions::RobustLoss> robust_losses = {
-      {"none", DenseBaOptions::RobustLoss::kNone},
-      {"huber", DenseBaOptions::RobustLoss::kHuber},
-      {"cauchy", DenseBaOptions::RobustLoss::kCauchy}};
-  try {
-    for (const auto& entry : root) {
-      const std::string key = entry.first.as<std::string>();
-      const YAML::Node& value = entry.second;
-      if (key == "mapper") {
-        RETURN_IF_ERROR(LoadMapperConfig(path, value, &config->mapping));
-        continue;
-      }
-      if (key == "loop_closure") {
-        RETURN_IF_ERROR(LoadLoopClosureConfig(path, value, config));
-        continue;
-      }
-      if (key == "robust_loss") {
-        auto loss = robust_losses.find(value.as<std::string>());
-        if (loss == robust_losses.end()) {
-          return absl::InvalidArgumentError(path + ": robust_loss must be none, huber or cauchy");
-        }
-        f.ba.robust_loss = loss->second;
-        continue;
-      }
-      auto setter = setters.find(key);
-      if (setter == setters.end()) {
-        return absl::InvalidArgumentError(
-            absl::StrFormat("%s:%d: unknown key '%s'", path, entry.first.Mark().line + 1, key));
-      }
-      setter->second(value);
-    }
-  } catch (const YAML::Exception& e) {
-    return absl::InvalidArgumentError(absl::StrFormat("%s: %s", path, e.what()));
-  }
-  return config->resize.Validate();
-}
-
-absl::StatusOr<torch::Device> ParseDevice(const std::string& text) {
-  try {
-    torch::Device device(text);
-    if (device.is_cuda() && !torch::cuda::is_available()) {
-      return absl::FailedPreconditionError("--device " + text + ": CUDA is not available in this build");
-    }
-    return device;
-  } catch (const c10::Error&) {
-    return absl::InvalidArgumentError("--device must be cpu, cuda or cuda:N, got '" + text + "'");
-  }
-}
 
 int Fail(const absl::Status& status) {
   std::fprintf(stderr, "hislam_run: %s\n", status.ToString().c_str());
@@ -297,9 +60,9 @@ int Fail(const absl::Status& status) {
 }
 
 // Writes mesh.ply and mesh_gt_from_map.txt; returns the summary.json members (with a leading comma).
-absl::StatusOr<std::string> WriteMappingOutputs(RunMapping& mapping, const Frontend* frontend,
+absl::StatusOr<std::string> WriteMappingOutputs(KeyframeMapping& mapping, const Frontend* frontend,
                                                 const std::string& out_dir) {
-  RunMappingSummary summary;
+  KeyframeMappingSummary summary;
   ASSIGN_OR_RETURN(TriangleMesh mesh, mapping.Finish(frontend, &summary));
   RETURN_IF_ERROR(WritePly(out_dir + "/mesh.ply", mesh));
   if (summary.gt_from_map.has_value()) {
@@ -326,10 +89,10 @@ absl::StatusOr<std::string> WriteMappingOutputs(RunMapping& mapping, const Front
       mesh.vertices.size(), mesh.faces.size(), summary.rendered_depth_l1_m, summary.rendered_depth_pixels);
 }
 
-// --poses gt --depth gt: no tracker; the map is fed ground truth (RunMapping's keyframe rule).
+// --poses gt --depth gt: no tracker; the map is fed ground truth (KeyframeMapping's keyframe rule).
 template <typename Prepare, typename PrepareDepth>
 int RunGroundTruthMapping(DatasetReader& reader, const Prepare& prepare, const PrepareDepth& prepare_depth,
-                          RunMapping& mapping, const std::string& dataset, const std::string& out_dir,
+                          KeyframeMapping& mapping, const std::string& dataset, const std::string& out_dir,
                           torch::Device device, const CameraCalibration& calibration) {
   std::filesystem::create_directories(out_dir);
   Timer timer;
@@ -376,7 +139,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
         const std::string& device_text, int64_t max_frames, int stride, bool refine, bool mesh, bool gt_poses,
         bool gt_depth, const std::string& loop_closure, const std::string& priors_dir,
         const std::string& prior_model_path, const std::string& jdsa, const std::string& depth_ablation) {
-  RunConfig config;
+  SlamConfig config;
   for (const std::string& config_path : config_paths) {  // later files override earlier ones
     if (absl::Status status = LoadConfig(config_path, &config); !status.ok()) return Fail(status);
   }
@@ -395,6 +158,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   if (config.loop_closure) {
     if (absl::Status s = config.loops.Validate(); !s.ok()) return Fail(s);
   }
+  ApplyLoopClosureSetting(&config);
   absl::StatusOr<torch::Device> device = ParseDevice(device_text);
   if (!device.ok()) return Fail(device.status());
   config.frontend.device = *device;
@@ -463,10 +227,10 @@ int Run(const std::string& dataset, const std::string& format, const std::string
     return std::optional<DepthImage>(*std::move(resized));
   };
 
-  std::unique_ptr<RunMapping> mapping;
+  std::unique_ptr<KeyframeMapping> mapping;
   if (mesh) {
-    absl::StatusOr<std::unique_ptr<RunMapping>> mapping_or =
-        RunMapping::Create(config.mapping, *tracking_calibration, *device);
+    absl::StatusOr<std::unique_ptr<KeyframeMapping>> mapping_or =
+        KeyframeMapping::Create(config.mapping, *tracking_calibration, *device);
     if (!mapping_or.ok()) return Fail(mapping_or.status());
     mapping = *std::move(mapping_or);
   }

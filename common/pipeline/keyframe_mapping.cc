@@ -1,4 +1,4 @@
-#include "tools/run/run_mapping.h"
+#include "common/pipeline/keyframe_mapping.h"
 
 #include <c10/util/Exception.h>
 
@@ -36,19 +36,18 @@ double MedianPositive(const std::vector<float>& values) {
 
 }  // namespace
 
-absl::StatusOr<std::unique_ptr<RunMapping>> RunMapping::Create(const RunMappingOptions& options,
-                                                               const CameraCalibration& calibration,
-                                                               torch::Device device) {
+absl::StatusOr<std::unique_ptr<KeyframeMapping>> KeyframeMapping::Create(
+    const KeyframeMappingOptions& options, const CameraCalibration& calibration, torch::Device device) {
   if (!(options.nominal_median_depth_m > 0.0) || !(options.flow_threshold > 0.0) ||
       options.final_iterations < 0)
     return absl::InvalidArgumentError("mapping: nominal depth and flow threshold must be positive");
   RETURN_IF_ERROR(options.depth_consistency.Validate());
-  std::unique_ptr<RunMapping> run(new RunMapping(options, calibration));
+  std::unique_ptr<KeyframeMapping> run(new KeyframeMapping(options, calibration));
   ASSIGN_OR_RETURN(run->map_, NeuralMap::Create(options.map, calibration, device));
   return run;
 }
 
-absl::Status RunMapping::RunSchedule() {
+absl::Status KeyframeMapping::RunSchedule() {
   if (map_->num_keyframes() == 0) return absl::OkStatus();
   Timer timer;
   absl::StatusOr<MapIterationSummary> summary = map_->RunPendingIterations();
@@ -56,9 +55,9 @@ absl::Status RunMapping::RunSchedule() {
   return summary.status();
 }
 
-absl::Status RunMapping::OnTrackedFrame(const Frontend& frontend, const TrackResult& result,
-                                        int64_t timestamp_ns, const std::optional<DepthImage>& gt_depth,
-                                        const std::optional<Se3d>& gt_pose) {
+absl::Status KeyframeMapping::OnTrackedFrame(const Frontend& frontend, const TrackResult& result,
+                                             int64_t timestamp_ns, const std::optional<DepthImage>& gt_depth,
+                                             const std::optional<Se3d>& gt_pose) {
   if (result.is_keyframe) {
     if (options_.ground_truth_depth && (!gt_depth.has_value() || gt_depth->empty()))
       return absl::FailedPreconditionError("--depth gt: the dataset has no depth for this keyframe");
@@ -69,14 +68,25 @@ absl::Status RunMapping::OnTrackedFrame(const Frontend& frontend, const TrackRes
     truth.world_from_camera = gt_pose;
   }
   if (!result.is_keyframe || frontend.state() != TrackingState::kTracking) return absl::OkStatus();
-  RETURN_IF_ERROR(SyncFromFrontend(frontend));
+  ASSIGN_OR_RETURN(std::vector<KeyframeState> states, frontend.buffer().ToKeyframeStates());
+  return OnKeyframes(states);
+}
+
+absl::Status KeyframeMapping::OnKeyframes(const std::vector<KeyframeState>& states) {
+  RETURN_IF_ERROR(Sync(states));
   return RunSchedule();
 }
 
-absl::Status RunMapping::OnGlobalUpdate(const Frontend& frontend) {
+absl::Status KeyframeMapping::OnGlobalUpdate(const Frontend& frontend) {
   if (map_->num_keyframes() == 0 || frontend.state() != TrackingState::kTracking) return absl::OkStatus();
+  ASSIGN_OR_RETURN(std::vector<KeyframeState> states, frontend.buffer().ToKeyframeStates());
+  return OnGlobalUpdateStates(states);
+}
+
+absl::Status KeyframeMapping::OnGlobalUpdateStates(const std::vector<KeyframeState>& states) {
+  if (map_->num_keyframes() == 0) return absl::OkStatus();
   std::vector<std::pair<int64_t, Se3d>> poses;
-  RETURN_IF_ERROR(SyncFromFrontend(frontend, &poses));
+  RETURN_IF_ERROR(Sync(states, &poses));
   if (poses.empty()) return absl::OkStatus();
   // The poses are already in the map (the sync upserted them with their rescaled depths); SetPoses makes
   // the change one global-update event with its iterations.
@@ -84,9 +94,8 @@ absl::Status RunMapping::OnGlobalUpdate(const Frontend& frontend) {
   return RunSchedule();
 }
 
-absl::Status RunMapping::SyncFromFrontend(const Frontend& frontend,
-                                          std::vector<std::pair<int64_t, Se3d>>* poses) {
-  ASSIGN_OR_RETURN(std::vector<KeyframeState> states, frontend.buffer().ToKeyframeStates());
+absl::Status KeyframeMapping::Sync(const std::vector<KeyframeState>& states,
+                                   std::vector<std::pair<int64_t, Se3d>>* poses) {
   if (states.empty()) return absl::OkStatus();
   const bool mixed = options_.ground_truth_poses || options_.ground_truth_depth;
   if (mixed) {
@@ -184,8 +193,8 @@ absl::Status RunMapping::SyncFromFrontend(const Frontend& frontend,
   return absl::OkStatus();
 }
 
-absl::Status RunMapping::DropInconsistentDepths(const std::vector<size_t>& tracker_depth,
-                                                std::vector<MapKeyframe>* keyframes) const {
+absl::Status KeyframeMapping::DropInconsistentDepths(const std::vector<size_t>& tracker_depth,
+                                                     std::vector<MapKeyframe>* keyframes) const {
   if (options_.depth_consistency.min_consistent_views == 0 || tracker_depth.size() < 2)
     return absl::OkStatus();
   std::vector<Se3d> poses;
@@ -197,8 +206,9 @@ absl::Status RunMapping::DropInconsistentDepths(const std::vector<size_t>& track
   const PinholeIntrinsics intrinsics = ScaleIntrinsics(
       calibration_.intrinsics, 1.0 / kKeyframeDepthDownsampling, 1.0 / kKeyframeDepthDownsampling);
   try {
-    ASSIGN_OR_RETURN(const torch::Tensor consistent,
-                     ConsistentDepthMask(poses, torch::stack(depths), intrinsics, options_.depth_consistency));
+    ASSIGN_OR_RETURN(
+        const torch::Tensor consistent,
+        ConsistentDepthMask(poses, torch::stack(depths), intrinsics, options_.depth_consistency));
     for (size_t k = 0; k < tracker_depth.size(); ++k) {
       MapKeyframe& keyframe = (*keyframes)[tracker_depth[k]];
       keyframe.depth = keyframe.depth.masked_fill(consistent[static_cast<int64_t>(k)].logical_not(), 0.0f);
@@ -209,8 +219,9 @@ absl::Status RunMapping::DropInconsistentDepths(const std::vector<size_t>& track
   return absl::OkStatus();
 }
 
-absl::StatusOr<double> RunMapping::GroundTruthInducedFlow(const DepthImage& last_depth, const Se3d& last_pose,
-                                                          const Se3d& pose) const {
+absl::StatusOr<double> KeyframeMapping::GroundTruthInducedFlow(const DepthImage& last_depth,
+                                                               const Se3d& last_pose,
+                                                               const Se3d& pose) const {
   // Mean displacement of the last keyframe's pixels (1/8 grid, valid depth) moved to the new camera.
   const int step = kKeyframeDepthDownsampling;
   const PinholeIntrinsics& k = calibration_.intrinsics;
@@ -233,8 +244,8 @@ absl::StatusOr<double> RunMapping::GroundTruthInducedFlow(const DepthImage& last
   return count > 0 ? sum / count : std::numeric_limits<double>::infinity();
 }
 
-absl::Status RunMapping::OnGroundTruthFrame(int64_t timestamp_ns, const RgbImage& image,
-                                            const DepthImage& depth, const Se3d& world_from_camera) {
+absl::Status KeyframeMapping::OnGroundTruthFrame(int64_t timestamp_ns, const RgbImage& image,
+                                                 const DepthImage& depth, const Se3d& world_from_camera) {
   if (image.width != calibration_.width || image.height != calibration_.height ||
       depth.width != image.width || depth.height != image.height) {
     return absl::InvalidArgumentError("mapping: ground-truth frame and depth must be at tracking resolution");
@@ -256,9 +267,27 @@ absl::Status RunMapping::OnGroundTruthFrame(int64_t timestamp_ns, const RgbImage
   return RunSchedule();
 }
 
-absl::StatusOr<TriangleMesh> RunMapping::Finish(const Frontend* frontend, RunMappingSummary* summary) {
-  if (frontend != nullptr && needs_tracker()) {
-    RETURN_IF_ERROR(SyncFromFrontend(*frontend));
+absl::StatusOr<TriangleMesh> KeyframeMapping::Finish(const Frontend* frontend,
+                                                     KeyframeMappingSummary* summary) {
+  if (frontend == nullptr || !needs_tracker()) return FinishStates(nullptr, summary);
+  ASSIGN_OR_RETURN(std::vector<KeyframeState> states, frontend->buffer().ToKeyframeStates());
+  return FinishStates(&states, summary);
+}
+
+std::optional<double> KeyframeMapping::map_units_per_tracker_unit() const {
+  if (options_.ground_truth_poses || options_.ground_truth_depth) return 1.0;
+  return tracker_scale_;
+}
+
+absl::StatusOr<TriangleMesh> KeyframeMapping::ExtractMesh() const {
+  if (map_->num_keyframes() == 0) return absl::FailedPreconditionError("mapping: no keyframe was mapped");
+  return map_->ExtractMesh();
+}
+
+absl::StatusOr<TriangleMesh> KeyframeMapping::FinishStates(const std::vector<KeyframeState>* states,
+                                                           KeyframeMappingSummary* summary) {
+  if (states != nullptr && needs_tracker()) {
+    RETURN_IF_ERROR(Sync(*states));
     RETURN_IF_ERROR(RunSchedule());
   }
   if (map_->num_keyframes() == 0) return absl::FailedPreconditionError("mapping: no keyframe was mapped");

@@ -1,5 +1,6 @@
-// The mapping part of hislam_run: feeds the neural map (common/mapping/neural_map.h) from the tracker's
-// keyframes, or from ground truth for evaluation (--poses gt / --depth gt, the paper's GT-pose rows).
+// Feeds the neural map (common/mapping/neural_map.h) from the tracker's keyframe states (in hislam_run and in
+// the mapper service, which gets the same states over gRPC), or from ground truth for evaluation (--poses gt
+// / --depth gt, the paper's GT-pose rows).
 //
 // Sources. Poses and depths come independently from the tracker or the dataset's ground truth:
 //   - tracker poses and tracker depths: the monocular map has no metric scale; the map works in units fixed
@@ -36,7 +37,7 @@
 
 namespace hislam {
 
-struct RunMappingOptions {
+struct KeyframeMappingOptions {
   NeuralMapOptions map;
   bool ground_truth_poses = false;
   bool ground_truth_depth = false;
@@ -60,7 +61,7 @@ struct RunMappingOptions {
   int final_iterations = 0;
 };
 
-struct RunMappingSummary {
+struct KeyframeMappingSummary {
   int64_t keyframes = 0;
   int64_t iterations = 0;
   double mapping_seconds = 0.0;
@@ -74,12 +75,12 @@ struct RunMappingSummary {
   std::optional<Sim3d> gt_from_map;
 };
 
-class RunMapping {
+class KeyframeMapping {
  public:
   // calibration: tracking resolution (the frontend's).
-  static absl::StatusOr<std::unique_ptr<RunMapping>> Create(const RunMappingOptions& options,
-                                                            const CameraCalibration& calibration,
-                                                            torch::Device device);
+  static absl::StatusOr<std::unique_ptr<KeyframeMapping>> Create(const KeyframeMappingOptions& options,
+                                                                 const CameraCalibration& calibration,
+                                                                 torch::Device device);
 
   bool needs_tracker() const { return !(options_.ground_truth_poses && options_.ground_truth_depth); }
 
@@ -93,25 +94,40 @@ class RunMapping {
   // iterations_after_global_update iterations (paper Sec. III-C: 50), run here. Nothing happens before
   // the first keyframe was mapped.
   absl::Status OnGlobalUpdate(const Frontend& frontend);
+
+  // The same from the keyframe states alone (the mapper service has no frontend): `states` are all current
+  // keyframes of a tracking frontend (Frontend::buffer().ToKeyframeStates()); keyframes missing from them
+  // leave the map. OnKeyframes after a new keyframe, OnGlobalUpdateStates after a global update.
+  absl::Status OnKeyframes(const std::vector<KeyframeState>& states);
+  absl::Status OnGlobalUpdateStates(const std::vector<KeyframeState>& states);
+  // Final sync from the states (may be empty: no sync), final iterations, mesh and evaluation numbers.
+  absl::StatusOr<TriangleMesh> FinishStates(const std::vector<KeyframeState>* states,
+                                            KeyframeMappingSummary* summary);
+  // The current map as a mesh (no final iterations), for a mesh pulled while the sequence goes on.
+  absl::StatusOr<TriangleMesh> ExtractMesh() const;
   // Ground-truth mode: the frame with its ground truth (required).
   absl::Status OnGroundTruthFrame(int64_t timestamp_ns, const RgbImage& image, const DepthImage& depth,
                                   const Se3d& world_from_camera);
   // Final sync (tracker mode), final iterations, then the mesh and the evaluation numbers.
-  absl::StatusOr<TriangleMesh> Finish(const Frontend* frontend, RunMappingSummary* summary);
+  absl::StatusOr<TriangleMesh> Finish(const Frontend* frontend, KeyframeMappingSummary* summary);
 
   const NeuralMap& map() const { return *map_; }
+  // Tracker-only input: map units per tracker unit (the map works at a nominal metric scale), known after
+  // the first keyframes; 1 for ground-truth input.
+  std::optional<double> map_units_per_tracker_unit() const;
+  double mapping_seconds() const { return mapping_seconds_; }
 
  private:
   struct GroundTruth {
     DepthImage depth;  // empty when unknown
     std::optional<Se3d> world_from_camera;
   };
-  RunMapping(const RunMappingOptions& options, const CameraCalibration& calibration)
+  KeyframeMapping(const KeyframeMappingOptions& options, const CameraCalibration& calibration)
       : options_(options), calibration_(calibration) {}
   // Upserts every keyframe of the frontend (and removes those it dropped); their map poses go to `poses`
   // when given.
-  absl::Status SyncFromFrontend(const Frontend& frontend,
-                                std::vector<std::pair<int64_t, Se3d>>* poses = nullptr);
+  absl::Status Sync(const std::vector<KeyframeState>& states,
+                    std::vector<std::pair<int64_t, Se3d>>* poses = nullptr);
   // Zeroes the tracker depths (keyframes at the given indices, in buffer order) that fail the
   // multi-view consistency check.
   absl::Status DropInconsistentDepths(const std::vector<size_t>& tracker_depth,
@@ -120,7 +136,7 @@ class RunMapping {
                                                 const Se3d& pose) const;
   absl::Status RunSchedule();
 
-  RunMappingOptions options_;
+  KeyframeMappingOptions options_;
   CameraCalibration calibration_;
   std::unique_ptr<NeuralMap> map_;
   std::map<int64_t, GroundTruth> ground_truth_;  // by keyframe timestamp

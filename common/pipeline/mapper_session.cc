@@ -1,0 +1,133 @@
+#include "common/pipeline/mapper_session.h"
+
+#include <c10/util/Exception.h>
+
+#include <optional>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "common/core/status_macros.h"
+#include "common/pipeline/keyframe_mapping.h"
+#include "common/pipeline/slam_config.h"
+
+namespace hislam {
+
+struct MapperSession::State {
+  CameraCalibration calibration;
+  std::unique_ptr<KeyframeMapping> mapping;
+  int64_t version = 0;
+  bool finished = false;
+  std::optional<TriangleMesh> final_mesh;  // from the final update (with its final iterations)
+  std::optional<std::pair<int64_t, TriangleMesh>> cached;
+
+  absl::Status CheckStates(const std::vector<KeyframeState>& states) const {
+    if (finished) return absl::FailedPreconditionError("the session's map is final");
+    for (const KeyframeState& s : states) {
+      if (s.calibration.width != calibration.width || s.calibration.height != calibration.height) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("keyframe ", s.id, ": calibration ", s.calibration.width, "x", s.calibration.height,
+                         ", the map's is ", calibration.width, "x", calibration.height));
+      }
+    }
+    return absl::OkStatus();
+  }
+
+  // Map units back to the tracker's world: the map scaled the tracker's world by s about its origin.
+  TriangleMesh ToTrackerFrame(TriangleMesh mesh) const {
+    const std::optional<double> scale = mapping->map_units_per_tracker_unit();
+    if (!scale.has_value() || *scale == 1.0) return mesh;
+    const float inverse = static_cast<float>(1.0 / *scale);
+    for (Eigen::Vector3f& v : mesh.vertices) v *= inverse;
+    return mesh;
+  }
+};
+
+MapperSession::MapperSession(std::unique_ptr<State> state) : state_(std::move(state)) {}
+MapperSession::~MapperSession() = default;
+
+absl::StatusOr<std::unique_ptr<MapperSession>> MapperSession::Create(
+    const MapperSessionOptions& options, const CameraCalibration& tracking_calibration) {
+  SlamConfig config;
+  for (const std::string& path : options.config_paths) RETURN_IF_ERROR(LoadConfig(path, &config));
+  if (!options.config_overrides.empty()) {
+    RETURN_IF_ERROR(LoadConfigText(options.config_overrides, "session config", &config));
+  }
+  RETURN_IF_ERROR(tracking_calibration.Validate());
+  if (!tracking_calibration.distortion.IsZero()) {
+    return absl::InvalidArgumentError("the mapper takes keyframes at tracking resolution, undistorted");
+  }
+  ASSIGN_OR_RETURN(const torch::Device device, ParseDevice(options.device));
+  config.mapping.flow_threshold = config.frontend.motion_filter.flow_threshold;
+  auto state = std::make_unique<State>();
+  state->calibration = tracking_calibration;
+  try {
+    ASSIGN_OR_RETURN(state->mapping, KeyframeMapping::Create(config.mapping, tracking_calibration, device));
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("MapperSession: ", e.what_without_backtrace()));
+  }
+  return std::unique_ptr<MapperSession>(new MapperSession(std::move(state)));
+}
+
+absl::Status MapperSession::OnKeyframes(const std::vector<KeyframeState>& states) {
+  RETURN_IF_ERROR(state_->CheckStates(states));
+  try {
+    RETURN_IF_ERROR(state_->mapping->OnKeyframes(states));
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("MapperSession::OnKeyframes: ", e.what_without_backtrace()));
+  }
+  ++state_->version;
+  return absl::OkStatus();
+}
+
+absl::Status MapperSession::OnGlobalUpdate(const std::vector<KeyframeState>& states) {
+  RETURN_IF_ERROR(state_->CheckStates(states));
+  try {
+    RETURN_IF_ERROR(state_->mapping->OnGlobalUpdateStates(states));
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("MapperSession::OnGlobalUpdate: ", e.what_without_backtrace()));
+  }
+  ++state_->version;
+  return absl::OkStatus();
+}
+
+absl::Status MapperSession::OnFinal(const std::vector<KeyframeState>& states) {
+  RETURN_IF_ERROR(state_->CheckStates(states));
+  try {
+    KeyframeMappingSummary summary;
+    ASSIGN_OR_RETURN(TriangleMesh mesh, state_->mapping->FinishStates(&states, &summary));
+    state_->final_mesh = state_->ToTrackerFrame(std::move(mesh));
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("MapperSession::OnFinal: ", e.what_without_backtrace()));
+  }
+  state_->finished = true;
+  ++state_->version;
+  return absl::OkStatus();
+}
+
+bool MapperSession::finished() const { return state_->finished; }
+int64_t MapperSession::version() const { return state_->version; }
+
+absl::StatusOr<TriangleMesh> MapperSession::Mesh() {
+  State& s = *state_;
+  if (s.final_mesh.has_value()) return *s.final_mesh;
+  if (s.cached.has_value() && s.cached->first == s.version) return s.cached->second;
+  try {
+    ASSIGN_OR_RETURN(TriangleMesh mesh, s.mapping->ExtractMesh());
+    s.cached = std::make_pair(s.version, s.ToTrackerFrame(std::move(mesh)));
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("MapperSession::Mesh: ", e.what_without_backtrace()));
+  }
+  return s.cached->second;
+}
+
+MapperSessionStats MapperSession::stats() const {
+  const NeuralMap& map = state_->mapping->map();
+  MapperSessionStats stats;
+  stats.keyframes = map.num_keyframes();
+  stats.iterations = map.stats().iterations;
+  stats.global_updates = map.stats().global_updates;
+  stats.mapping_seconds = state_->mapping->mapping_seconds();
+  return stats;
+}
+
+}  // namespace hislam

@@ -1,0 +1,65 @@
+// One camera's neural map behind a torch-free interface, for the mapper service (services/mapper): takes the
+// tracker's keyframe states (MapUpdate of tracker_session.h), trains the hash-grid SDF map with the online
+// schedule (KeyframeMapping: 10 iterations per new keyframe, more after a global update) and extracts
+// meshes. Meshes are returned in the tracker's world frame (the trajectory's), not in the map's internal
+// units, so that a client can overlay them on the poses it receives.
+//
+// Not thread-safe: the service serialises calls per session.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "common/camera/pinhole_camera.h"
+#include "common/io/mesh.h"
+#include "common/tracking/keyframe_state.h"
+
+namespace hislam {
+
+struct MapperSessionOptions {
+  // As TrackerSessionOptions: YAML files (the `mapper:` section is read), then overrides.
+  std::vector<std::string> config_paths;
+  std::string config_overrides;
+  std::string device = "cpu";
+};
+
+struct MapperSessionStats {
+  int64_t keyframes = 0;
+  int64_t iterations = 0;
+  int64_t global_updates = 0;
+  double mapping_seconds = 0.0;
+};
+
+class MapperSession {
+ public:
+  // tracking_calibration: the keyframes' (TrackerSession::tracking_calibration()).
+  static absl::StatusOr<std::unique_ptr<MapperSession>> Create(const MapperSessionOptions& options,
+                                                               const CameraCalibration& tracking_calibration);
+  ~MapperSession();
+
+  // All current keyframes after a new keyframe (kKeyframes), after a global update, or at the end of the
+  // sequence (final: the final iterations and the mesh). Each call that changes the map raises version().
+  // InvalidArgument for states that do not fit the calibration; FailedPrecondition after the final update.
+  absl::Status OnKeyframes(const std::vector<KeyframeState>& states);
+  absl::Status OnGlobalUpdate(const std::vector<KeyframeState>& states);
+  absl::Status OnFinal(const std::vector<KeyframeState>& states);
+  bool finished() const;
+
+  // Version of the map: 0 before the first keyframe, then increasing with every update.
+  int64_t version() const;
+  // The mesh of the current map in the tracker's world frame, cached per version. FailedPrecondition
+  // before the first keyframe was mapped.
+  absl::StatusOr<TriangleMesh> Mesh();
+  MapperSessionStats stats() const;
+
+ private:
+  struct State;
+  explicit MapperSession(std::unique_ptr<State> state);
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace hislam

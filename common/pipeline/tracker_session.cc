@@ -1,0 +1,219 @@
+#include "common/pipeline/tracker_session.h"
+
+#include <c10/util/Exception.h>
+
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "common/backend/loop_closure_worker.h"
+#include "common/camera/distortion.h"
+#include "common/camera/image_resize.h"
+#include "common/core/status_macros.h"
+#include "common/core/timer.h"
+#include "common/pipeline/slam_config.h"
+#include "common/tracking/correlation_matcher.h"
+#include "common/tracking/frontend.h"
+
+namespace hislam {
+
+struct TrackerSession::State {
+  SlamConfig config;
+  CameraCalibration input_calibration;
+  CameraCalibration tracking_calibration;
+  std::optional<UndistortionMap> undistortion;
+  ResizeGeometry geometry;
+  std::unique_ptr<Frontend> frontend;
+  std::unique_ptr<LoopClosureWorker> loop_worker;
+  bool refine = true;
+  bool finished = false;
+  // Frames kept for the trajectory filler (tracking resolution).
+  std::vector<std::pair<int64_t, RgbImage>> frames;
+  RgbImage last_image;
+  std::vector<MapUpdate> map_updates;
+  TrackerSessionStats stats;
+
+  absl::StatusOr<RgbImage> Prepare(const RgbImage& image) const {
+    if (!undistortion) return ApplyResize(image, geometry);
+    ASSIGN_OR_RETURN(RgbImage undistorted, RemapRgbBilinear(image, *undistortion));
+    return ApplyResize(undistorted, geometry);
+  }
+
+  absl::Status QueueMapUpdate(MapUpdate::Kind kind) {
+    if (frontend->state() != TrackingState::kTracking) return absl::OkStatus();
+    MapUpdate update;
+    update.kind = kind;
+    ASSIGN_OR_RETURN(update.states, frontend->buffer().ToKeyframeStates());
+    // A newer full state supersedes a queued keyframe update that nobody took yet (a global update is kept:
+    // it tells the mapper that poses jumped).
+    if (kind == MapUpdate::Kind::kKeyframes && !map_updates.empty() &&
+        map_updates.back().kind == MapUpdate::Kind::kKeyframes) {
+      map_updates.back() = std::move(update);
+    } else {
+      map_updates.push_back(std::move(update));
+    }
+    return absl::OkStatus();
+  }
+
+  absl::Status HandleLoopOutput(const absl::StatusOr<LoopClosureOutput>& output) {
+    if (!output.ok()) return output.status();
+    stats.loops_accepted += static_cast<int64_t>(output->accepted.size());
+    if (!output->pgba.has_value()) return absl::OkStatus();
+    ++stats.pgba_runs;
+    stats.pgba_seconds += output->pgba->seconds;
+    RETURN_IF_ERROR(frontend->ApplyWorldCorrections(output->correction_ids, output->corrections));
+    return QueueMapUpdate(MapUpdate::Kind::kGlobalUpdate);
+  }
+
+  absl::Status PollLoopClosure() {
+    if (loop_worker == nullptr) return absl::OkStatus();
+    for (const auto& output : loop_worker->TakeOutputs()) RETURN_IF_ERROR(HandleLoopOutput(output));
+    return absl::OkStatus();
+  }
+
+  absl::Status AfterKeyframe() {
+    if (loop_worker == nullptr || frontend->state() != TrackingState::kTracking || loop_worker->busy()) {
+      return absl::OkStatus();
+    }
+    ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend->Snapshot(loop_worker->wants_edges()));
+    return loop_worker->Submit(std::move(snapshot));
+  }
+
+  absl::Status FinishLoopClosure() {
+    if (loop_worker == nullptr) return absl::OkStatus();
+    loop_worker->WaitIdle();
+    RETURN_IF_ERROR(PollLoopClosure());
+    if (frontend->state() != TrackingState::kTracking) return absl::OkStatus();
+    for (int pass = 0; pass < 2; ++pass) {  // the last keyframes' search, then the PGBA it made due
+      if (pass == 1 && !loop_worker->wants_edges()) break;
+      ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend->Snapshot(loop_worker->wants_edges()));
+      RETURN_IF_ERROR(loop_worker->Submit(std::move(snapshot), /*final=*/true));
+      loop_worker->WaitIdle();
+      RETURN_IF_ERROR(PollLoopClosure());
+    }
+    return absl::OkStatus();
+  }
+};
+
+TrackerSession::TrackerSession(std::unique_ptr<State> state) : state_(std::move(state)) {}
+TrackerSession::~TrackerSession() = default;
+
+absl::StatusOr<std::unique_ptr<TrackerSession>> TrackerSession::Create(
+    const TrackerSessionOptions& options, const CameraCalibration& input_calibration) {
+  auto state = std::make_unique<State>();
+  SlamConfig& config = state->config;
+  for (const std::string& path : options.config_paths) RETURN_IF_ERROR(LoadConfig(path, &config));
+  if (!options.config_overrides.empty()) {
+    RETURN_IF_ERROR(LoadConfigText(options.config_overrides, "session config", &config));
+  }
+  if (options.loop_closure.has_value()) config.loop_closure = *options.loop_closure;
+  ApplyLoopClosureSetting(&config);
+  if (config.loop_closure) RETURN_IF_ERROR(config.loops.Validate());
+  ASSIGN_OR_RETURN(config.frontend.device, ParseDevice(options.device));
+  RETURN_IF_ERROR(input_calibration.Validate());
+  state->input_calibration = input_calibration;
+  state->refine = options.refine;
+
+  CameraCalibration undistorted = input_calibration;
+  if (!input_calibration.distortion.IsZero()) {
+    ASSIGN_OR_RETURN(UndistortionMap map, BuildUndistortionMap(input_calibration));
+    undistorted = map.output;
+    state->undistortion = std::move(map);
+  }
+  ASSIGN_OR_RETURN(state->geometry,
+                   ComputeResizeGeometry(undistorted.width, undistorted.height, config.resize));
+  ASSIGN_OR_RETURN(state->tracking_calibration, ResizeCalibration(undistorted, state->geometry));
+  ASSIGN_OR_RETURN(state->frontend, Frontend::Create(config.frontend, state->tracking_calibration));
+  if (config.loop_closure) {
+    ASSIGN_OR_RETURN(std::unique_ptr<DenseMatcher> matcher,
+                     CorrelationMatcher::Create(config.frontend.matcher));
+    ASSIGN_OR_RETURN(std::unique_ptr<LoopClosure> closure,
+                     LoopClosure::Create(config.loops, std::move(matcher)));
+    state->loop_worker = std::make_unique<LoopClosureWorker>(std::move(closure));
+  }
+  return std::unique_ptr<TrackerSession>(new TrackerSession(std::move(state)));
+}
+
+const CameraCalibration& TrackerSession::tracking_calibration() const { return state_->tracking_calibration; }
+const CameraCalibration& TrackerSession::input_calibration() const { return state_->input_calibration; }
+
+void TrackerSession::DropRefinementFrames() {
+  state_->refine = false;
+  state_->frames.clear();
+  state_->frames.shrink_to_fit();
+}
+
+bool TrackerSession::finished() const { return state_->finished; }
+
+absl::StatusOr<FrameTrackResult> TrackerSession::Track(int64_t timestamp_ns, const RgbImage& image) {
+  State& s = *state_;
+  if (s.finished) return absl::FailedPreconditionError("the session's sequence has finished");
+  if (image.width != s.input_calibration.width || image.height != s.input_calibration.height) {
+    return absl::InvalidArgumentError(absl::StrCat("frame of ", image.width, "x", image.height,
+                                                   ", the session's camera is ", s.input_calibration.width,
+                                                   "x", s.input_calibration.height));
+  }
+  Timer timer;
+  try {
+    ASSIGN_OR_RETURN(RgbImage prepared, s.Prepare(image));
+    ASSIGN_OR_RETURN(TrackResult result, s.frontend->Track(timestamp_ns, prepared));
+    if (result.is_keyframe) RETURN_IF_ERROR(s.QueueMapUpdate(MapUpdate::Kind::kKeyframes));
+    RETURN_IF_ERROR(s.PollLoopClosure());
+    if (result.is_keyframe) RETURN_IF_ERROR(s.AfterKeyframe());
+    if (s.refine) s.frames.emplace_back(timestamp_ns, prepared);
+    s.last_image = std::move(prepared);
+    FrameTrackResult out;
+    out.frame_index = result.frame_index;
+    out.is_keyframe = result.is_keyframe;
+    out.tracking = result.state == TrackingState::kTracking;
+    out.world_from_camera = result.world_from_camera;
+    out.num_keyframes = s.frontend->num_keyframes();
+    out.milliseconds = timer.ElapsedMilliseconds();
+    ++s.stats.frames;
+    s.stats.keyframes = s.frontend->num_keyframes();
+    s.stats.tracking_seconds += timer.ElapsedSeconds();
+    return out;
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("TrackerSession::Track: ", e.what_without_backtrace()));
+  }
+}
+
+absl::Status TrackerSession::Finish() {
+  State& s = *state_;
+  if (s.finished) return absl::OkStatus();
+  if (s.frontend->num_frames() == 0) return absl::FailedPreconditionError("no frame was tracked");
+  Timer timer;
+  try {
+    RETURN_IF_ERROR(s.FinishLoopClosure());
+    RETURN_IF_ERROR(s.frontend->Finish(&s.last_image));
+    for (const auto& [timestamp_ns, image] : s.frames) {
+      RETURN_IF_ERROR(s.frontend->RefineFramePose(timestamp_ns, image));
+    }
+    s.frames.clear();
+    s.frames.shrink_to_fit();
+    s.finished = true;
+    RETURN_IF_ERROR(s.QueueMapUpdate(MapUpdate::Kind::kFinal));
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("TrackerSession::Finish: ", e.what_without_backtrace()));
+  }
+  s.stats.keyframes = s.frontend->num_keyframes();
+  s.stats.finish_seconds = timer.ElapsedSeconds();
+  return absl::OkStatus();
+}
+
+std::vector<MapUpdate> TrackerSession::TakeMapUpdates() { return std::exchange(state_->map_updates, {}); }
+
+Trajectory TrackerSession::FullTrajectory() const { return state_->frontend->FullTrajectory(); }
+Trajectory TrackerSession::KeyframeTrajectory() const { return state_->frontend->KeyframeTrajectory(); }
+TrackerSessionStats TrackerSession::stats() const { return state_->stats; }
+
+int64_t TrackerSession::memory_bytes() const {
+  const State& s = *state_;
+  const int64_t image_bytes =
+      static_cast<int64_t>(s.tracking_calibration.width) * s.tracking_calibration.height * 3;
+  // Per keyframe: the image, the 1/8 depth grid with its variance, and the matcher's feature pyramid
+  // (about a third of an image's bytes at 1/8 resolution with its levels) - an estimate.
+  const int64_t keyframe_bytes = image_bytes + image_bytes / 4;
+  return static_cast<int64_t>(s.frames.size()) * image_bytes + s.frontend->num_keyframes() * keyframe_bytes;
+}
+
+}  // namespace hislam

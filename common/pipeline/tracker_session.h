@@ -1,0 +1,108 @@
+// One camera's tracking pipeline behind a torch-free interface, for the tracker service (services/tracker):
+// frame preparation (undistortion, resize to the tracking resolution), the frontend (keyframes, dense BA,
+// JDSA), the loop-closure backend beside it in its own thread (LoopClosureWorker), the end of the sequence
+// (last keyframe, final global BA, final loop search, the trajectory filler) and the keyframe states the
+// mapper needs, as a queue of map updates. hislam_run runs the same parts on a dataset.
+//
+// The header names no torch type, so that translation units which include generated protobuf headers can
+// use it (the CUDA libtorch ships its own protobuf headers; ../shared/notes/gpu-machine.md).
+//
+// Not thread-safe: the service serialises calls per session.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "common/camera/pinhole_camera.h"
+#include "common/core/image.h"
+#include "common/geometry/se3.h"
+#include "common/io/trajectory.h"
+#include "common/tracking/keyframe_state.h"
+
+namespace hislam {
+
+struct TrackerSessionOptions {
+  // YAML files (deploy/config/tracker_default.yaml's keys), later ones override earlier ones, then
+  // config_overrides (YAML text, e.g. a client's per-session settings). Empty: the built-in defaults.
+  std::vector<std::string> config_paths;
+  std::string config_overrides;
+  std::string device = "cpu";  // cpu, cuda or cuda:N
+  // Overrides loop_closure.enabled when set.
+  std::optional<bool> loop_closure;
+  // Re-track every non-keyframe against its final keyframes at Finish (DROID's trajectory filler). Keeps
+  // each frame's tracking-resolution image until then (memory_bytes() counts them). Default true.
+  bool refine = true;
+};
+
+struct FrameTrackResult {
+  int64_t frame_index = -1;
+  bool is_keyframe = false;
+  bool tracking = false;  // false during the warm-up (poses are provisional then)
+  Se3d world_from_camera;
+  int64_t num_keyframes = 0;
+  double milliseconds = 0.0;
+};
+
+// What the mapper must take after a call, in order. `states` are all current keyframes (those missing from
+// it were dropped by the frontend).
+struct MapUpdate {
+  enum class Kind { kKeyframes, kGlobalUpdate, kFinal };
+  Kind kind = Kind::kKeyframes;
+  std::vector<KeyframeState> states;
+};
+
+struct TrackerSessionStats {
+  int64_t frames = 0;
+  int64_t keyframes = 0;
+  int64_t loops_accepted = 0;
+  int64_t pgba_runs = 0;
+  double pgba_seconds = 0.0;
+  double tracking_seconds = 0.0;  // Track() calls
+  double finish_seconds = 0.0;    // Finish()
+};
+
+class TrackerSession {
+ public:
+  // input_calibration: the frames' size and intrinsics as the client sends them (distortion allowed).
+  // InvalidArgument for a bad calibration or configuration, FailedPrecondition for an unavailable device.
+  static absl::StatusOr<std::unique_ptr<TrackerSession>> Create(const TrackerSessionOptions& options,
+                                                                const CameraCalibration& input_calibration);
+  ~TrackerSession();
+
+  // The resolution the frontend and the mapper work at (after undistortion and resize).
+  const CameraCalibration& tracking_calibration() const;
+  const CameraCalibration& input_calibration() const;
+
+  // One frame at the input calibration's size, timestamps strictly increasing. InvalidArgument for a wrong
+  // size or timestamp (the session stays usable); FailedPrecondition after Finish().
+  absl::StatusOr<FrameTrackResult> Track(int64_t timestamp_ns, const RgbImage& image);
+
+  // End of the sequence: final loop search, last keyframe and global BA, the trajectory filler; queues the
+  // final map update. Idempotent.
+  absl::Status Finish();
+  bool finished() const;
+
+  // Map updates queued since the last call.
+  std::vector<MapUpdate> TakeMapUpdates();
+
+  Trajectory FullTrajectory() const;
+  Trajectory KeyframeTrajectory() const;
+  TrackerSessionStats stats() const;
+  // Host memory held for the session's frames and keyframes (an estimate, for per-session limits).
+  int64_t memory_bytes() const;
+  // Gives up the trajectory filler: frees the frames kept for it (Finish then keeps the online poses of
+  // non-keyframes). For a session that reaches its memory limit.
+  void DropRefinementFrames();
+
+ private:
+  struct State;
+  explicit TrackerSession(std::unique_ptr<State> state);
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace hislam
