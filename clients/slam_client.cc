@@ -173,6 +173,10 @@ absl::StatusOr<StreamSummary> SlamClient::StreamFrames(const std::string& sessio
     if (failed) {
       context.TryCancel();
     } else {
+      v1::FrameRequest end;
+      end.set_session_id(session_id);
+      end.set_end_of_sequence(true);
+      if (summary.frames_sent > 0) stream->Write(end);
       stream->WritesDone();
     }
   });

@@ -27,15 +27,27 @@ services:
       retries: 3
       start_period: 30s
 
+  backend:
+    <<: *service
+    command: hislam_backend --listen 0.0.0.0:50053 --device cpu --config /etc/hislam/demo_cpu.yaml
+    healthcheck:
+      test: ["CMD", "hislam_healthcheck", "127.0.0.1:50053"]
+      interval: 10s
+      timeout: 5s
+      retries: 3
+      start_period: 30s
+
   tracker:
     <<: *service
     command: >
-      hislam_tracker --listen 0.0.0.0:50051 --device cpu --mapper mapper:50052
+      hislam_tracker --listen 0.0.0.0:50051 --device cpu --mapper mapper:50052 --backend backend:50053
       --config /etc/hislam/demo_cpu.yaml
     ports:
       - "50051:50051"
     depends_on:
       mapper:
+        condition: service_healthy
+      backend:
         condition: service_healthy
     healthcheck:
       test: ["CMD", "hislam_healthcheck", "127.0.0.1:50051"]

@@ -5,7 +5,7 @@
 # Clients connect to the tracker on port 50051 with the same token:
 #   HISLAM_TOKEN=... hislam_client --server HOST:50051 run --dataset SEQUENCE
 # Health checks use the project's hislam_healthcheck (grpc.health.v1; NOT_SERVING until ready and while
-# draining). The loop-closure backend runs inside the tracker process for now (see README "Services").
+# draining).
 version: "3.8"
 
 x-service: &service
@@ -39,15 +39,36 @@ services:
               count: 1
               capabilities: [gpu]
 
+  backend:
+    <<: *service
+    command: >
+      hislam_backend --listen 0.0.0.0:50053 --device cuda:0
+      --config /etc/hislam/tracker_default.yaml --config /etc/hislam/mapper_default.yaml
+    healthcheck:
+      test: ["CMD", "hislam_healthcheck", "127.0.0.1:50053"]
+      interval: 10s
+      timeout: 5s
+      retries: 3
+      start_period: 30s
+    deploy:
+      resources:
+        reservations:
+          devices:
+            - driver: nvidia
+              count: 1
+              capabilities: [gpu]
+
   tracker:
     <<: *service
     command: >
-      hislam_tracker --listen 0.0.0.0:50051 --device cuda:0 --mapper mapper:50052
+      hislam_tracker --listen 0.0.0.0:50051 --device cuda:0 --mapper mapper:50052 --backend backend:50053
       --config /etc/hislam/tracker_default.yaml --config /etc/hislam/mapper_default.yaml
     ports:
       - "50051:50051"
     depends_on:
       mapper:
+        condition: service_healthy
+      backend:
         condition: service_healthy
     healthcheck:
       test: ["CMD", "hislam_healthcheck", "127.0.0.1:50051"]

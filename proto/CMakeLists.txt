@@ -50,4 +50,5 @@ endfunction()
 # The services' API: the public Slam service (slam_service.proto), the internal Mapper service, and the
 # standard health-checking protocol for the project's clients.
 hislam_add_grpc_library(NAME hislam_grpc_api
-  PROTOS hislam/v1/slam_service.proto hislam/v1/mapper_service.proto grpc/health/v1/health.proto)
+  PROTOS hislam/v1/slam_service.proto hislam/v1/mapper_service.proto hislam/v1/backend_service.proto
+         grpc/health/v1/health.proto)

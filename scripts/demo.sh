@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The main command: installs what is missing, builds, generates the embedded default synthetic sequence,
 # then starts the three parts of a deployment on loopback as separate processes - hislam_mapper (the neural
-# map) and hislam_tracker (sessions, tracking and the loop-closure backend; --mapper points it at the
-# mapper) - with a fresh bearer token, and runs the thin client against them: hislam_client streams the
+# map), hislam_backend (loop detection and Sim(3) PGBA) and hislam_tracker (the public API: sessions and
+# tracking; --mapper and --backend point it at the other two) - with a fresh bearer token, and runs the thin client against them: hislam_client streams the
 # first HISLAM_DEMO_FRAMES frames (default 90) as JPEG, pulls the trajectory and the mesh. The outputs are
 # scored against the sequence's ground truth (`hislam_eval ate`, `hislam_eval mesh` with the trajectory's
 # alignment). HISLAM_DEVICE=cuda runs the services on a GPU. scripts/demo_inprocess.sh runs the same job in
@@ -22,26 +22,35 @@ bin="$build_dir/tools"
 logs="$out/services"
 mkdir -p "$logs"
 head -c 24 /dev/urandom | od -An -tx1 | tr -d ' \n' > "$logs/token"
-pids=()
-cleanup() { for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done; wait 2>/dev/null || true; }
+services=(hislam_mapper hislam_backend hislam_tracker)
+cleanup() {
+  for name in "${services[@]}"; do
+    [ -f "$logs/$name.pid" ] && kill -TERM "$(cat "$logs/$name.pid")" 2>/dev/null || true
+  done
+  wait 2>/dev/null || true
+}
 trap cleanup EXIT
-# Starts a service on an ephemeral loopback port and echoes the port once it listens.
+# Starts a service on an ephemeral loopback port (its pid in $logs/<name>.pid); waits until it listens.
 start() {
   local name=$1; shift
   "$build_dir/services/$name" --listen 127.0.0.1:0 --device "$device" --config deploy/config/demo_cpu.yaml \
     --token-file "$logs/token" "$@" > "$logs/$name.out" 2> "$logs/$name.log" &
-  pids+=($!)
+  echo $! > "$logs/$name.pid"
   for _ in $(seq 300); do
-    if grep -q '^listening ' "$logs/$name.out" 2>/dev/null; then awk '/^listening/{print $2}' "$logs/$name.out"; return; fi
-    kill -0 "${pids[-1]}" 2>/dev/null || break
+    grep -q '^listening ' "$logs/$name.out" 2>/dev/null && return
+    kill -0 "$(cat "$logs/$name.pid")" 2>/dev/null || break
     sleep 0.1
   done
   echo "$name did not start; see $logs/$name.log" >&2; exit 1
 }
-mapper_port=$(start hislam_mapper)
-tracker_port=$(start hislam_tracker --mapper "127.0.0.1:$mapper_port")
+port() { awk '/^listening/{print $2}' "$logs/$1.out"; }
+start hislam_mapper
+start hislam_backend
+start hislam_tracker --mapper "127.0.0.1:$(port hislam_mapper)" --backend "127.0.0.1:$(port hislam_backend)"
+tracker_port=$(port hislam_tracker)
 for _ in $(seq 300); do "$build_dir/clients/hislam_healthcheck" "127.0.0.1:$tracker_port" > /dev/null 2>&1 && break; sleep 0.2; done
-echo "--- services: hislam_mapper pid ${pids[0]} on 127.0.0.1:$mapper_port, hislam_tracker pid ${pids[1]} on 127.0.0.1:$tracker_port ($device)"
+echo "--- services ($device), separate processes:"
+for name in "${services[@]}"; do echo "    $name pid $(cat "$logs/$name.pid") on 127.0.0.1:$(port "$name")"; done
 
 echo "--- hislam_client: streaming $frames frames"
 "$build_dir/clients/hislam_client" --server "127.0.0.1:$tracker_port" --token-file "$logs/token" run \

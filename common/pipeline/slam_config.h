@@ -39,9 +39,13 @@ absl::Status LoadConfigText(const std::string& text, const std::string& origin, 
 // "cpu", "cuda" or "cuda:N"; FailedPrecondition for CUDA in a build or on a machine without it.
 absl::StatusOr<torch::Device> ParseDevice(const std::string& text);
 
-// Without the loop-closure backend no edge may join keyframes a revisit apart, the final global BA's included
-// (FrontendOptions::global_ba_max_index_gap): pairs at least tau_temp apart are the loop detector's. Sets the
-// gap when loop closure is off and the configuration left it at 0 (any).
+// Keyframes a revisit apart (at least tau_temp, loop_closure.min_index_gap) are joined only by the
+// loop-closure backend's verified loop edges (its PGBA), never by the final global BA's unverified proximity
+// edges (FrontendOptions::global_ba_max_index_gap): without the backend the final BA would close loops by
+// itself, and with it, unverified long-range edges chosen greedily from the current poses dragged a weakly
+// attached block of keyframes into a wrong minimum (generated two-lap room, seed 5, every 3rd frame: the last
+// 4 keyframes 0.5-0.66 m off, keyframe ATE 230 mm, in 2 of 5 runs). Sets the gap to tau_temp - 1 when the
+// configuration left it at 0.
 void ApplyLoopClosureSetting(SlamConfig* config);
 
 }  // namespace hislam

@@ -25,6 +25,7 @@ struct TrackerSession::State {
   std::unique_ptr<Frontend> frontend;
   std::unique_ptr<LoopClosureWorker> loop_worker;
   bool refine = true;
+  bool external_loop_closure = false;
   bool finished = false;
   // Frames kept for the trajectory filler (tracking resolution).
   std::vector<std::pair<int64_t, RgbImage>> frames;
@@ -123,7 +124,8 @@ absl::StatusOr<std::unique_ptr<TrackerSession>> TrackerSession::Create(
                    ComputeResizeGeometry(undistorted.width, undistorted.height, config.resize));
   ASSIGN_OR_RETURN(state->tracking_calibration, ResizeCalibration(undistorted, state->geometry));
   ASSIGN_OR_RETURN(state->frontend, Frontend::Create(config.frontend, state->tracking_calibration));
-  if (config.loop_closure) {
+  state->external_loop_closure = config.loop_closure && options.external_loop_closure;
+  if (config.loop_closure && !options.external_loop_closure) {
     ASSIGN_OR_RETURN(std::unique_ptr<DenseMatcher> matcher,
                      CorrelationMatcher::Create(config.frontend.matcher));
     ASSIGN_OR_RETURN(std::unique_ptr<LoopClosure> closure,
@@ -198,6 +200,66 @@ absl::Status TrackerSession::Finish() {
   s.stats.keyframes = s.frontend->num_keyframes();
   s.stats.finish_seconds = timer.ElapsedSeconds();
   return absl::OkStatus();
+}
+
+bool TrackerSession::external_loop_closure() const { return state_->external_loop_closure; }
+bool TrackerSession::tracking() const { return state_->frontend->state() == TrackingState::kTracking; }
+
+absl::StatusOr<BackendSnapshot> TrackerSession::MakeBackendSnapshot(
+    bool with_edges, bool final, const std::set<int64_t>& known_ids) const {
+  const State& s = *state_;
+  try {
+    ASSIGN_OR_RETURN(FrontendSnapshot snapshot, s.frontend->Snapshot(with_edges));
+    BackendSnapshot out;
+    out.correction_version = snapshot.correction_version;
+    out.ids = snapshot.ids;
+    out.timestamps_ns = snapshot.timestamps_ns;
+    auto host = [](const torch::Tensor& t) {
+      const torch::Tensor c = t.to(torch::kCPU, torch::kFloat32).contiguous();
+      return std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+    };
+    out.camera_from_world = host(snapshot.camera_from_world);
+    out.depth_height = static_cast<int>(snapshot.inverse_depths.size(1));
+    out.depth_width = static_cast<int>(snapshot.inverse_depths.size(2));
+    out.inverse_depths = host(snapshot.inverse_depths);
+    const std::vector<float> intrinsics = host(snapshot.intrinsics8);
+    std::copy(intrinsics.begin(), intrinsics.end(), out.intrinsics8.begin());
+    bool missing = false;
+    for (const int64_t id : out.ids) missing = missing || known_ids.count(id) == 0;
+    if (missing) {
+      ASSIGN_OR_RETURN(std::vector<KeyframeState> states, s.frontend->buffer().ToKeyframeStates());
+      for (KeyframeState& state : states) {
+        if (known_ids.count(state.id) == 0) out.images.emplace(state.id, std::move(state.image));
+      }
+    }
+    out.with_edges = with_edges;
+    if (with_edges && !snapshot.edge_ii.empty()) {
+      out.edge_ii = snapshot.edge_ii;
+      out.edge_jj = snapshot.edge_jj;
+      out.edge_targets = host(snapshot.edge_targets);
+      out.edge_weights = host(snapshot.edge_weights);
+    }
+    out.final = final;
+    return out;
+  } catch (const c10::Error& e) {
+    return absl::InternalError(
+        absl::StrCat("TrackerSession::MakeBackendSnapshot: ", e.what_without_backtrace()));
+  }
+}
+
+absl::Status TrackerSession::ApplyBackendOutput(const BackendOutput& output) {
+  State& s = *state_;
+  s.stats.loops_accepted += static_cast<int64_t>(output.accepted.size());
+  if (!output.pgba.has_value() || output.correction_ids.empty()) return absl::OkStatus();
+  ++s.stats.pgba_runs;
+  s.stats.pgba_seconds += output.pgba->seconds;
+  try {
+    RETURN_IF_ERROR(s.frontend->ApplyWorldCorrections(output.correction_ids, output.corrections));
+  } catch (const c10::Error& e) {
+    return absl::InternalError(
+        absl::StrCat("TrackerSession::ApplyBackendOutput: ", e.what_without_backtrace()));
+  }
+  return s.QueueMapUpdate(MapUpdate::Kind::kGlobalUpdate);
 }
 
 std::vector<MapUpdate> TrackerSession::TakeMapUpdates() { return std::exchange(state_->map_updates, {}); }

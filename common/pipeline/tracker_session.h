@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <memory>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,7 @@
 #include "common/core/image.h"
 #include "common/geometry/se3.h"
 #include "common/io/trajectory.h"
+#include "common/pipeline/backend_session.h"
 #include "common/tracking/keyframe_state.h"
 
 namespace hislam {
@@ -34,6 +36,10 @@ struct TrackerSessionOptions {
   std::string device = "cpu";  // cpu, cuda or cuda:N
   // Overrides loop_closure.enabled when set.
   std::optional<bool> loop_closure;
+  // Loop closure in another process (the backend service) instead of a thread here: the caller takes
+  // snapshots (MakeBackendSnapshot), has them processed and hands the outputs back (ApplyBackendOutput), and
+  // runs the final passes before Finish(). Default false.
+  bool external_loop_closure = false;
   // Re-track every non-keyframe against its final keyframes at Finish (DROID's trajectory filler). Keeps
   // each frame's tracking-resolution image until then (memory_bytes() counts them). Default true.
   bool refine = true;
@@ -86,6 +92,18 @@ class TrackerSession {
   // final map update. Idempotent.
   absl::Status Finish();
   bool finished() const;
+
+  // External loop closure (TrackerSessionOptions::external_loop_closure). Whether the session uses it (loop
+  // closure enabled and external), and whether the frontend is past its warm-up (snapshots before are
+  // pointless).
+  bool external_loop_closure() const;
+  bool tracking() const;
+  // A snapshot of the current keyframes, with the images of those not in known_ids, with edges when asked.
+  absl::StatusOr<BackendSnapshot> MakeBackendSnapshot(bool with_edges, bool final,
+                                                      const std::set<int64_t>& known_ids) const;
+  // Applies a backend output: counts its loops; after a PGBA, applies the corrections to the frontend and
+  // queues a global map update.
+  absl::Status ApplyBackendOutput(const BackendOutput& output);
 
   // Map updates queued since the last call.
   std::vector<MapUpdate> TakeMapUpdates();

@@ -17,7 +17,7 @@ spec:
         - name: tracker
           image: hislam:cuda
           args: ["hislam_tracker", "--listen", "0.0.0.0:50051", "--device", "cuda:0",
-                 "--mapper", "hislam-mapper:50052",
+                 "--mapper", "hislam-mapper:50052", "--backend", "hislam-backend:50053",
                  "--config", "/etc/hislam/tracker_default.yaml", "--config", "/etc/hislam/mapper_default.yaml"]
           env:
             - name: HISLAM_TOKEN

@@ -37,10 +37,13 @@ int main(int argc, char** argv) {
   CommonFlags flags;
   AddCommonFlags(app, &flags);
   TrackerServiceOptions options;
-  std::string mapper_address, mapper_token_file;
+  std::string mapper_address, mapper_token_file, backend_address;
   double peer_wait_seconds = 60.0;
   app.add_option("--mapper", mapper_address, "the mapper service, host:port (none: sessions have no map)");
-  app.add_option("--mapper-token-file", mapper_token_file, "token for the mapper (default: this service's)");
+  app.add_option("--mapper-token-file", mapper_token_file,
+                 "token for the mapper and the backend (default: this service's)");
+  app.add_option("--backend", backend_address,
+                 "the loop-closure backend service, host:port (none: loop closure runs in this process)");
   app.add_option("--peer-wait-seconds", peer_wait_seconds, "how long to wait for the mapper to serve");
   app.add_option("--max-sessions", options.max_sessions, "sessions at once");
   app.add_option("--max-fps", options.max_frames_per_second, "frames per second per session");
@@ -61,6 +64,7 @@ int main(int argc, char** argv) {
     if (!mapper_token.ok()) return fail(mapper_token.status());
     options.mapper_token = *mapper_token;
   }
+  options.backend_token = options.mapper_token;
   options.max_session_memory_bytes = max_session_memory_mb << 20;
   options.config_paths = flags.config_paths;
   options.device = flags.device;
@@ -72,20 +76,33 @@ int main(int argc, char** argv) {
     mapper_channel = *channel;
     options.mapper = hislam::v1::Mapper::NewStub(mapper_channel);
   }
+  std::shared_ptr<grpc::Channel> backend_channel;
+  if (!backend_address.empty()) {
+    absl::StatusOr<std::shared_ptr<grpc::Channel>> channel = MakeChannel(backend_address, flags.tls);
+    if (!channel.ok()) return fail(channel.status());
+    backend_channel = *channel;
+    options.backend = hislam::v1::Backend::NewStub(backend_channel);
+  }
   TrackerService service(options);
   absl::StatusOr<std::unique_ptr<ServiceServer>> server =
       ServiceServer::Start("hislam_tracker", flags.listen, flags.tls, {&service});
   if (!server.ok()) return fail(server.status());
   std::printf("listening %d\n", (*server)->port());
   std::fflush(stdout);
-  // NOT_SERVING until the mapper serves: a session created before would fail.
-  if (mapper_channel != nullptr && !WaitForPeer(mapper_channel, peer_wait_seconds)) {
-    LogEvent("hislam_tracker", "mapper_unavailable", {{"mapper", mapper_address}});
+  // NOT_SERVING until the mapper and the backend serve: a session created before would fail.
+  const bool mapper_ready = mapper_channel == nullptr || WaitForPeer(mapper_channel, peer_wait_seconds);
+  const bool backend_ready = backend_channel == nullptr || WaitForPeer(backend_channel, peer_wait_seconds);
+  if (!mapper_ready || !backend_ready) {
+    LogEvent("hislam_tracker", "peer_unavailable",
+             {{"mapper", mapper_ready ? "ok" : mapper_address},
+              {"backend", backend_ready ? "ok" : backend_address}});
   } else {
     (*server)->SetServing(true);
-    LogEvent(
-        "hislam_tracker", "serving",
-        {{"port", std::to_string((*server)->port())}, {"device", flags.device}, {"mapper", mapper_address}});
+    LogEvent("hislam_tracker", "serving",
+             {{"port", std::to_string((*server)->port())},
+              {"device", flags.device},
+              {"mapper", mapper_address},
+              {"backend", backend_address.empty() ? "in-process" : backend_address}});
   }
   (*server)->WaitForTerminationAndDrain(flags.drain_seconds);
   return 0;

@@ -75,6 +75,7 @@ void TrackerService::Remove(const std::string& id, const std::string& reason) {
     if (session->stream_context != nullptr) session->stream_context->TryCancel();
   }
   CloseMap(id);
+  CloseBackend(id);
   LogEvent(kService, "session_closed", {{"session", id}, {"reason", reason}});
 }
 
@@ -88,6 +89,17 @@ void TrackerService::CloseMap(const std::string& id) {
   v1::CloseMapResponse response;
   // Best effort: a mapper that is gone has lost the map anyway, and its idle timeout closes what stays.
   options_.mapper->CloseMap(&context, request, &response);
+}
+
+void TrackerService::CloseBackend(const std::string& id) {
+  if (options_.backend == nullptr) return;
+  grpc::ClientContext context;
+  AddToken(&context, options_.backend_token);
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  v1::CloseBackendRequest request;
+  request.set_session_id(id);
+  v1::CloseBackendResponse response;
+  options_.backend->CloseBackend(&context, request, &response);  // best effort, as CloseMap
 }
 
 grpc::Status TrackerService::MapperError(const grpc::Status& status) const {
@@ -153,6 +165,7 @@ grpc::Status TrackerService::CreateSession(grpc::ServerContext* context,
   session_options.config_overrides = request->config_overrides();
   session_options.device = options_.device;
   if (request->has_loop_closure()) session_options.loop_closure = request->loop_closure();
+  session_options.external_loop_closure = options_.backend != nullptr;
   absl::StatusOr<std::unique_ptr<TrackerSession>> tracker =
       TrackerSession::Create(session_options, *calibration);
   if (!tracker.ok()) return ToGrpcStatus(tracker.status());
@@ -188,6 +201,44 @@ grpc::Status TrackerService::CreateSession(grpc::ServerContext* context,
     session->feeder =
         std::make_unique<MapperFeeder>(options_.mapper, session->id, options_.mapper_token, feeder_options);
   }
+  if (session->tracker->external_loop_closure()) {
+    grpc::ClientContext backend_context;
+    AddToken(&backend_context, options_.backend_token);
+    backend_context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    v1::OpenBackendRequest open;
+    open.set_session_id(session->id);
+    *open.mutable_calibration() = wire::ToProto(tracking);
+    open.set_config_overrides(request->config_overrides());
+    v1::OpenBackendResponse opened;
+    const grpc::Status status = options_.backend->OpenBackend(&backend_context, open, &opened);
+    if (!status.ok()) {
+      CloseMap(session->id);
+      CloseBackend(session->id);
+      const grpc::StatusCode code = status.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
+                                            status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED
+                                        ? status.error_code()
+                                        : grpc::StatusCode::UNAVAILABLE;
+      return Status(code, "backend: " + status.error_message());
+    }
+    Session* raw = session.get();
+    auto snapshot = [raw](bool with_edges, bool final, const std::set<int64_t>& known) {
+      std::lock_guard<std::mutex> lock(raw->mutex);
+      return raw->tracker->MakeBackendSnapshot(with_edges, final, known);
+    };
+    auto apply = [raw](const BackendOutput& output) -> absl::Status {
+      std::vector<MapUpdate> updates;
+      absl::Status status;
+      {
+        std::lock_guard<std::mutex> lock(raw->mutex);
+        status = raw->tracker->ApplyBackendOutput(output);
+        updates = raw->tracker->TakeMapUpdates();
+      }
+      if (raw->feeder != nullptr) raw->feeder->Push(std::move(updates));
+      return status;
+    };
+    session->backend = std::make_unique<BackendLink>(options_.backend, session->id, options_.backend_token,
+                                                     options_.backend_deadline_seconds, snapshot, apply);
+  }
   {
     std::lock_guard<std::mutex> lock(mutex_);
     sessions_[session->id] = session;
@@ -220,6 +271,7 @@ grpc::Status TrackerService::StreamFrames(
   if (grpc::Status s = CheckToken(*context, options_.token); !s.ok()) return s;
   v1::FrameRequest request;
   std::shared_ptr<Session> session;
+  bool end_of_sequence = false;
   struct StreamingGuard {
     std::shared_ptr<Session> session;
     ~StreamingGuard() {
@@ -245,6 +297,10 @@ grpc::Status TrackerService::StreamFrames(
       session->stream_context = context;
     } else if (request.session_id() != session->id) {
       return Status(grpc::StatusCode::INVALID_ARGUMENT, "a stream serves one session");
+    }
+    if (request.end_of_sequence()) {
+      end_of_sequence = true;
+      break;
     }
     if (session->closed.load()) return Status(grpc::StatusCode::NOT_FOUND, "the session was closed");
     session->last_used_ns.store(NowNs());
@@ -290,6 +346,8 @@ grpc::Status TrackerService::StreamFrames(
         response.set_is_keyframe(result->is_keyframe);
         response.set_state(result->tracking ? v1::TRACKING_STATE_TRACKING : v1::TRACKING_STATE_INITIALIZING);
         response.set_num_keyframes(result->num_keyframes);
+        if (result->is_keyframe && result->tracking && session->backend != nullptr)
+          session->backend->KeyframeAdded();
       }
       updates = session->tracker->TakeMapUpdates();
       if (session->tracker->memory_bytes() > options_.max_session_memory_bytes) {
@@ -313,7 +371,9 @@ grpc::Status TrackerService::StreamFrames(
     if (!stream->Write(response)) return Status(grpc::StatusCode::CANCELLED, "client went away");
   }
   if (session == nullptr) return grpc::Status::OK;  // an empty stream
-  if (context->IsCancelled()) return Status(grpc::StatusCode::CANCELLED, "client cancelled");
+  // Without the marker the stream ended for another reason (closed early, cancelled, broken, a message over
+  // the limit): the sequence stays open rather than being finished for good.
+  if (!end_of_sequence) return grpc::Status::OK;
   // End of the sequence: finish tracking, then wait until the mapper has the final keyframes.
   v1::FrameResponse last;
   session->finishing.store(true);
@@ -324,6 +384,11 @@ grpc::Status TrackerService::StreamFrames(
       session->finishing.store(false);
     }
   } finishing{session.get()};
+  if (session->backend != nullptr) {  // the backend's final passes come before the frontend's Finish
+    if (absl::Status s = session->backend->RunFinalPasses(2.0 * options_.backend_deadline_seconds); !s.ok()) {
+      LogEvent(kService, "final_backend_pass_failed", {{"session", session->id}, {"error", s.ToString()}});
+    }
+  }
   {
     std::lock_guard<std::mutex> lock(session->mutex);
     if (absl::Status s = session->tracker->Finish(); !s.ok()) return ToGrpcStatus(s);

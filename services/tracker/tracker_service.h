@@ -13,8 +13,10 @@
 #include <thread>
 
 #include "common/pipeline/tracker_session.h"
+#include "hislam/v1/backend_service.grpc.pb.h"
 #include "hislam/v1/mapper_service.grpc.pb.h"
 #include "hislam/v1/slam_service.grpc.pb.h"
+#include "services/tracker/backend_link.h"
 #include "services/tracker/mapper_feeder.h"
 
 namespace hislam::services {
@@ -27,6 +29,10 @@ struct TrackerServiceOptions {
   // The mapper service's stub; null: sessions have no map (GetMesh is FAILED_PRECONDITION).
   std::shared_ptr<v1::Mapper::Stub> mapper;
   double mapper_deadline_seconds = 300.0;  // per update (a final update runs the map's last iterations)
+  // The loop-closure backend service's stub; null: loop closure runs in this process (its own thread).
+  std::shared_ptr<v1::Backend::Stub> backend;
+  std::string backend_token;
+  double backend_deadline_seconds = 120.0;  // per snapshot
   int64_t max_sessions = 4;
   double max_frames_per_second = 120.0;  // per session, over a 2 s burst; above it RESOURCE_EXHAUSTED
   int64_t max_session_memory_bytes = int64_t{2} << 30;
@@ -59,6 +65,7 @@ class TrackerService final : public v1::Slam::Service {
     std::mutex mutex;  // serialises the TrackerSession
     std::unique_ptr<TrackerSession> tracker;
     std::unique_ptr<MapperFeeder> feeder;
+    std::unique_ptr<BackendLink> backend;  // last: destroyed first (its thread uses the members above)
     std::atomic<bool> streaming{false};
     std::atomic<bool> closed{false};
     std::atomic<bool> finishing{false};  // the end of the sequence is being computed: not idle
@@ -72,6 +79,7 @@ class TrackerService final : public v1::Slam::Service {
   };
   std::shared_ptr<Session> Find(const std::string& id);
   void CloseMap(const std::string& id);
+  void CloseBackend(const std::string& id);
   // A mapper failure as the client should see it: its own error only where the client can act on it.
   grpc::Status MapperError(const grpc::Status& status) const;
   grpc::Status FindForCall(const grpc::ServerContext& context, const std::string& id,

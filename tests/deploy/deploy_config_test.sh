@@ -8,7 +8,7 @@ export HISLAM_TOKEN=ci-check
 for file in docker-compose.yml docker-compose.cpu.yml; do
   docker-compose -f "$root/deploy/$file" config -q
   services=$(docker-compose -f "$root/deploy/$file" config --services | sort | tr '\n' ' ')
-  [ "$services" = "mapper tracker " ] || { echo "$file: services '$services'" >&2; exit 1; }
+  [ "$services" = "backend mapper tracker " ] || { echo "$file: services '$services'" >&2; exit 1; }
 done
 # Whole outputs first: `grep -q` leaving a pipe early would fail the pipeline (pipefail, SIGPIPE).
 gpu_config=$(docker-compose -f "$root/deploy/docker-compose.yml" config)
@@ -34,8 +34,8 @@ for path in sorted(glob.glob(os.path.join(folder, "*.yaml"))):
             for probe in ("readinessProbe", "livenessProbe"):
                 assert container[probe]["grpc"]["port"] == port, (path, probe)
             assert doc["spec"]["selector"]["matchLabels"] == doc["spec"]["template"]["metadata"]["labels"], path
-assert sorted(kinds.get("Deployment", [])) == ["hislam-mapper", "hislam-tracker"], kinds
-assert sorted(kinds.get("Service", [])) == ["hislam-mapper", "hislam-tracker"], kinds
+assert sorted(kinds.get("Deployment", [])) == ["hislam-backend", "hislam-mapper", "hislam-tracker"], kinds
+assert sorted(kinds.get("Service", [])) == ["hislam-backend", "hislam-mapper", "hislam-tracker"], kinds
 assert "Secret" in kinds, kinds
 print("k8s:", kinds)
 PY

@@ -1,7 +1,7 @@
-// End-to-end tests of the services as separate processes on 127.0.0.1 with ephemeral ports: hislam_mapper
-// and hislam_tracker are started as child processes, the client (clients/slam_client.h) streams generated
-// sequences and the results are scored against their ground truth; bad requests get the right status codes
-// and the services keep serving.
+// End-to-end tests of the services as separate processes on 127.0.0.1 with ephemeral ports: hislam_mapper,
+// hislam_backend and hislam_tracker are started as child processes, the client (clients/slam_client.h)
+// streams generated sequences and the results are scored against their ground truth; bad requests get the
+// right status codes and the services keep serving.
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
@@ -16,6 +16,7 @@
 #include "common/eval/trajectory_metrics.h"
 #include "common/io/ply_io.h"
 #include "common/io/trajectory_io.h"
+#include "hislam/v1/backend_service.grpc.pb.h"
 #include "hislam/v1/mapper_service.grpc.pb.h"
 #include "proto/wire/convert.h"
 #include "tests/services/service_process.h"
@@ -56,12 +57,19 @@ class ServicesTest : public ::testing::Test {
           (dir_ / "mapper.log").string());
       ASSERT_TRUE(mapper.ok()) << mapper.status();
       mapper_ = *std::move(mapper);
+      auto backend = ServiceProcess::Start(
+          {HISLAM_BACKEND_BIN, "--listen", "127.0.0.1:0", "--config", config_, "--token-file", token_file_},
+          (dir_ / "backend.log").string());
+      ASSERT_TRUE(backend.ok()) << backend.status();
+      backend_ = *std::move(backend);
     }
     std::vector<std::string> argv = {HISLAM_TRACKER_BIN, "--listen", "127.0.0.1:0", "--config", config_,
                                      "--token-file",     token_file_};
     if (with_mapper) {
       argv.push_back("--mapper");
       argv.push_back(mapper_->address());
+      argv.push_back("--backend");
+      argv.push_back(backend_->address());
     }
     argv.insert(argv.end(), tracker_flags.begin(), tracker_flags.end());
     auto tracker = ServiceProcess::Start(argv, (dir_ / "tracker.log").string());
@@ -92,7 +100,7 @@ class ServicesTest : public ::testing::Test {
 
   std::filesystem::path dir_;
   std::string token_file_, config_;
-  std::unique_ptr<ServiceProcess> mapper_, tracker_;
+  std::unique_ptr<ServiceProcess> mapper_, backend_, tracker_;
 };
 
 struct RunResult {
@@ -172,8 +180,10 @@ TEST_F(ServicesTest, ClientStreamsASequenceAndGetsAccurateTrajectoryAndMesh) {
   EXPECT_GT(result.mesh->precision_pct, 70.0);
   EXPECT_TRUE(tracker_->running());
   EXPECT_TRUE(mapper_->running());
+  EXPECT_TRUE(backend_->running());
   EXPECT_EQ(tracker_->Terminate(), 0);
   EXPECT_EQ(mapper_->Terminate(), 0);
+  EXPECT_EQ(backend_->Terminate(), 0);
 }
 
 TEST_F(ServicesTest, TwoClientsAtOnceGetIndependentCorrectResults) {
@@ -290,7 +300,17 @@ TEST_F(ServicesTest, BadRequestsGetStatusCodesAndTheServicesKeepRunning) {
   v1::MapVersionResponse version;
   EXPECT_EQ(mapper_stub->GetMapVersion(&mapper_context, query, &version).error_code(),
             grpc::StatusCode::UNAUTHENTICATED);
-  EXPECT_TRUE(client->CloseSession(one->session_id).ok());
+  auto backend_stub =
+      v1::Backend::NewStub(grpc::CreateChannel(backend_->address(), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext backend_context;
+  v1::ProcessRequest process;
+  process.set_session_id(one->session_id);
+  v1::ProcessResponse processed;
+  EXPECT_EQ(backend_stub->Process(&backend_context, process, &processed).error_code(),
+            grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_TRUE(backend_->running());
+  const absl::Status closed = client->CloseSession(one->session_id);
+  EXPECT_TRUE(closed.ok()) << closed;
 }
 
 TEST_F(ServicesTest, IdleSessionsAreClosedAndSigtermDrains) {
