@@ -13,12 +13,6 @@ namespace {
 
 constexpr char kService[] = "hislam_backend";
 
-int64_t NowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
-
 }  // namespace
 
 BackendService::BackendService(BackendServiceOptions options)
@@ -35,7 +29,7 @@ void BackendService::ReapIdle() {
     std::vector<std::string> idle;
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      const int64_t now = NowNs();
+      const int64_t now = SteadyNowNs();
       for (auto it = sessions_.begin(); it != sessions_.end();) {
         if (now - it->second->last_used_ns.load() >
             static_cast<int64_t>(options_.idle_timeout_seconds * 1e9)) {
@@ -79,7 +73,7 @@ grpc::Status BackendService::OpenBackend(grpc::ServerContext* context, const v1:
   if (!session.ok()) return ToGrpcStatus(session.status());
   auto entry = std::make_shared<Entry>();
   entry->session = *std::move(session);
-  entry->last_used_ns.store(NowNs());
+  entry->last_used_ns.store(SteadyNowNs());
   std::lock_guard<std::mutex> lock(mutex_);
   if (static_cast<int64_t>(sessions_.size()) >= options_.max_sessions) {
     return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "the backend is full");
@@ -113,7 +107,7 @@ grpc::Status BackendService::Process(grpc::ServerContext* context, const v1::Pro
     if (it == sessions_.end()) return grpc::Status(grpc::StatusCode::NOT_FOUND, "Process: unknown session");
     entry = it->second;
   }
-  entry->last_used_ns.store(NowNs());
+  entry->last_used_ns.store(SteadyNowNs());
   absl::StatusOr<BackendSnapshot> snapshot = FromProto(*request);
   if (!snapshot.ok()) return ToGrpcStatus(snapshot.status());
   std::lock_guard<std::mutex> lock(entry->mutex);
@@ -127,7 +121,7 @@ grpc::Status BackendService::Process(grpc::ServerContext* context, const v1::Pro
               {"loops", absl::StrCat(output->accepted.size())},
               {"pgba_seconds", output->pgba ? absl::StrFormat("%.3f", output->pgba->seconds) : "-"}});
   }
-  entry->last_used_ns.store(NowNs());
+  entry->last_used_ns.store(SteadyNowNs());
   return grpc::Status::OK;
 }
 

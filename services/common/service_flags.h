@@ -2,6 +2,8 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <cstdio>
+#include <cstdlib>
 #include <string>
 #include <vector>
 
@@ -29,6 +31,33 @@ inline void AddCommonFlags(CLI::App& app, CommonFlags* flags) {
   app.add_option("--tls-key", flags->tls.key, "PEM private key");
   app.add_option("--tls-roots", flags->tls.root_certificates, "PEM roots to verify peer services with");
   app.add_option("--drain-seconds", flags->drain_seconds, "on SIGTERM, wait this long for calls in flight");
+}
+
+// The main() of a service that serves as soon as it listens (the mapper, the backend): starts the server with
+// `service`, prints `listening <port>`, serves until SIGTERM, drains. Returns the process exit code.
+inline int ServeUntilTerminated(const std::string& name, const CommonFlags& flags, grpc::Service* service) {
+  absl::StatusOr<std::unique_ptr<ServiceServer>> server =
+      ServiceServer::Start(name, flags.listen, flags.tls, {service});
+  if (!server.ok()) {
+    std::fprintf(stderr, "%s: %s\n", name.c_str(), server.status().ToString().c_str());
+    return 1;
+  }
+  (*server)->SetServing(true);
+  std::printf("listening %d\n", (*server)->port());
+  std::fflush(stdout);
+  LogEvent(name, "serving", {{"port", std::to_string((*server)->port())}, {"device", flags.device}});
+  (*server)->WaitForTerminationAndDrain(flags.drain_seconds);
+  return 0;
+}
+
+// The token from --token-file / --token-env; exits the process (code 2) with a message when unreadable.
+inline std::string TokenOrExit(const std::string& name, const CommonFlags& flags) {
+  absl::StatusOr<std::string> token = LoadToken(flags.token_file, flags.token_env);
+  if (!token.ok()) {
+    std::fprintf(stderr, "%s: %s\n", name.c_str(), token.status().ToString().c_str());
+    std::exit(2);
+  }
+  return *token;
 }
 
 }  // namespace hislam::services

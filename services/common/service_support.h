@@ -16,6 +16,9 @@
 
 namespace hislam::services {
 
+// Monotonic clock in nanoseconds (idle timeouts, rate limits).
+int64_t SteadyNowNs();
+
 // gRPC status codes have the same numbers as absl's.
 grpc::Status ToGrpcStatus(const absl::Status& status);
 absl::Status FromGrpcStatus(const grpc::Status& status);

@@ -1,6 +1,4 @@
 // hislam_mapper: the neural-mapper service (hislam.v1.Mapper). Prints `listening <port>` once it serves.
-#include <cstdio>
-
 #include "services/common/service_flags.h"
 #include "services/mapper/mapper_service.h"
 
@@ -14,27 +12,10 @@ int main(int argc, char** argv) {
   app.add_option("--idle-timeout-seconds", options.idle_timeout_seconds,
                  "close maps without a call this long");
   CLI11_PARSE(app, argc, argv);
-  absl::StatusOr<std::string> token = LoadToken(flags.token_file, flags.token_env);
-  if (!token.ok()) {
-    std::fprintf(stderr, "hislam_mapper: %s\n", token.status().ToString().c_str());
-    return 2;
-  }
-  options.token = *token;
+  options.token = TokenOrExit("hislam_mapper", flags);
   options.config_paths = flags.config_paths;
   options.device = flags.device;
   InstallTerminationHandlers();
   MapperService service(options);
-  absl::StatusOr<std::unique_ptr<ServiceServer>> server =
-      ServiceServer::Start("hislam_mapper", flags.listen, flags.tls, {&service});
-  if (!server.ok()) {
-    std::fprintf(stderr, "hislam_mapper: %s\n", server.status().ToString().c_str());
-    return 1;
-  }
-  (*server)->SetServing(true);
-  std::printf("listening %d\n", (*server)->port());
-  std::fflush(stdout);
-  LogEvent("hislam_mapper", "serving",
-           {{"port", std::to_string((*server)->port())}, {"device", flags.device}});
-  (*server)->WaitForTerminationAndDrain(flags.drain_seconds);
-  return 0;
+  return ServeUntilTerminated("hislam_mapper", flags, &service);
 }

@@ -15,12 +15,6 @@ namespace {
 
 constexpr char kService[] = "hislam_mapper";
 
-int64_t NowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
-
 grpc::Status Invalid(const std::string& message) {
   return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, message);
 }
@@ -70,7 +64,7 @@ std::shared_ptr<MapperService::Map> MapperService::Find(const std::string& sessi
   std::lock_guard<std::mutex> lock(mutex_);
   auto it = maps_.find(session_id);
   if (it == maps_.end()) return nullptr;
-  it->second->last_used_ns.store(NowNs());
+  it->second->last_used_ns.store(SteadyNowNs());
   return it->second;
 }
 
@@ -80,7 +74,7 @@ void MapperService::ReapIdleMaps() {
     std::vector<std::string> idle;
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      const int64_t now = NowNs();
+      const int64_t now = SteadyNowNs();
       for (auto it = maps_.begin(); it != maps_.end();) {
         if (now - it->second->last_used_ns.load() >
             static_cast<int64_t>(options_.idle_timeout_seconds * 1e9)) {
@@ -121,7 +115,7 @@ grpc::Status MapperService::OpenMap(grpc::ServerContext* context, const v1::Open
   if (!session.ok()) return ToGrpcStatus(session.status());
   auto map = std::make_shared<Map>();
   map->session = *std::move(session);
-  map->last_used_ns.store(NowNs());
+  map->last_used_ns.store(SteadyNowNs());
   std::lock_guard<std::mutex> lock(mutex_);
   if (static_cast<int64_t>(maps_.size()) >= options_.max_sessions) {
     return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "the mapper is full");

@@ -14,12 +14,6 @@ namespace {
 
 constexpr char kService[] = "hislam_tracker";
 
-int64_t NowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
-
 std::string NewSessionId() {
   static std::mutex mutex;
   static std::random_device device;
@@ -56,7 +50,7 @@ grpc::Status TrackerService::FindForCall(const grpc::ServerContext& context, con
   if (id.empty()) return Status(grpc::StatusCode::INVALID_ARGUMENT, "session_id is required");
   *session = Find(id);
   if (*session == nullptr) return Status(grpc::StatusCode::NOT_FOUND, "unknown session " + id);
-  (*session)->last_used_ns.store(NowNs());
+  (*session)->last_used_ns.store(SteadyNowNs());
   return grpc::Status::OK;
 }
 
@@ -121,7 +115,7 @@ void TrackerService::ReapIdleSessions() {
     std::vector<std::string> idle;
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      const int64_t now = NowNs();
+      const int64_t now = SteadyNowNs();
       // A streaming session is idle too when its client sent nothing for the timeout (a stalled or
       // half-open stream): Remove cancels the stream.
       for (const auto& [id, session] : sessions_) {
@@ -173,9 +167,9 @@ grpc::Status TrackerService::CreateSession(grpc::ServerContext* context,
   auto session = std::make_shared<Session>();
   session->id = NewSessionId();
   session->tracker = *std::move(tracker);
-  session->last_used_ns.store(NowNs());
+  session->last_used_ns.store(SteadyNowNs());
   session->rate_tokens = 2.0 * options_.max_frames_per_second;
-  session->rate_time_ns = NowNs();
+  session->rate_time_ns = SteadyNowNs();
   const CameraCalibration tracking = session->tracker->tracking_calibration();
   if (options_.mapper != nullptr) {
     grpc::ClientContext mapper_context;
@@ -280,7 +274,7 @@ grpc::Status TrackerService::StreamFrames(
           std::lock_guard<std::mutex> lock(session->stream_mutex);
           session->stream_context = nullptr;
         }
-        session->last_used_ns.store(NowNs());
+        session->last_used_ns.store(SteadyNowNs());
         session->streaming.store(false);
       }
     }
@@ -303,14 +297,14 @@ grpc::Status TrackerService::StreamFrames(
       break;
     }
     if (session->closed.load()) return Status(grpc::StatusCode::NOT_FOUND, "the session was closed");
-    session->last_used_ns.store(NowNs());
+    session->last_used_ns.store(SteadyNowNs());
     Timer timer;
     v1::FrameResponse response;
     response.set_frame_index(request.frame().index());
     response.set_timestamp_ns(request.frame().timestamp_ns());
     {
       // Frame-rate limit: refuse rather than queue, so that one client cannot slow the others.
-      const int64_t now = NowNs();
+      const int64_t now = SteadyNowNs();
       session->rate_tokens = std::min(
           2.0 * options_.max_frames_per_second,
           session->rate_tokens + (now - session->rate_time_ns) * 1e-9 * options_.max_frames_per_second);
@@ -380,7 +374,7 @@ grpc::Status TrackerService::StreamFrames(
   struct FinishingGuard {
     Session* session;
     ~FinishingGuard() {
-      session->last_used_ns.store(NowNs());
+      session->last_used_ns.store(SteadyNowNs());
       session->finishing.store(false);
     }
   } finishing{session.get()};
