@@ -84,6 +84,8 @@ int main(int argc, char** argv) {
   run->add_option("--stride", stride, "every stride-th frame");
   run->add_flag("--native-rate", native_rate,
                 "send at the sequence's timestamps (default: as fast as served)");
+  std::string image_format = "jpeg";
+  run->add_option("--image-format", image_format, "jpeg (default), png (lossless) or raw");
   run->add_option("--jpeg-quality", jpeg_quality, "JPEG quality of the uploaded frames");
   run->add_option("--max-fps", max_fps,
                   "without --native-rate: at most this many frames per second (0: no limit)");
@@ -196,6 +198,13 @@ int main(int argc, char** argv) {
   StreamOptions stream_options;
   stream_options.native_rate = native_rate;
   stream_options.jpeg_quality = jpeg_quality;
+  if (image_format == "png") {
+    stream_options.image_format = v1::IMAGE_FORMAT_PNG;
+  } else if (image_format == "raw") {
+    stream_options.image_format = v1::IMAGE_FORMAT_RAW_RGB8;
+  } else if (image_format != "jpeg") {
+    return Fail(absl::InvalidArgumentError("--image-format must be jpeg, png or raw"));
+  }
   stream_options.max_frames_per_second = max_fps;
   stream_options.progress = [&](int64_t done, int64_t total) {
     if (done % 5 == 0 || done == total) DrawProgress(done, total, wall.ElapsedSeconds());

@@ -141,10 +141,10 @@ absl::StatusOr<StreamSummary> SlamClient::StreamFrames(const std::string& sessio
       v1::Frame* wire_frame = request.mutable_frame();
       wire_frame->set_index(frame.index);
       wire_frame->set_timestamp_ns(frame.timestamp_ns);
-      wire::ImageEncodeOptions jpeg;
-      jpeg.format = v1::IMAGE_FORMAT_JPEG;
-      jpeg.jpeg_quality = options.jpeg_quality;
-      absl::StatusOr<v1::EncodedImage> image = wire::ToProto(frame.rgb, jpeg);
+      wire::ImageEncodeOptions encoding;
+      encoding.format = options.image_format;
+      encoding.jpeg_quality = options.jpeg_quality;
+      absl::StatusOr<v1::EncodedImage> image = wire::ToProto(frame.rgb, encoding);
       if (!image.ok()) {
         std::lock_guard<std::mutex> lock(mutex);
         write_error = image.status();

@@ -34,6 +34,8 @@ struct SessionInfo {
 
 struct StreamOptions {
   bool native_rate = false;  // send at the dataset's timestamps; otherwise as fast as the server answers
+  // How frames travel: JPEG (default, about 10x smaller than raw), PNG (lossless) or raw RGB.
+  v1::ImageFormat image_format = v1::IMAGE_FORMAT_JPEG;
   int jpeg_quality = 90;
   // At most this many frames sent and not yet answered (the stream's flow control when not at native rate).
   int max_in_flight = 4;

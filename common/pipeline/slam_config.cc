@@ -246,7 +246,7 @@ absl::Status LoadConfigText(const std::string& text, const std::string& origin, 
 }
 
 void ApplyLoopClosureSetting(SlamConfig* config) {
-  if (config->frontend.global_ba_max_index_gap != 0) return;
+  if (config->loop_closure || config->frontend.global_ba_max_index_gap != 0) return;
   config->frontend.global_ba_max_index_gap = std::max<int64_t>(1, config->loops.detection.min_index_gap - 1);
 }
 

@@ -39,13 +39,13 @@ absl::Status LoadConfigText(const std::string& text, const std::string& origin, 
 // "cpu", "cuda" or "cuda:N"; FailedPrecondition for CUDA in a build or on a machine without it.
 absl::StatusOr<torch::Device> ParseDevice(const std::string& text);
 
-// Keyframes a revisit apart (at least tau_temp, loop_closure.min_index_gap) are joined only by the
-// loop-closure backend's verified loop edges (its PGBA), never by the final global BA's unverified proximity
-// edges (FrontendOptions::global_ba_max_index_gap): without the backend the final BA would close loops by
-// itself, and with it, unverified long-range edges chosen greedily from the current poses dragged a weakly
-// attached block of keyframes into a wrong minimum (generated two-lap room, seed 5, every 3rd frame: the last
-// 4 keyframes 0.5-0.66 m off, keyframe ATE 230 mm, in 2 of 5 runs). Sets the gap to tau_temp - 1 when the
-// configuration left it at 0.
+// Without the loop-closure backend no edge may join keyframes a revisit apart (at least tau_temp,
+// loop_closure.min_index_gap), the final global BA's included (FrontendOptions::global_ba_max_index_gap):
+// otherwise a run "without loop closure" would still close loops through the final BA's proximity edges.
+// Sets the gap to tau_temp - 1 when loop closure is off and the configuration left it at 0. With loop
+// closure on the final BA keeps unlimited proximity edges: measured on the generated two-lap rooms (every
+// 3rd frame), limiting them too left the loops to the PGBA alone and raised the full ATE from 6.0 to 12.5 mm
+// (seed 11) and from 7.1-10.7 to 703 mm (seed 5).
 void ApplyLoopClosureSetting(SlamConfig* config);
 
 }  // namespace hislam

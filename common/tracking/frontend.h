@@ -108,9 +108,8 @@ struct FrontendOptions {
   int64_t global_ba_nms_radius = 3;
   // Final global BA edges join keyframes at most this many indices apart; 0 = any. Edges across a revisit
   // are loop edges: over a whole sequence the final BA with unlimited proximity edges is DROID's backend and
-  // closes loops by itself, unverified. The pipeline (ApplyLoopClosureSetting, common/pipeline/
-  // slam_config.h) sets this below the loop detector's tau_temp so that only the backend's verified loops
-  // join revisits. Default 0.
+  // closes loops by itself. Without the loop-closure backend the pipeline (ApplyLoopClosureSetting,
+  // common/pipeline/slam_config.h) sets this below the loop detector's tau_temp. Default 0.
   int64_t global_ba_max_index_gap = 0;
   // Finish(last_frame) makes the last frame a keyframe when its flow to the last keyframe (1/8 pixels) is
   // above this. 0 disables. Default 1.0.

@@ -24,10 +24,9 @@ two_view_min_parallax: 1.0
 # steps (0 disables) and the frame distance below which keyframes get proximity edges (DROID's backend: 22).
 global_ba_steps: 8
 global_ba_proximity_threshold: 22.0
-# Final global BA edges join keyframes at most this many indices apart. 0 (default) means
-# loop_closure.min_index_gap - 1: keyframes a revisit apart are joined only by the loop-closure backend's
-# verified loop edges, never by the final BA's unverified proximity edges (which closed loops by themselves
-# without the backend, and with it sometimes dragged a weakly attached block into a wrong minimum).
+# Final global BA edges join keyframes at most this many indices apart (0 = any). Edges across a revisit are
+# loop edges, so with loop_closure.enabled false 0 becomes loop_closure.min_index_gap - 1: a run "without
+# loop closure" then closes no loops through the final BA either.
 global_ba_max_index_gap: 0
 # At the end of the sequence the last frame becomes a keyframe when its flow to the last keyframe exceeds
 # this (1/8 pixels), so the frames after the last keyframe are not extrapolated. 0 disables.
