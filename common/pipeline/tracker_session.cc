@@ -55,14 +55,23 @@ struct TrackerSession::State {
     return absl::OkStatus();
   }
 
+  // A loop-closure result, from the in-process worker or the backend service: its loops are counted; after a
+  // PGBA (pgba_seconds set) the corrections go to the frontend and the map gets a global update.
+  absl::Status ApplyLoopResult(size_t loops, std::optional<double> pgba_seconds, const std::vector<int64_t>& ids,
+                               const std::vector<Sim3d>& corrections) {
+    stats.loops_accepted += static_cast<int64_t>(loops);
+    if (!pgba_seconds.has_value()) return absl::OkStatus();
+    ++stats.pgba_runs;
+    stats.pgba_seconds += *pgba_seconds;
+    RETURN_IF_ERROR(frontend->ApplyWorldCorrections(ids, corrections));
+    return QueueMapUpdate(MapUpdate::Kind::kGlobalUpdate);
+  }
+
   absl::Status HandleLoopOutput(const absl::StatusOr<LoopClosureOutput>& output) {
     if (!output.ok()) return output.status();
-    stats.loops_accepted += static_cast<int64_t>(output->accepted.size());
-    if (!output->pgba.has_value()) return absl::OkStatus();
-    ++stats.pgba_runs;
-    stats.pgba_seconds += output->pgba->seconds;
-    RETURN_IF_ERROR(frontend->ApplyWorldCorrections(output->correction_ids, output->corrections));
-    return QueueMapUpdate(MapUpdate::Kind::kGlobalUpdate);
+    return ApplyLoopResult(output->accepted.size(),
+                           output->pgba.has_value() ? std::optional<double>(output->pgba->seconds) : std::nullopt,
+                           output->correction_ids, output->corrections);
   }
 
   absl::Status PollLoopClosure() {
@@ -248,18 +257,15 @@ absl::StatusOr<BackendSnapshot> TrackerSession::MakeBackendSnapshot(
 }
 
 absl::Status TrackerSession::ApplyBackendOutput(const BackendOutput& output) {
-  State& s = *state_;
-  s.stats.loops_accepted += static_cast<int64_t>(output.accepted.size());
-  if (!output.pgba.has_value() || output.correction_ids.empty()) return absl::OkStatus();
-  ++s.stats.pgba_runs;
-  s.stats.pgba_seconds += output.pgba->seconds;
+  // A PGBA counts (and is applied) only when it corrected keyframes: an empty correction changes nothing.
+  const bool corrected = output.pgba.has_value() && !output.correction_ids.empty();
   try {
-    RETURN_IF_ERROR(s.frontend->ApplyWorldCorrections(output.correction_ids, output.corrections));
+    return state_->ApplyLoopResult(output.accepted.size(),
+                                   corrected ? std::optional<double>(output.pgba->seconds) : std::nullopt,
+                                   output.correction_ids, output.corrections);
   } catch (const c10::Error& e) {
-    return absl::InternalError(
-        absl::StrCat("TrackerSession::ApplyBackendOutput: ", e.what_without_backtrace()));
+    return absl::InternalError(absl::StrCat("TrackerSession::ApplyBackendOutput: ", e.what_without_backtrace()));
   }
-  return s.QueueMapUpdate(MapUpdate::Kind::kGlobalUpdate);
 }
 
 std::vector<MapUpdate> TrackerSession::TakeMapUpdates() { return std::exchange(state_->map_updates, {}); }

@@ -23,6 +23,16 @@ std::string NewSessionId() {
 
 grpc::Status Status(grpc::StatusCode code, const std::string& message) { return grpc::Status(code, message); }
 
+// A peer's refusal to open a session's map or backend, as the client sees it: the client can do nothing
+// about a peer failure but try later, unless its configuration was refused or the peer is full.
+grpc::Status PeerOpenError(const std::string& peer, const grpc::Status& status) {
+  const grpc::StatusCode code = status.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
+                                        status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED
+                                    ? status.error_code()
+                                    : grpc::StatusCode::UNAVAILABLE;
+  return Status(code, peer + ": " + status.error_message());
+}
+
 }  // namespace
 
 TrackerService::TrackerService(TrackerServiceOptions options)
@@ -182,13 +192,8 @@ grpc::Status TrackerService::CreateSession(grpc::ServerContext* context,
     v1::OpenMapResponse opened;
     const grpc::Status status = options_.mapper->OpenMap(&mapper_context, open, &opened);
     if (!status.ok()) {
-      // The client can do nothing about a mapper failure but try later, unless it was its configuration.
-      const grpc::StatusCode code = status.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
-                                            status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED
-                                        ? status.error_code()
-                                        : grpc::StatusCode::UNAVAILABLE;
       CloseMap(session->id);  // it may have been created before the failure (a deadline)
-      return Status(code, "mapper: " + status.error_message());
+      return PeerOpenError("mapper", status);
     }
     MapperFeederOptions feeder_options;
     feeder_options.deadline_seconds = options_.mapper_deadline_seconds;
@@ -208,11 +213,7 @@ grpc::Status TrackerService::CreateSession(grpc::ServerContext* context,
     if (!status.ok()) {
       CloseMap(session->id);
       CloseBackend(session->id);
-      const grpc::StatusCode code = status.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
-                                            status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED
-                                        ? status.error_code()
-                                        : grpc::StatusCode::UNAVAILABLE;
-      return Status(code, "backend: " + status.error_message());
+      return PeerOpenError("backend", status);
     }
     Session* raw = session.get();
     auto snapshot = [raw](bool with_edges, bool final, const std::set<int64_t>& known) {

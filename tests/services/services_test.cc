@@ -41,6 +41,15 @@ std::string MakeSequence(const std::filesystem::path& dir, int seed) {
   return out;
 }
 
+// A 320x240 pinhole camera for the tests that need a session but no sequence.
+CameraCalibration SmallCalibration() {
+  CameraCalibration calibration;
+  calibration.width = 320;
+  calibration.height = 240;
+  calibration.intrinsics = {250.0, 250.0, 159.5, 119.5};
+  return calibration;
+}
+
 class ServicesTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -218,10 +227,7 @@ TEST_F(ServicesTest, BadRequestsGetStatusCodesAndTheServicesKeepRunning) {
   StartServices(/*with_mapper=*/true, {"--max-sessions", "2"});
   auto client = Client();
   ASSERT_EQ(WaitServing(*client), "SERVING");
-  CameraCalibration calibration;
-  calibration.width = 320;
-  calibration.height = 240;
-  calibration.intrinsics = {250.0, 250.0, 159.5, 119.5};
+  const CameraCalibration calibration = SmallCalibration();
 
   // No token, wrong token.
   EXPECT_EQ(Client("")->CreateSession(calibration).status().code(), absl::StatusCode::kUnauthenticated);
@@ -322,10 +328,7 @@ TEST_F(ServicesTest, IdleSessionsAreClosedAndSigtermDrains) {
   StartServices(/*with_mapper=*/false, {"--idle-timeout-seconds", "1"});
   auto client = Client();
   ASSERT_EQ(WaitServing(*client), "SERVING");
-  CameraCalibration calibration;
-  calibration.width = 320;
-  calibration.height = 240;
-  calibration.intrinsics = {250.0, 250.0, 159.5, 119.5};
+  const CameraCalibration calibration = SmallCalibration();
   auto session = client->CreateSession(calibration);
   ASSERT_TRUE(session.ok()) << session.status();
   EXPECT_TRUE(client->GetTrajectory(session->session_id, false).ok());
