@@ -1,11 +1,13 @@
 #include "common/backend/loop_closure_worker.h"
 
+#include <chrono>
 #include <utility>
 
 namespace hislam {
 
-LoopClosureWorker::LoopClosureWorker(std::unique_ptr<LoopClosure> closure)
-    : closure_(std::move(closure)), thread_([this] { Run(); }) {}
+LoopClosureWorker::LoopClosureWorker(std::unique_ptr<LoopClosure> closure,
+                                     const LoopClosureWorkerOptions& options)
+    : closure_(std::move(closure)), options_(options), thread_([this] { Run(); }) {}
 
 LoopClosureWorker::~LoopClosureWorker() {
   {
@@ -18,17 +20,17 @@ LoopClosureWorker::~LoopClosureWorker() {
 
 bool LoopClosureWorker::busy() const {
   std::lock_guard<std::mutex> lock(mutex_);
-  return working_ || pending_.has_value();
+  return outstanding_;
 }
 
 absl::Status LoopClosureWorker::Submit(FrontendSnapshot snapshot, bool final) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (working_ || pending_.has_value()) {
-      return absl::UnavailableError("LoopClosureWorker: busy with an earlier snapshot");
-    }
+    if (outstanding_) return absl::UnavailableError("LoopClosureWorker: busy with an earlier snapshot");
     pending_ = std::move(snapshot);
     pending_final_ = final;
+    outstanding_ = true;
+    keyframes_since_submit_ = 0;
   }
   wake_.notify_all();
   return absl::OkStatus();
@@ -38,7 +40,32 @@ std::vector<absl::StatusOr<LoopClosureOutput>> LoopClosureWorker::TakeOutputs() 
   std::lock_guard<std::mutex> lock(mutex_);
   std::vector<absl::StatusOr<LoopClosureOutput>> outputs;
   outputs.swap(outputs_);
+  if (!outputs.empty()) outstanding_ = false;
   return outputs;
+}
+
+std::vector<absl::StatusOr<LoopClosureOutput>> LoopClosureWorker::OnKeyframe() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!outstanding_) return {};
+    ++keyframes_since_submit_;
+    if (options_.apply_after_keyframes >= 0 && keyframes_since_submit_ < options_.apply_after_keyframes) {
+      return {};
+    }
+  }
+  if (options_.apply_after_keyframes >= 0) {
+    const auto start = std::chrono::steady_clock::now();
+    WaitIdle();
+    const std::chrono::duration<double> waited = std::chrono::steady_clock::now() - start;
+    std::lock_guard<std::mutex> lock(mutex_);
+    waited_seconds_ += waited.count();
+  }
+  return TakeOutputs();
+}
+
+double LoopClosureWorker::waited_seconds() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return waited_seconds_;
 }
 
 void LoopClosureWorker::WaitIdle() {

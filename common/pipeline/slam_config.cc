@@ -21,6 +21,8 @@ absl::Status LoadLoopClosureConfig(const std::string& path, const YAML::Node& no
   const std::map<std::string, Setter> setters = {
       {"enabled", [&](const YAML::Node& v) { config->loop_closure = v.as<bool>(); }},
       {"synchronous", [&](const YAML::Node& v) { config->loop_closure_synchronous = v.as<bool>(); }},
+      {"apply_after_keyframes",
+       [&](const YAML::Node& v) { config->loop_closure_apply_after_keyframes = v.as<int>(); }},
       {"max_flow_distance", [&](const YAML::Node& v) { l.detection.max_flow_distance = v.as<double>(); }},
       {"max_rotation_deg", [&](const YAML::Node& v) { l.detection.max_rotation_deg = v.as<double>(); }},
       {"min_index_gap", [&](const YAML::Node& v) { l.detection.min_index_gap = v.as<int64_t>(); }},

@@ -10,6 +10,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "common/backend/loop_closure.h"
+#include "common/backend/loop_closure_worker.h"
 #include "common/camera/image_resize.h"
 #include "common/pipeline/keyframe_mapping.h"
 #include "common/priors/monocular_priors.h"
@@ -25,6 +26,8 @@ struct SlamConfig {
   bool loop_closure = true;  // loop_closure.enabled
   // Run the backend in the frontend's thread after every keyframe (reproducible) instead of beside it.
   bool loop_closure_synchronous = false;
+  // loop_closure.apply_after_keyframes (LoopClosureWorkerOptions): when the threaded backend's outputs apply.
+  int loop_closure_apply_after_keyframes = LoopClosureWorkerOptions().apply_after_keyframes;
   LoopClosureOptions loops;
   PriorFolderOptions prior_folder;  // how --priors DIR is read
   PriorModelOptions prior_model;    // how --prior-model FILE is run

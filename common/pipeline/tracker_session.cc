@@ -57,10 +57,17 @@ struct TrackerSession::State {
 
   // A loop-closure result, from the in-process worker or the backend service: its loops are counted; after a
   // PGBA (pgba_seconds set) the corrections go to the frontend and the map gets a global update.
-  absl::Status ApplyLoopResult(size_t loops, std::optional<double> pgba_seconds, const std::vector<int64_t>& ids,
-                               const std::vector<Sim3d>& corrections) {
+  // snapshot_version: the frontend's correction_version when the PGBA's snapshot was taken. A correction
+  // computed before another one was applied would apply that one again on top of it: it is dropped
+  // (counted), and the next PGBA starts from the corrected poses.
+  absl::Status ApplyLoopResult(size_t loops, std::optional<double> pgba_seconds, int64_t snapshot_version,
+                               const std::vector<int64_t>& ids, const std::vector<Sim3d>& corrections) {
     stats.loops_accepted += static_cast<int64_t>(loops);
     if (!pgba_seconds.has_value()) return absl::OkStatus();
+    if (snapshot_version != frontend->correction_version()) {
+      ++stats.stale_corrections;
+      return absl::OkStatus();
+    }
     ++stats.pgba_runs;
     stats.pgba_seconds += *pgba_seconds;
     RETURN_IF_ERROR(frontend->ApplyWorldCorrections(ids, corrections));
@@ -69,21 +76,30 @@ struct TrackerSession::State {
 
   absl::Status HandleLoopOutput(const absl::StatusOr<LoopClosureOutput>& output) {
     if (!output.ok()) return output.status();
-    return ApplyLoopResult(output->accepted.size(),
-                           output->pgba.has_value() ? std::optional<double>(output->pgba->seconds) : std::nullopt,
-                           output->correction_ids, output->corrections);
+    return ApplyLoopResult(
+        output->accepted.size(),
+        output->pgba.has_value() ? std::optional<double>(output->pgba->seconds) : std::nullopt,
+        output->pgba.has_value() ? output->pgba->snapshot_correction_version : 0, output->correction_ids,
+        output->corrections);
   }
 
-  absl::Status PollLoopClosure() {
-    if (loop_worker == nullptr) return absl::OkStatus();
-    for (const auto& output : loop_worker->TakeOutputs()) RETURN_IF_ERROR(HandleLoopOutput(output));
+  absl::Status HandleLoopOutputs(const std::vector<absl::StatusOr<LoopClosureOutput>>& outputs) {
+    for (const auto& output : outputs) RETURN_IF_ERROR(HandleLoopOutput(output));
     return absl::OkStatus();
   }
 
+  // Every frame: outputs that are done, when they are applied as they come (apply_after_keyframes < 0).
+  absl::Status PollLoopClosure() {
+    if (loop_worker == nullptr || config.loop_closure_apply_after_keyframes >= 0) return absl::OkStatus();
+    return HandleLoopOutputs(loop_worker->TakeOutputs());
+  }
+
+  // After a new keyframe: the output due now (LoopClosureWorkerOptions), then the next snapshot.
   absl::Status AfterKeyframe() {
-    if (loop_worker == nullptr || frontend->state() != TrackingState::kTracking || loop_worker->busy()) {
-      return absl::OkStatus();
-    }
+    if (loop_worker == nullptr) return absl::OkStatus();
+    RETURN_IF_ERROR(HandleLoopOutputs(loop_worker->OnKeyframe()));
+    stats.loop_wait_seconds = loop_worker->waited_seconds();
+    if (frontend->state() != TrackingState::kTracking || loop_worker->busy()) return absl::OkStatus();
     ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend->Snapshot(loop_worker->wants_edges()));
     return loop_worker->Submit(std::move(snapshot));
   }
@@ -91,14 +107,14 @@ struct TrackerSession::State {
   absl::Status FinishLoopClosure() {
     if (loop_worker == nullptr) return absl::OkStatus();
     loop_worker->WaitIdle();
-    RETURN_IF_ERROR(PollLoopClosure());
+    RETURN_IF_ERROR(HandleLoopOutputs(loop_worker->TakeOutputs()));
     if (frontend->state() != TrackingState::kTracking) return absl::OkStatus();
     for (int pass = 0; pass < 2; ++pass) {  // the last keyframes' search, then the PGBA it made due
       if (pass == 1 && !loop_worker->wants_edges()) break;
       ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend->Snapshot(loop_worker->wants_edges()));
       RETURN_IF_ERROR(loop_worker->Submit(std::move(snapshot), /*final=*/true));
       loop_worker->WaitIdle();
-      RETURN_IF_ERROR(PollLoopClosure());
+      RETURN_IF_ERROR(HandleLoopOutputs(loop_worker->TakeOutputs()));
     }
     return absl::OkStatus();
   }
@@ -139,7 +155,9 @@ absl::StatusOr<std::unique_ptr<TrackerSession>> TrackerSession::Create(
                      CorrelationMatcher::Create(config.frontend.matcher));
     ASSIGN_OR_RETURN(std::unique_ptr<LoopClosure> closure,
                      LoopClosure::Create(config.loops, std::move(matcher)));
-    state->loop_worker = std::make_unique<LoopClosureWorker>(std::move(closure));
+    LoopClosureWorkerOptions worker_options;
+    worker_options.apply_after_keyframes = config.loop_closure_apply_after_keyframes;
+    state->loop_worker = std::make_unique<LoopClosureWorker>(std::move(closure), worker_options);
   }
   return std::unique_ptr<TrackerSession>(new TrackerSession(std::move(state)));
 }
@@ -212,6 +230,9 @@ absl::Status TrackerSession::Finish() {
 }
 
 bool TrackerSession::external_loop_closure() const { return state_->external_loop_closure; }
+int TrackerSession::loop_closure_apply_after_keyframes() const {
+  return state_->config.loop_closure_apply_after_keyframes;
+}
 bool TrackerSession::tracking() const { return state_->frontend->state() == TrackingState::kTracking; }
 
 absl::StatusOr<BackendSnapshot> TrackerSession::MakeBackendSnapshot(
@@ -260,9 +281,9 @@ absl::Status TrackerSession::ApplyBackendOutput(const BackendOutput& output) {
   // A PGBA counts (and is applied) only when it corrected keyframes: an empty correction changes nothing.
   const bool corrected = output.pgba.has_value() && !output.correction_ids.empty();
   try {
-    return state_->ApplyLoopResult(output.accepted.size(),
-                                   corrected ? std::optional<double>(output.pgba->seconds) : std::nullopt,
-                                   output.correction_ids, output.corrections);
+    return state_->ApplyLoopResult(
+        output.accepted.size(), corrected ? std::optional<double>(output.pgba->seconds) : std::nullopt,
+        output.snapshot_correction_version, output.correction_ids, output.corrections);
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("TrackerSession::ApplyBackendOutput: ", e.what_without_backtrace()));
   }

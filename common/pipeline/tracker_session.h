@@ -68,7 +68,9 @@ struct TrackerSessionStats {
   int64_t loops_accepted = 0;
   int64_t pgba_runs = 0;
   double pgba_seconds = 0.0;
-  double tracking_seconds = 0.0;  // Track() calls
+  int64_t stale_corrections = 0;   // PGBA corrections dropped: another one was applied after their snapshot
+  double loop_wait_seconds = 0.0;  // tracking waited for the in-process backend (apply_after_keyframes)
+  double tracking_seconds = 0.0;   // Track() calls
   double finish_seconds = 0.0;    // Finish()
 };
 
@@ -98,6 +100,8 @@ class TrackerSession {
   // pointless).
   bool external_loop_closure() const;
   bool tracking() const;
+  // loop_closure.apply_after_keyframes of the session's configuration (the external backend's timing rule).
+  int loop_closure_apply_after_keyframes() const;
   // A snapshot of the current keyframes, with the images of those not in known_ids, with edges when asked.
   absl::StatusOr<BackendSnapshot> MakeBackendSnapshot(bool with_edges, bool final,
                                                       const std::set<int64_t>& known_ids) const;

@@ -231,8 +231,9 @@ grpc::Status TrackerService::CreateSession(grpc::ServerContext* context,
       if (raw->feeder != nullptr) raw->feeder->Push(std::move(updates));
       return status;
     };
-    session->backend = std::make_unique<BackendLink>(options_.backend, session->id, options_.backend_token,
-                                                     options_.backend_deadline_seconds, snapshot, apply);
+    session->backend = std::make_unique<BackendLink>(
+        options_.backend, session->id, options_.backend_token, options_.backend_deadline_seconds,
+        session->tracker->loop_closure_apply_after_keyframes(), snapshot, apply);
   }
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -326,6 +327,7 @@ grpc::Status TrackerService::StreamFrames(
                   ", the session's camera is ", input.width, "x", input.height))
             : wire::FromProto(request.frame().image());
     std::vector<MapUpdate> updates;
+    bool keyframe_for_backend = false;
     if (!image.ok()) {
       response.set_error(image.status().ToString());
     } else {
@@ -341,8 +343,7 @@ grpc::Status TrackerService::StreamFrames(
         response.set_is_keyframe(result->is_keyframe);
         response.set_state(result->tracking ? v1::TRACKING_STATE_TRACKING : v1::TRACKING_STATE_INITIALIZING);
         response.set_num_keyframes(result->num_keyframes);
-        if (result->is_keyframe && result->tracking && session->backend != nullptr)
-          session->backend->KeyframeAdded();
+        keyframe_for_backend = result->is_keyframe && result->tracking && session->backend != nullptr;
       }
       updates = session->tracker->TakeMapUpdates();
       if (session->tracker->memory_bytes() > options_.max_session_memory_bytes) {
@@ -358,10 +359,10 @@ grpc::Status TrackerService::StreamFrames(
         }
       }
     }
-    if (session->feeder != nullptr) {
-      session->feeder->Push(std::move(updates));
-      response.set_map_version(session->feeder->map_version());
-    }
+    if (session->feeder != nullptr) session->feeder->Push(std::move(updates));
+    // After the keyframe's own map update, as in-process: the backend's output due now may follow it.
+    if (keyframe_for_backend) session->backend->OnKeyframe();
+    if (session->feeder != nullptr) response.set_map_version(session->feeder->map_version());
     response.set_server_milliseconds(timer.ElapsedMilliseconds());
     if (!stream->Write(response)) return Status(grpc::StatusCode::CANCELLED, "client went away");
   }

@@ -173,8 +173,9 @@ TEST(LoopClosureWorkerTest, ProcessesSnapshotsInItsOwnThread) {
   EXPECT_FALSE(worker.wants_edges());
   ASSERT_TRUE(worker.Submit(scene.snapshot, /*final=*/true).ok());
   worker.WaitIdle();
-  EXPECT_FALSE(worker.busy());
+  EXPECT_TRUE(worker.busy());  // until its output is taken
   auto outputs = worker.TakeOutputs();
+  EXPECT_FALSE(worker.busy());
   ASSERT_EQ(outputs.size(), 1u);
   ASSERT_TRUE(outputs[0].ok()) << outputs[0].status();
   EXPECT_EQ(outputs[0]->queries, 6);
@@ -188,6 +189,42 @@ TEST(LoopClosureWorkerTest, ProcessesSnapshotsInItsOwnThread) {
   ASSERT_EQ(outputs.size(), 1u);
   EXPECT_EQ(outputs[0].status().code(), absl::StatusCode::kInvalidArgument);
   ASSERT_TRUE(worker.Submit(scene.snapshot).ok());  // still pending or running at destruction: finished
+}
+
+TEST(LoopClosureWorkerTest, AppliesAnOutputAtTheConfiguredKeyframeAfterItsSnapshot) {
+  Scene scene = MakeScene(Eigen::Matrix<double, 7, 1>::Zero(), 6);
+  auto matcher = CorrelationMatcher::Create(CorrelationMatcherOptions());
+  ASSERT_TRUE(matcher.ok());
+  auto closure = LoopClosure::Create(TestOptions(), *std::move(matcher));
+  ASSERT_TRUE(closure.ok());
+  LoopClosureWorkerOptions options;
+  options.apply_after_keyframes = 3;
+  LoopClosureWorker worker(*std::move(closure), options);
+  EXPECT_TRUE(worker.OnKeyframe().empty());  // nothing submitted
+  ASSERT_TRUE(worker.Submit(scene.snapshot, /*final=*/true).ok());
+  worker.WaitIdle();  // done, yet held back until the third keyframe after the snapshot
+  EXPECT_TRUE(worker.busy());
+  EXPECT_EQ(worker.Submit(scene.snapshot).code(), absl::StatusCode::kUnavailable);
+  EXPECT_TRUE(worker.OnKeyframe().empty());
+  EXPECT_TRUE(worker.OnKeyframe().empty());
+  auto outputs = worker.OnKeyframe();
+  ASSERT_EQ(outputs.size(), 1u);
+  ASSERT_TRUE(outputs[0].ok()) << outputs[0].status();
+  EXPECT_EQ(outputs[0]->queries, 6);
+  EXPECT_FALSE(worker.busy());
+  EXPECT_GE(worker.waited_seconds(), 0.0);
+  // Due at once: the keyframe right after the snapshot waits for the output.
+  auto matcher2 = CorrelationMatcher::Create(CorrelationMatcherOptions());
+  ASSERT_TRUE(matcher2.ok());
+  auto closure2 = LoopClosure::Create(TestOptions(), *std::move(matcher2));
+  ASSERT_TRUE(closure2.ok());
+  options.apply_after_keyframes = 1;
+  LoopClosureWorker eager(*std::move(closure2), options);
+  ASSERT_TRUE(eager.Submit(scene.snapshot, /*final=*/true).ok());
+  outputs = eager.OnKeyframe();
+  ASSERT_EQ(outputs.size(), 1u);
+  EXPECT_TRUE(outputs[0].ok());
+  EXPECT_FALSE(eager.busy());
 }
 
 }  // namespace

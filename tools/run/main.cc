@@ -299,7 +299,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
   std::unique_ptr<LoopClosureWorker> loop_worker;
   std::unique_ptr<LoopClosure> loop_sync;
   std::ofstream loop_log;
-  int64_t loops_accepted = 0, pgba_runs = 0;
+  int64_t loops_accepted = 0, pgba_runs = 0, stale_corrections = 0;
   double pgba_seconds = 0.0;
   if (config.loop_closure) {
     auto matcher = CorrelationMatcher::Create(config.frontend.matcher);
@@ -309,7 +309,9 @@ int Run(const std::string& dataset, const std::string& format, const std::string
     if (config.loop_closure_synchronous) {
       loop_sync = *std::move(closure);
     } else {
-      loop_worker = std::make_unique<LoopClosureWorker>(*std::move(closure));
+      LoopClosureWorkerOptions worker_options;
+      worker_options.apply_after_keyframes = config.loop_closure_apply_after_keyframes;
+      loop_worker = std::make_unique<LoopClosureWorker>(*std::move(closure), worker_options);
     }
     loop_log.open(out_dir + "/loops.txt");
     loop_log << "# loop <query_id> <match_id> <query_time_s> <match_time_s> <flow_distance> <rotation_deg> "
@@ -334,6 +336,12 @@ int Run(const std::string& dataset, const std::string& format, const std::string
                                   p.reprojection_cost_before, p.reprojection_cost_after, p.factor_cost_before,
                                   p.factor_cost_after, p.iterations, p.seconds, p.factor_seconds,
                                   p.max_scale_correction);
+      if (p.snapshot_correction_version != frontend.correction_version()) {
+        // Computed before another correction was applied: applying it would repeat that one.
+        loop_log << "# pgba result dropped: its snapshot predates the last correction\n";
+        ++stale_corrections;
+        return absl::OkStatus();
+      }
       ++pgba_runs;
       pgba_seconds += p.seconds;
       RETURN_IF_ERROR(frontend.ApplyWorldCorrections(output->correction_ids, output->corrections));
@@ -351,30 +359,39 @@ int Run(const std::string& dataset, const std::string& format, const std::string
     ASSIGN_OR_RETURN(FrontendSnapshot with_edges, frontend.Snapshot(true));
     return handle_loop_output(loop_sync->Process(with_edges, final));
   };
+  auto handle_loop_outputs = [&](const std::vector<absl::StatusOr<LoopClosureOutput>>& outputs) {
+    for (const auto& output : outputs) RETURN_IF_ERROR(handle_loop_output(output));
+    return absl::OkStatus();
+  };
+  // After a new keyframe: the threaded backend's output due now (loop_closure.apply_after_keyframes), then
+  // the next snapshot.
   auto after_keyframe = [&]() -> absl::Status {
-    if (frontend.state() != TrackingState::kTracking) return absl::OkStatus();
-    if (loop_sync != nullptr) return run_loop_closure_sync(false);
-    if (loop_worker == nullptr || loop_worker->busy()) return absl::OkStatus();
+    if (loop_sync != nullptr) {
+      return frontend.state() == TrackingState::kTracking ? run_loop_closure_sync(false) : absl::OkStatus();
+    }
+    if (loop_worker == nullptr) return absl::OkStatus();
+    RETURN_IF_ERROR(handle_loop_outputs(loop_worker->OnKeyframe()));
+    if (frontend.state() != TrackingState::kTracking || loop_worker->busy()) return absl::OkStatus();
     ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend.Snapshot(loop_worker->wants_edges()));
     return loop_worker->Submit(std::move(snapshot));
   };
+  // Every frame: outputs that are done, when they apply as they come (apply_after_keyframes < 0).
   auto poll_loop_closure = [&]() -> absl::Status {
-    if (loop_worker == nullptr) return absl::OkStatus();
-    for (const auto& output : loop_worker->TakeOutputs()) RETURN_IF_ERROR(handle_loop_output(output));
-    return absl::OkStatus();
+    if (loop_worker == nullptr || config.loop_closure_apply_after_keyframes >= 0) return absl::OkStatus();
+    return handle_loop_outputs(loop_worker->TakeOutputs());
   };
   // End of the sequence: the backend finishes, then searches the last keyframes and corrects once more.
   auto finish_loop_closure = [&]() -> absl::Status {
     if (loop_sync != nullptr) return run_loop_closure_sync(true);
     if (loop_worker == nullptr) return absl::OkStatus();
     loop_worker->WaitIdle();
-    RETURN_IF_ERROR(poll_loop_closure());
+    RETURN_IF_ERROR(handle_loop_outputs(loop_worker->TakeOutputs()));
     for (int pass = 0; pass < 2; ++pass) {  // search the last keyframes, then the PGBA if that made one due
       if (pass == 1 && !loop_worker->wants_edges()) break;
       ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend.Snapshot(loop_worker->wants_edges()));
       RETURN_IF_ERROR(loop_worker->Submit(std::move(snapshot), /*final=*/true));
       loop_worker->WaitIdle();
-      RETURN_IF_ERROR(poll_loop_closure());
+      RETURN_IF_ERROR(handle_loop_outputs(loop_worker->TakeOutputs()));
     }
     return absl::OkStatus();
   };
@@ -563,14 +580,14 @@ int Run(const std::string& dataset, const std::string& format, const std::string
       "\"matcher_ms\": %.1f,\n  \"ba_ms\": "
       "%.1f,\n  \"total_ms\": %.1f,\n  \"two_view_init\": %s,\n  \"two_view_init_message\": \"%s\",\n"
       "  \"loop_closure\": %s,\n  \"loops_accepted\": %d,\n  \"pgba_runs\": %d,\n  \"pgba_seconds\": "
-      "%.3f%s%s\n}\n",
+      "%.3f,\n  \"stale_corrections\": %d,\n  \"loop_wait_seconds\": %.3f%s%s\n}\n",
       dataset, device->str(), tracking_calibration->width, tracking_calibration->height, frames,
       frontend.num_keyframes(), seconds, frames / seconds, global_ba_seconds, refine_seconds,
       stats.motion_filter_ms, stats.matcher_ms, stats.ba_ms, stats.total_ms,
       stats.two_view_init_used ? "true" : "false",
       absl::StrReplaceAll(stats.two_view_init_message, {{"\"", "'"}, {"\\", "/"}}),
-      config.loop_closure ? "true" : "false", loops_accepted, pgba_runs, pgba_seconds, priors_json,
-      mapping_json);
+      config.loop_closure ? "true" : "false", loops_accepted, pgba_runs, pgba_seconds, stale_corrections,
+      loop_worker != nullptr ? loop_worker->waited_seconds() : 0.0, priors_json, mapping_json);
   std::printf("run_frames %lld keyframes %lld seconds %.3f fps %.3f out %s\n", static_cast<long long>(frames),
               static_cast<long long>(frontend.num_keyframes()), seconds, frames / seconds, out_dir.c_str());
   return 0;

@@ -1,0 +1,83 @@
+// TrackerSession with an external loop-closure backend (the services' path): how backend outputs apply.
+#include "common/pipeline/tracker_session.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+
+#include "common/synth/sequence.h"
+#include "tests/test_util/two_lap_sequence.h"
+
+namespace hislam {
+namespace {
+
+// A session past its warm-up on the generated room, with the loop closure left to the caller.
+std::unique_ptr<TrackerSession> TrackingSession(int* frames_used) {
+  auto sequence = SyntheticSequence::Create(testing::TwoLapSynthOptions(320, 240, 600));
+  EXPECT_TRUE(sequence.ok()) << sequence.status();
+  TrackerSessionOptions options;
+  options.config_paths = {std::string(HISLAM_SOURCE_DIR) + "/deploy/config/demo_cpu.yaml"};
+  options.config_overrides = "resize_target_area: 19200\n";  // 160 x 120: quick
+  options.loop_closure = true;
+  options.external_loop_closure = true;
+  options.refine = false;
+  auto session = TrackerSession::Create(options, (*sequence)->calibration());
+  EXPECT_TRUE(session.ok()) << session.status();
+  int frame = 0;
+  for (; frame < 60 && !(*session)->tracking(); ++frame) {
+    auto rendered = (*sequence)->RenderFrame(3 * frame);  // every third: keyframes come sooner
+    EXPECT_TRUE(rendered.ok());
+    EXPECT_TRUE((*session)->Track(rendered->timestamp_ns, rendered->rgb).ok());
+  }
+  *frames_used = frame;
+  std::printf("tracking after %d frames\n", frame);
+  return *std::move(session);
+}
+
+TEST(TrackerSessionTest, DropsABackendCorrectionComputedBeforeTheLastOneApplied) {
+  int frames = 0;
+  std::unique_ptr<TrackerSession> session = TrackingSession(&frames);
+  ASSERT_TRUE(session->tracking()) << "no tracking after " << frames << " frames";
+  auto snapshot = session->MakeBackendSnapshot(/*with_edges=*/false, /*final=*/false, {});
+  ASSERT_TRUE(snapshot.ok()) << snapshot.status();
+  ASSERT_FALSE(snapshot->ids.empty());
+  const Trajectory before = session->KeyframeTrajectory();
+
+  // A PGBA answer for this snapshot: every keyframe moved 1 m along x.
+  BackendOutput output;
+  output.pgba = BackendPgba();
+  output.pgba->seconds = 0.25;
+  output.snapshot_correction_version = snapshot->correction_version;
+  output.correction_ids = snapshot->ids;
+  output.corrections.assign(snapshot->ids.size(), Sim3d(So3d(), Eigen::Vector3d(1.0, 0.0, 0.0), 1.0));
+  ASSERT_TRUE(session->ApplyBackendOutput(output).ok());
+  const Trajectory after = session->KeyframeTrajectory();
+  ASSERT_EQ(after.size(), before.size());
+  for (size_t k = 0; k < after.size(); ++k) {
+    EXPECT_NEAR((after[k].world_from_camera.translation() - before[k].world_from_camera.translation() -
+                 Eigen::Vector3d(1.0, 0.0, 0.0))
+                    .norm(),
+                0.0, 1e-4);
+  }
+  EXPECT_EQ(session->stats().pgba_runs, 1);
+
+  // The same answer again (a snapshot taken before the first was applied): applying it would move the
+  // keyframes a second metre, so it is dropped and counted.
+  ASSERT_TRUE(session->ApplyBackendOutput(output).ok());
+  const Trajectory unchanged = session->KeyframeTrajectory();
+  for (size_t k = 0; k < after.size(); ++k) {
+    EXPECT_NEAR(
+        (unchanged[k].world_from_camera.translation() - after[k].world_from_camera.translation()).norm(), 0.0,
+        1e-9);
+  }
+  EXPECT_EQ(session->stats().pgba_runs, 1);
+  EXPECT_EQ(session->stats().stale_corrections, 1);
+
+  // A snapshot taken after the correction is current again.
+  auto fresh = session->MakeBackendSnapshot(false, false, {});
+  ASSERT_TRUE(fresh.ok());
+  EXPECT_EQ(fresh->correction_version, snapshot->correction_version + 1);
+}
+
+}  // namespace
+}  // namespace hislam
