@@ -120,8 +120,40 @@ struct RunResult {
   std::optional<MeshMetrics> mesh;
 };
 
-// Streams the sequence in `dataset`, pulls trajectory and mesh, scores both against the ground truth.
-void StreamAndScore(SlamClient& client, const std::string& dataset, RunResult* result) {
+// Watches a session's map versions (Slam.WatchMap) from its own thread until the final one or an error.
+class MapWatcher {
+ public:
+  MapWatcher(const std::string& tracker_address, const std::string& session_id)
+      : stub_(v1::Slam::NewStub(grpc::CreateChannel(tracker_address, grpc::InsecureChannelCredentials()))) {
+    context_.AddMetadata("authorization", std::string("Bearer ") + kToken);
+    v1::WatchMapRequest request;
+    request.set_session_id(session_id);
+    thread_ = std::thread([this, request] {
+      auto reader = stub_->WatchMap(&context_, request);
+      v1::MapVersion version;
+      while (reader->Read(&version)) versions_.push_back(version);
+      status_ = reader->Finish();
+    });
+  }
+  // The versions seen, once the watch ended (it ends by itself after the final version).
+  const std::vector<v1::MapVersion>& Join() {
+    thread_.join();
+    return versions_;
+  }
+  const grpc::Status& status() const { return status_; }
+
+ private:
+  std::unique_ptr<v1::Slam::Stub> stub_;
+  grpc::ClientContext context_;
+  std::vector<v1::MapVersion> versions_;
+  grpc::Status status_;
+  std::thread thread_;
+};
+
+// Streams the sequence in `dataset` while watching the map versions, pulls trajectory and mesh, scores both
+// against the ground truth.
+void StreamAndScore(SlamClient& client, const std::string& tracker_address, const std::string& dataset,
+                    RunResult* result) {
   DatasetOptions options;
   options.load_depth = false;
   options.max_frames = kFrames;
@@ -130,9 +162,24 @@ void StreamAndScore(SlamClient& client, const std::string& dataset, RunResult* r
   auto session = client.CreateSession((*reader)->calibration());
   ASSERT_TRUE(session.ok()) << session.status();
   result->session_id = session->session_id;
+  MapWatcher watcher(tracker_address, session->session_id);
   auto summary = client.StreamFrames(session->session_id, **reader, {});
   ASSERT_TRUE(summary.ok()) << summary.status();
   result->summary = *summary;
+  // The watch saw the map grow and ended at the final version, which GetMesh then reports.
+  const std::vector<v1::MapVersion>& versions = watcher.Join();
+  EXPECT_TRUE(watcher.status().ok()) << watcher.status().error_message();
+  ASSERT_GE(versions.size(), 2u);
+  for (size_t k = 1; k < versions.size(); ++k) {
+    EXPECT_GT(versions[k].version(), versions[k - 1].version());
+    EXPECT_GE(versions[k].keyframes(), versions[k - 1].keyframes());
+    EXPECT_FALSE(versions[k - 1].final());
+  }
+  EXPECT_TRUE(versions.back().final());
+  std::printf("map versions watched %zu, last %lld with %lld keyframes\n", versions.size(),
+              static_cast<long long>(versions.back().version()),
+              static_cast<long long>(versions.back().keyframes()));
+  EXPECT_EQ(versions.back().keyframes(), summary->keyframes);
   bool final = false;
   auto trajectory = client.GetTrajectory(session->session_id, false, &final);
   ASSERT_TRUE(trajectory.ok()) << trajectory.status();
@@ -148,6 +195,7 @@ void StreamAndScore(SlamClient& client, const std::string& dataset, RunResult* r
   ASSERT_TRUE(mesh.ok()) << mesh.status();
   ASSERT_TRUE(mesh->has_value());
   EXPECT_GT(version, 0);
+  EXPECT_EQ(version, versions.back().version());
   // The mesh is in the trajectory's frame: the trajectory's alignment takes it to the ground truth.
   TriangleMesh aligned = **mesh;
   for (Eigen::Vector3f& v : aligned.vertices) {
@@ -177,7 +225,7 @@ TEST_F(ServicesTest, ClientStreamsASequenceAndGetsAccurateTrajectoryAndMesh) {
   auto client = Client();
   ASSERT_EQ(WaitServing(*client), "SERVING");
   RunResult result;
-  StreamAndScore(*client, dataset, &result);
+  StreamAndScore(*client, tracker_->address(), dataset, &result);
   EXPECT_EQ(result.poses, static_cast<size_t>(kFrames));
   EXPECT_EQ(result.summary.frames_answered, kFrames);
   EXPECT_EQ(result.summary.frames_rejected, 0);
@@ -203,8 +251,8 @@ TEST_F(ServicesTest, TwoClientsAtOnceGetIndependentCorrectResults) {
   auto client_b = Client();
   ASSERT_EQ(WaitServing(*client_a), "SERVING");
   RunResult a, b;
-  std::thread thread_a([&] { StreamAndScore(*client_a, first, &a); });
-  std::thread thread_b([&] { StreamAndScore(*client_b, second, &b); });
+  std::thread thread_a([&] { StreamAndScore(*client_a, tracker_->address(), first, &a); });
+  std::thread thread_b([&] { StreamAndScore(*client_b, tracker_->address(), second, &b); });
   thread_a.join();
   thread_b.join();
   EXPECT_NE(a.session_id, b.session_id);
