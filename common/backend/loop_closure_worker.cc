@@ -63,6 +63,11 @@ std::vector<absl::StatusOr<LoopClosureOutput>> LoopClosureWorker::OnKeyframe() {
   return TakeOutputs();
 }
 
+std::vector<absl::StatusOr<LoopClosureOutput>> LoopClosureWorker::OnFrame() {
+  if (options_.apply_after_keyframes >= 0) return {};
+  return TakeOutputs();
+}
+
 double LoopClosureWorker::waited_seconds() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return waited_seconds_;
@@ -90,6 +95,43 @@ void LoopClosureWorker::Run() {
     idle_.notify_all();
     if (stop_) return;
   }
+}
+
+namespace {
+
+absl::Status HandleAll(const std::vector<absl::StatusOr<LoopClosureOutput>>& outputs,
+                       const LoopOutputHandler& handle) {
+  for (const auto& output : outputs) {
+    if (absl::Status s = handle(output); !s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status LoopClosureAfterKeyframe(const Frontend& frontend, LoopClosureWorker* worker,
+                                      const LoopOutputHandler& handle) {
+  if (absl::Status s = HandleAll(worker->OnKeyframe(), handle); !s.ok()) return s;
+  if (frontend.state() != TrackingState::kTracking || worker->busy()) return absl::OkStatus();
+  absl::StatusOr<FrontendSnapshot> snapshot = frontend.Snapshot(worker->wants_edges());
+  if (!snapshot.ok()) return snapshot.status();
+  return worker->Submit(*std::move(snapshot));
+}
+
+absl::Status FinishLoopClosure(const Frontend& frontend, LoopClosureWorker* worker,
+                               const LoopOutputHandler& handle) {
+  worker->WaitIdle();
+  if (absl::Status s = HandleAll(worker->TakeOutputs(), handle); !s.ok()) return s;
+  if (frontend.state() != TrackingState::kTracking) return absl::OkStatus();
+  for (int pass = 0; pass < 2; ++pass) {  // the last keyframes' search, then the PGBA it made due
+    if (pass == 1 && !worker->wants_edges()) break;
+    absl::StatusOr<FrontendSnapshot> snapshot = frontend.Snapshot(worker->wants_edges());
+    if (!snapshot.ok()) return snapshot.status();
+    if (absl::Status s = worker->Submit(*std::move(snapshot), /*final=*/true); !s.ok()) return s;
+    worker->WaitIdle();
+    if (absl::Status s = HandleAll(worker->TakeOutputs(), handle); !s.ok()) return s;
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace hislam

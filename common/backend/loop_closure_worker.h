@@ -14,6 +14,7 @@
 
 #include <condition_variable>
 #include <deque>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -57,6 +58,9 @@ class LoopClosureWorker {
   // Called by the frontend thread after each new keyframe, before a Submit: the output that is due now
   // (waiting for it if needed), or nothing. With apply_after_keyframes < 0, whatever is done.
   std::vector<absl::StatusOr<LoopClosureOutput>> OnKeyframe();
+  // Called by the frontend thread after every frame: whatever is done with apply_after_keyframes < 0 (outputs
+  // apply as they come), else nothing (they wait for their keyframe, OnKeyframe).
+  std::vector<absl::StatusOr<LoopClosureOutput>> OnFrame();
   // Total time OnKeyframe waited for the backend.
   double waited_seconds() const;
   // Blocks until the snapshot in progress (if any) is done.
@@ -80,5 +84,17 @@ class LoopClosureWorker {
   std::vector<absl::StatusOr<LoopClosureOutput>> outputs_;
   std::thread thread_;  // last: starts after the members above exist
 };
+
+// How the frontend's owner applies one output (counting, logging, correcting the frontend and the map).
+using LoopOutputHandler = std::function<absl::Status(const absl::StatusOr<LoopClosureOutput>&)>;
+
+// After a new keyframe of `frontend`: hands the output that is due to `handle`, then submits a snapshot
+// (with the edges when a PGBA is due) if the worker is free and the frontend is past its warm-up.
+absl::Status LoopClosureAfterKeyframe(const Frontend& frontend, LoopClosureWorker* worker,
+                                      const LoopOutputHandler& handle);
+// End of the sequence: the snapshot in progress and its output, then the final passes (DROID-style: search
+// the newest keyframes too, then the PGBA that this made due), each output to `handle`.
+absl::Status FinishLoopClosure(const Frontend& frontend, LoopClosureWorker* worker,
+                               const LoopOutputHandler& handle);
 
 }  // namespace hislam

@@ -83,40 +83,22 @@ struct TrackerSession::State {
         output->corrections);
   }
 
-  absl::Status HandleLoopOutputs(const std::vector<absl::StatusOr<LoopClosureOutput>>& outputs) {
-    for (const auto& output : outputs) RETURN_IF_ERROR(HandleLoopOutput(output));
-    return absl::OkStatus();
+  LoopOutputHandler Handler() {
+    return [this](const absl::StatusOr<LoopClosureOutput>& output) { return HandleLoopOutput(output); };
   }
 
-  // Every frame: outputs that are done, when they are applied as they come (apply_after_keyframes < 0).
-  absl::Status PollLoopClosure() {
-    if (loop_worker == nullptr || config.loop_closure_apply_after_keyframes >= 0) return absl::OkStatus();
-    return HandleLoopOutputs(loop_worker->TakeOutputs());
-  }
-
-  // After a new keyframe: the output due now (LoopClosureWorkerOptions), then the next snapshot.
-  absl::Status AfterKeyframe() {
+  absl::Status AfterFrame(bool is_keyframe) {
     if (loop_worker == nullptr) return absl::OkStatus();
-    RETURN_IF_ERROR(HandleLoopOutputs(loop_worker->OnKeyframe()));
+    for (const auto& output : loop_worker->OnFrame()) RETURN_IF_ERROR(HandleLoopOutput(output));
+    if (!is_keyframe) return absl::OkStatus();
+    RETURN_IF_ERROR(LoopClosureAfterKeyframe(*frontend, loop_worker.get(), Handler()));
     stats.loop_wait_seconds = loop_worker->waited_seconds();
-    if (frontend->state() != TrackingState::kTracking || loop_worker->busy()) return absl::OkStatus();
-    ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend->Snapshot(loop_worker->wants_edges()));
-    return loop_worker->Submit(std::move(snapshot));
+    return absl::OkStatus();
   }
 
   absl::Status FinishLoopClosure() {
     if (loop_worker == nullptr) return absl::OkStatus();
-    loop_worker->WaitIdle();
-    RETURN_IF_ERROR(HandleLoopOutputs(loop_worker->TakeOutputs()));
-    if (frontend->state() != TrackingState::kTracking) return absl::OkStatus();
-    for (int pass = 0; pass < 2; ++pass) {  // the last keyframes' search, then the PGBA it made due
-      if (pass == 1 && !loop_worker->wants_edges()) break;
-      ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend->Snapshot(loop_worker->wants_edges()));
-      RETURN_IF_ERROR(loop_worker->Submit(std::move(snapshot), /*final=*/true));
-      loop_worker->WaitIdle();
-      RETURN_IF_ERROR(HandleLoopOutputs(loop_worker->TakeOutputs()));
-    }
-    return absl::OkStatus();
+    return hislam::FinishLoopClosure(*frontend, loop_worker.get(), Handler());
   }
 };
 
@@ -186,8 +168,7 @@ absl::StatusOr<FrameTrackResult> TrackerSession::Track(int64_t timestamp_ns, con
     ASSIGN_OR_RETURN(RgbImage prepared, s.Prepare(image));
     ASSIGN_OR_RETURN(TrackResult result, s.frontend->Track(timestamp_ns, prepared));
     if (result.is_keyframe) RETURN_IF_ERROR(s.QueueMapUpdate(MapUpdate::Kind::kKeyframes));
-    RETURN_IF_ERROR(s.PollLoopClosure());
-    if (result.is_keyframe) RETURN_IF_ERROR(s.AfterKeyframe());
+    RETURN_IF_ERROR(s.AfterFrame(result.is_keyframe));
     if (s.refine) s.frames.emplace_back(timestamp_ns, prepared);
     s.last_image = std::move(prepared);
     FrameTrackResult out;

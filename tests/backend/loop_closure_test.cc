@@ -204,6 +204,7 @@ TEST(LoopClosureWorkerTest, AppliesAnOutputAtTheConfiguredKeyframeAfterItsSnapsh
   ASSERT_TRUE(worker.Submit(scene.snapshot, /*final=*/true).ok());
   worker.WaitIdle();  // done, yet held back until the third keyframe after the snapshot
   EXPECT_TRUE(worker.busy());
+  EXPECT_TRUE(worker.OnFrame().empty());  // frames between keyframes never apply it
   EXPECT_EQ(worker.Submit(scene.snapshot).code(), absl::StatusCode::kUnavailable);
   EXPECT_TRUE(worker.OnKeyframe().empty());
   EXPECT_TRUE(worker.OnKeyframe().empty());

@@ -359,41 +359,23 @@ int Run(const std::string& dataset, const std::string& format, const std::string
     ASSIGN_OR_RETURN(FrontendSnapshot with_edges, frontend.Snapshot(true));
     return handle_loop_output(loop_sync->Process(with_edges, final));
   };
-  auto handle_loop_outputs = [&](const std::vector<absl::StatusOr<LoopClosureOutput>>& outputs) {
-    for (const auto& output : outputs) RETURN_IF_ERROR(handle_loop_output(output));
-    return absl::OkStatus();
-  };
-  // After a new keyframe: the threaded backend's output due now (loop_closure.apply_after_keyframes), then
-  // the next snapshot.
-  auto after_keyframe = [&]() -> absl::Status {
+  // After every frame: the threaded backend's outputs that are due (loop_closure.apply_after_keyframes), and
+  // after a keyframe the next snapshot; the synchronous backend runs after every keyframe.
+  auto after_frame = [&](bool is_keyframe) -> absl::Status {
     if (loop_sync != nullptr) {
-      return frontend.state() == TrackingState::kTracking ? run_loop_closure_sync(false) : absl::OkStatus();
+      const bool run = is_keyframe && frontend.state() == TrackingState::kTracking;
+      return run ? run_loop_closure_sync(false) : absl::OkStatus();
     }
     if (loop_worker == nullptr) return absl::OkStatus();
-    RETURN_IF_ERROR(handle_loop_outputs(loop_worker->OnKeyframe()));
-    if (frontend.state() != TrackingState::kTracking || loop_worker->busy()) return absl::OkStatus();
-    ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend.Snapshot(loop_worker->wants_edges()));
-    return loop_worker->Submit(std::move(snapshot));
-  };
-  // Every frame: outputs that are done, when they apply as they come (apply_after_keyframes < 0).
-  auto poll_loop_closure = [&]() -> absl::Status {
-    if (loop_worker == nullptr || config.loop_closure_apply_after_keyframes >= 0) return absl::OkStatus();
-    return handle_loop_outputs(loop_worker->TakeOutputs());
+    for (const auto& output : loop_worker->OnFrame()) RETURN_IF_ERROR(handle_loop_output(output));
+    return is_keyframe ? LoopClosureAfterKeyframe(frontend, loop_worker.get(), handle_loop_output)
+                       : absl::OkStatus();
   };
   // End of the sequence: the backend finishes, then searches the last keyframes and corrects once more.
   auto finish_loop_closure = [&]() -> absl::Status {
     if (loop_sync != nullptr) return run_loop_closure_sync(true);
     if (loop_worker == nullptr) return absl::OkStatus();
-    loop_worker->WaitIdle();
-    RETURN_IF_ERROR(handle_loop_outputs(loop_worker->TakeOutputs()));
-    for (int pass = 0; pass < 2; ++pass) {  // search the last keyframes, then the PGBA if that made one due
-      if (pass == 1 && !loop_worker->wants_edges()) break;
-      ASSIGN_OR_RETURN(FrontendSnapshot snapshot, frontend.Snapshot(loop_worker->wants_edges()));
-      RETURN_IF_ERROR(loop_worker->Submit(std::move(snapshot), /*final=*/true));
-      loop_worker->WaitIdle();
-      RETURN_IF_ERROR(handle_loop_outputs(loop_worker->TakeOutputs()));
-    }
-    return absl::OkStatus();
+    return FinishLoopClosure(frontend, loop_worker.get(), handle_loop_output);
   };
 
   Timer timer;
@@ -454,10 +436,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
         return Fail(absl::Status(s.code(), absl::StrCat(frame.source, ": ", s.message())));
       }
     }
-    if (absl::Status s = poll_loop_closure(); !s.ok()) return Fail(s);
-    if (result->is_keyframe) {
-      if (absl::Status s = after_keyframe(); !s.ok()) return Fail(s);
-    }
+    if (absl::Status s = after_frame(result->is_keyframe); !s.ok()) return Fail(s);
     last_image = *std::move(resized);
     if (with_priors) last_raw_depth = std::move(frame.depth);
     frame_log << absl::StrFormat("%d\t%d\t%d\t%.3f\t%.1f\t%s\t%d\t%.1f\n", result->frame_index,
