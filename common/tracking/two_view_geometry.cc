@@ -79,6 +79,137 @@ Triangulation Triangulate(const torch::Tensor& rotation, const torch::Tensor& tr
   return {z0, z1, torch::acos(cosine.clamp(-1.0, 1.0))};
 }
 
+// The decomposition (R, +-t) of `essential` that puts most of its inliers (Sampson distance below
+// `threshold`) in front of both cameras.
+void DecomposeInFront(const Matrix3& essential, const torch::Tensor& x0, const torch::Tensor& x1,
+                      double threshold, Matrix3* best_rotation, Vector3* best_translation) {
+  const torch::TensorOptions f64 = x0.options().dtype(torch::kFloat64);
+  const torch::Tensor start_inliers =
+      (SampsonResidual(MatrixTensor(essential, f64), x0, x1).abs() < threshold).nonzero().squeeze(-1);
+  const torch::Tensor in_x0 = x0.index_select(0, start_inliers), in_x1 = x1.index_select(0, start_inliers);
+  Eigen::JacobiSVD<Matrix3> svd(essential, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Matrix3 u = svd.matrixU(), v = svd.matrixV();
+  if (u.determinant() < 0.0) u.col(2) *= -1.0;
+  if (v.determinant() < 0.0) v.col(2) *= -1.0;
+  Matrix3 rotate;
+  rotate << 0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0;
+  const std::array<Matrix3, 2> rotations = {u * rotate * v.transpose(), u * rotate.transpose() * v.transpose()};
+  const std::array<Vector3, 2> translations = {Vector3(u.col(2)), Vector3(-u.col(2))};
+  int64_t best_count = -1;
+  *best_rotation = Matrix3::Identity();
+  *best_translation = Vector3::UnitX();
+  for (const Matrix3& r : rotations) {
+    for (const Vector3& t : translations) {
+      const Triangulation tri = Triangulate(MatrixTensor(r, f64), VectorTensor(t, f64), in_x0, in_x1);
+      const int64_t count = ((tri.depth_first > 0.0) & (tri.depth_second > 0.0)).sum().item<int64_t>();
+      if (count > best_count) {
+        best_count = count;
+        *best_rotation = r;
+        *best_translation = t;
+      }
+    }
+  }
+}
+
+// Robust Gauss-Newton (Levenberg-Marquardt) on the essential manifold, E = [t]x R with
+// R <- Exp(omega) R and t <- normalise(t + B beta) (B spans the plane normal to t): 5 parameters,
+// residual the signed Sampson distance, Cauchy weights, then truncated least squares. Why not the linear
+// reweighted 8-point: its relaxation drifts in the near null space of room-like scenes. Why the truncated
+// stage: the Cauchy tails of the mismatches just outside the inlier band still biased the pose (5 % depth
+// error on exact inliers with 10 % outliers). Returns the final truncated cost.
+double RefineOnEssentialManifold(const torch::Tensor& x0, const torch::Tensor& x1, const torch::Tensor& c,
+                                 double scale, double threshold, int iterations, Matrix3* rotation,
+                                 Vector3* translation) {
+  const torch::TensorOptions f64 = x0.options().dtype(torch::kFloat64);
+  const auto residuals = [&](const Matrix3& r, const Vector3& t) {
+    return SampsonResidual(MatrixTensor(So3<double>::Hat(t) * r, f64), x0, x1);
+  };
+  bool truncated = false;
+  const auto robust_cost = [&](const torch::Tensor& residual) {
+    if (truncated) return (c * residual.pow(2).clamp_max(threshold * threshold)).sum().item<double>();
+    return (c * torch::log1p((residual / scale).pow(2))).sum().item<double>() * scale * scale;
+  };
+  const auto irls_weights = [&](const torch::Tensor& residual) {
+    if (truncated) return c * (residual.abs() < threshold).to(c.scalar_type());
+    return c / (1.0 + (residual / scale).pow(2));
+  };
+  const auto perturb = [](const Matrix3& r, const Vector3& t, const Eigen::Matrix<double, 5, 1>& delta,
+                          Matrix3* r_out, Vector3* t_out) {
+    Vector3 a = t.unitOrthogonal();
+    const Vector3 b = t.cross(a);
+    *r_out = So3<double>::Exp(delta.head<3>()).Matrix() * r;
+    *t_out = (t + delta(3) * a + delta(4) * b).normalized();
+  };
+  torch::Tensor residual = residuals(*rotation, *translation);
+  double current = robust_cost(residual);
+  double damping = 1e-4;
+  constexpr double kStep = 1e-6;
+  for (int iteration = 0; iteration < 2 * iterations; ++iteration) {
+    if (iteration == iterations) {
+      truncated = true;
+      current = robust_cost(residual);
+      damping = 1e-4;
+    }
+    std::vector<torch::Tensor> columns;
+    for (int p = 0; p < 5; ++p) {
+      Eigen::Matrix<double, 5, 1> delta = Eigen::Matrix<double, 5, 1>::Zero();
+      delta(p) = kStep;
+      Matrix3 r;
+      Vector3 t;
+      perturb(*rotation, *translation, delta, &r, &t);
+      columns.push_back((residuals(r, t) - residual) / kStep);
+    }
+    const torch::Tensor jacobian = torch::stack(columns, -1);  // [N, 5]
+    const torch::Tensor irls = irls_weights(residual);
+    const torch::Tensor normal = torch::matmul(jacobian.t() * irls, jacobian).to(torch::kCPU).contiguous();
+    const torch::Tensor gradient = torch::matmul(jacobian.t(), irls * residual).to(torch::kCPU).contiguous();
+    Eigen::Matrix<double, 5, 5> hessian;
+    Eigen::Matrix<double, 5, 1> g;
+    for (int r = 0; r < 5; ++r) {
+      g(r) = gradient.data_ptr<double>()[r];
+      for (int col = 0; col < 5; ++col) hessian(r, col) = normal.data_ptr<double>()[r * 5 + col];
+    }
+    bool improved = false;
+    for (int attempt = 0; attempt < 8 && !improved; ++attempt) {
+      Eigen::Matrix<double, 5, 5> damped = hessian;
+      damped.diagonal() *= 1.0 + damping;
+      damped.diagonal().array() += 1e-12;
+      const Eigen::Matrix<double, 5, 1> step = -damped.ldlt().solve(g);
+      if (!step.allFinite()) break;
+      Matrix3 r;
+      Vector3 t;
+      perturb(*rotation, *translation, step, &r, &t);
+      const torch::Tensor candidate = residuals(r, t);
+      const double cost = robust_cost(candidate);
+      if (cost < current) {
+        *rotation = r;
+        *translation = t;
+        residual = candidate;
+        current = cost;
+        damping = std::max(damping * 0.1, 1e-9);
+        improved = true;
+      } else {
+        damping *= 10.0;
+      }
+    }
+    if (!improved && truncated) break;
+    if (!improved) iteration = iterations - 1;  // converged: go on to the truncated stage
+  }
+  truncated = true;
+  return robust_cost(residual);
+}
+
+// Median parallax (pixels of the correspondences' image) of x0 -> x1 after removing the rotation.
+double MedianParallax(const Matrix3& rotation, const torch::Tensor& x0, const torch::Tensor& x1, double focal) {
+  const torch::Tensor rotated = torch::matmul(x0, MatrixTensor(rotation, x0.options()).t());
+  const torch::Tensor rotated_pixels = rotated.narrow(-1, 0, 2) / rotated.narrow(-1, 2, 1).clamp_min(1e-9);
+  return ((x1.narrow(-1, 0, 2) - rotated_pixels).norm(2, -1) * focal).median().item<double>();
+}
+
+double RotationAngle(const Matrix3& a, const Matrix3& b) {
+  return Eigen::AngleAxisd(a * b.transpose()).angle();
+}
+
 }  // namespace
 
 absl::Status TwoViewOptions::Validate() const {
@@ -92,6 +223,13 @@ absl::Status TwoViewOptions::Validate() const {
   }
   if (hypotheses < 1) {
     return absl::InvalidArgumentError(absl::StrCat("TwoViewOptions.hypotheses must be >= 1, got ", hypotheses));
+  }
+  if (starts < 1) {
+    return absl::InvalidArgumentError(absl::StrCat("TwoViewOptions.starts must be >= 1, got ", starts));
+  }
+  if (!(ambiguity_cost_margin >= 0.0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("TwoViewOptions.ambiguity_cost_margin must be >= 0, got ", ambiguity_cost_margin));
   }
   if (iterations < 1) {
     return absl::InvalidArgumentError(absl::StrCat("TwoViewOptions.iterations must be >= 1, got ", iterations));
@@ -153,7 +291,13 @@ absl::StatusOr<TwoViewGeometry> EstimateTwoViewGeometry(const torch::Tensor& tar
   // the 8-point normal matrix is nearly rank-deficient (second-smallest / smallest eigenvalue about 1.1 on
   // exact data) and gross mismatches then pull it to a wrong essential matrix that explains the
   // translation by rotation; a minimal sample is exact on exact data.
-  Matrix3 hypothesis = Matrix3::Zero();
+  struct Candidate {
+    Matrix3 rotation = Matrix3::Identity();
+    Vector3 translation = Vector3::UnitX();
+    double cost = 0.0;      // truncated (MSAC) cost after refinement
+    double parallax = 0.0;  // median parallax after removing the rotation (pixels)
+  };
+  std::vector<Candidate> starts;
   {
     // Rows of the epipolar constraint: x1^T E x0 = sum_ij x1_i E_ij x0_j = row . vec(E) (row-major).
     const torch::Tensor design = (x1.unsqueeze(2) * x0.unsqueeze(1)).reshape({-1, 9}).to(torch::kCPU).contiguous();
@@ -186,122 +330,48 @@ absl::StatusOr<TwoViewGeometry> EstimateTwoViewGeometry(const torch::Tensor& tar
     // truncated squares).
     const torch::Tensor cost =
         (c * SampsonResidual(candidates, x0, x1).pow(2).clamp_max(threshold * threshold)).sum(-1);
-    const int64_t best = cost.argmin().item<int64_t>();
-    for (int r = 0; r < 3; ++r) {
-      for (int col = 0; col < 3; ++col) hypothesis(r, col) = hypotheses[best * 9 + r * 3 + col];
+    const torch::Tensor order = std::get<1>(cost.sort()).to(torch::kCPU).contiguous();
+    const int64_t* sorted = order.data_ptr<int64_t>();
+    // Starts: the cheapest hypotheses whose rotations differ by more than kDistinctStartRadians.
+    constexpr double kDistinctStartRadians = 2.0 * M_PI / 180.0;
+    for (int64_t rank = 0; rank < order.numel() && static_cast<int>(starts.size()) < options.starts; ++rank) {
+      Matrix3 e;
+      for (int r = 0; r < 3; ++r) {
+        for (int col = 0; col < 3; ++col) e(r, col) = hypotheses[sorted[rank] * 9 + r * 3 + col];
+      }
+      Candidate start;
+      DecomposeInFront(e, x0, x1, threshold, &start.rotation, &start.translation);
+      const bool distinct = std::all_of(starts.begin(), starts.end(), [&](const Candidate& other) {
+        return RotationAngle(other.rotation, start.rotation) > kDistinctStartRadians;
+      });
+      if (distinct) starts.push_back(start);
     }
   }
 
-  // 2. The decomposition (R, +-t) of the hypothesis that puts its inliers in front of both cameras.
-  Matrix3 best_rotation = Matrix3::Identity();
-  Vector3 best_translation = Vector3::UnitX();
-  {
-    const torch::Tensor start_inliers =
-        (SampsonResidual(MatrixTensor(hypothesis, f64), x0, x1).abs() < threshold).nonzero().squeeze(-1);
-    const torch::Tensor in_x0 = x0.index_select(0, start_inliers), in_x1 = x1.index_select(0, start_inliers);
-    Eigen::JacobiSVD<Matrix3> svd(hypothesis, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Matrix3 u = svd.matrixU(), v = svd.matrixV();
-    if (u.determinant() < 0.0) u.col(2) *= -1.0;
-    if (v.determinant() < 0.0) v.col(2) *= -1.0;
-    Matrix3 rotate;
-    rotate << 0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0;
-    const std::array<Matrix3, 2> rotations = {u * rotate * v.transpose(),
-                                              u * rotate.transpose() * v.transpose()};
-    const std::array<Vector3, 2> translations = {Vector3(u.col(2)), Vector3(-u.col(2))};
-    int64_t best_count = -1;
-    for (const Matrix3& r : rotations) {
-      for (const Vector3& t : translations) {
-        const Triangulation tri = Triangulate(MatrixTensor(r, f64), VectorTensor(t, f64), in_x0, in_x1);
-        const int64_t count = ((tri.depth_first > 0.0) & (tri.depth_second > 0.0)).sum().item<int64_t>();
-        if (count > best_count) {
-          best_count = count;
-          best_rotation = r;
-          best_translation = t;
-        }
-      }
-    }
+  // 2. Each start refined (see RefineOnEssentialManifold). Small-baseline pairs with few correspondences have
+  // several minima of almost equal cost (the rotation/translation or bas-relief ambiguity): the wrong ones
+  // explain part of the translation by rotation and so leave less parallax. Among the solutions whose cost is
+  // within ambiguity_cost_margin of the cheapest, the one with the most parallax is kept.
+  for (Candidate& candidate : starts) {
+    candidate.cost = RefineOnEssentialManifold(x0, x1, c, scale, threshold, options.iterations,
+                                               &candidate.rotation, &candidate.translation);
+    // The refinement keeps E = [t]x R but may leave the cheirality of its start: decompose again.
+    DecomposeInFront(So3<double>::Hat(candidate.translation) * candidate.rotation, x0, x1, threshold,
+                     &candidate.rotation, &candidate.translation);
+    candidate.parallax = MedianParallax(candidate.rotation, x0, x1, focal);
   }
-
-  // 3. Robust Gauss-Newton (Levenberg-Marquardt) on the essential manifold, E = [t]x R with
-  // R <- Exp(omega) R and t <- normalise(t + B beta) (B spans the plane normal to t): 5 parameters,
-  // residual the signed Sampson distance, Cauchy weights. Why not the linear reweighted 8-point: its
-  // relaxation drifts in the near null space above.
-  const auto residuals = [&](const Matrix3& r, const Vector3& t) {
-    return SampsonResidual(MatrixTensor(So3<double>::Hat(t) * r, f64), x0, x1);
-  };
-  // Cauchy first (wide basin), then truncated least squares: the Cauchy tails of the mismatches just
-  // outside the inlier band still biased the pose (5 % depth error on exact inliers with 10 % outliers).
-  bool truncated = false;
-  const auto robust_cost = [&](const torch::Tensor& residual) {
-    if (truncated) return (c * residual.pow(2).clamp_max(threshold * threshold)).sum().item<double>();
-    return (c * torch::log1p((residual / scale).pow(2))).sum().item<double>() * scale * scale;
-  };
-  const auto irls_weights = [&](const torch::Tensor& residual) {
-    if (truncated) return c * (residual.abs() < threshold).to(c.scalar_type());
-    return c / (1.0 + (residual / scale).pow(2));
-  };
-  const auto perturb = [](const Matrix3& r, const Vector3& t, const Eigen::Matrix<double, 5, 1>& delta,
-                          Matrix3* r_out, Vector3* t_out) {
-    Vector3 a = t.unitOrthogonal();
-    const Vector3 b = t.cross(a);
-    *r_out = So3<double>::Exp(delta.head<3>()).Matrix() * r;
-    *t_out = (t + delta(3) * a + delta(4) * b).normalized();
-  };
-  torch::Tensor residual = residuals(best_rotation, best_translation);
-  double current = robust_cost(residual);
-  double damping = 1e-4;
-  constexpr double kStep = 1e-6;
-  for (int iteration = 0; iteration < 2 * options.iterations; ++iteration) {
-    if (iteration == options.iterations) {
-      truncated = true;
-      current = robust_cost(residual);
-      damping = 1e-4;
-    }
-    std::vector<torch::Tensor> columns;
-    for (int p = 0; p < 5; ++p) {
-      Eigen::Matrix<double, 5, 1> delta = Eigen::Matrix<double, 5, 1>::Zero();
-      delta(p) = kStep;
-      Matrix3 r;
-      Vector3 t;
-      perturb(best_rotation, best_translation, delta, &r, &t);
-      columns.push_back((residuals(r, t) - residual) / kStep);
-    }
-    const torch::Tensor jacobian = torch::stack(columns, -1);  // [N, 5]
-    const torch::Tensor irls = irls_weights(residual);
-    const torch::Tensor normal = torch::matmul(jacobian.t() * irls, jacobian).to(torch::kCPU).contiguous();
-    const torch::Tensor gradient = torch::matmul(jacobian.t(), irls * residual).to(torch::kCPU).contiguous();
-    Eigen::Matrix<double, 5, 5> hessian;
-    Eigen::Matrix<double, 5, 1> g;
-    for (int r = 0; r < 5; ++r) {
-      g(r) = gradient.data_ptr<double>()[r];
-      for (int col = 0; col < 5; ++col) hessian(r, col) = normal.data_ptr<double>()[r * 5 + col];
-    }
-    bool improved = false;
-    for (int attempt = 0; attempt < 8 && !improved; ++attempt) {
-      Eigen::Matrix<double, 5, 5> damped = hessian;
-      damped.diagonal() *= 1.0 + damping;
-      damped.diagonal().array() += 1e-12;
-      const Eigen::Matrix<double, 5, 1> step = -damped.ldlt().solve(g);
-      if (!step.allFinite()) break;
-      Matrix3 r;
-      Vector3 t;
-      perturb(best_rotation, best_translation, step, &r, &t);
-      const torch::Tensor candidate = residuals(r, t);
-      const double cost = robust_cost(candidate);
-      if (cost < current) {
-        best_rotation = r;
-        best_translation = t;
-        residual = candidate;
-        current = cost;
-        damping = std::max(damping * 0.1, 1e-9);
-        improved = true;
-      } else {
-        damping *= 10.0;
-      }
-    }
-    if (!improved && truncated) break;
-    if (!improved) iteration = options.iterations - 1;  // converged: go on to the truncated stage
+  double cheapest = std::numeric_limits<double>::infinity();
+  for (const Candidate& candidate : starts) cheapest = std::min(cheapest, candidate.cost);
+  const Candidate* chosen = nullptr;
+  for (const Candidate& candidate : starts) {
+    if (!(candidate.cost <= cheapest * (1.0 + options.ambiguity_cost_margin))) continue;
+    if (chosen == nullptr || candidate.parallax > chosen->parallax) chosen = &candidate;
   }
+  if (chosen == nullptr) {
+    return absl::FailedPreconditionError("EstimateTwoViewGeometry: no finite essential matrix");
+  }
+  const Matrix3 best_rotation = chosen->rotation;
+  const Vector3 best_translation = chosen->translation;
 
   const torch::Tensor rotation = MatrixTensor(best_rotation, f64);
   const torch::Tensor translation = VectorTensor(best_translation, f64);
@@ -317,10 +387,7 @@ absl::StatusOr<TwoViewGeometry> EstimateTwoViewGeometry(const torch::Tensor& tar
   const torch::Tensor in_x1 = all_x1.index_select(0, inlier_index);
 
   // Parallax left after removing the rotation: the evidence for the translation.
-  const torch::Tensor rotated = torch::matmul(in_x0, rotation.t());
-  const torch::Tensor rotated_pixels = rotated.narrow(-1, 0, 2) / rotated.narrow(-1, 2, 1).clamp_min(1e-9);
-  const torch::Tensor parallax = (in_x1.narrow(-1, 0, 2) - rotated_pixels).norm(2, -1) * focal;
-  result.median_parallax_pixels = parallax.median().item<double>();
+  result.median_parallax_pixels = MedianParallax(best_rotation, in_x0, in_x1, focal);
   if (!(result.median_parallax_pixels >= options.min_parallax_pixels)) {
     return absl::FailedPreconditionError(
         absl::StrCat("EstimateTwoViewGeometry: median parallax ", result.median_parallax_pixels,

@@ -1,6 +1,7 @@
 // Relative pose and depth of two views from dense correspondences: the essential matrix by RANSAC over
-// 8-point samples, refined by robust Levenberg-Marquardt on the Sampson distance over (R, t), its decomposition with the cheirality
-// test, and per-pixel triangulation. The frontend uses it to start the warm-up BA (HI-SLAM Sec. III-A) from
+// 8-point samples, the decomposition with the cheirality test, robust Levenberg-Marquardt on the Sampson
+// distance over (R, t) from several distinct hypotheses (the one with the most parallax among the nearly
+// cheapest wins), and per-pixel triangulation. The frontend uses it to start the warm-up BA (HI-SLAM Sec. III-A) from
 // a global two-view solution instead of identity poses and constant depth.
 //
 // Why: from identity poses the dense BA of the first keyframes can settle in the rotation/translation
@@ -28,9 +29,17 @@ struct TwoViewOptions {
   double min_confidence = 0.1;
   // Fewer usable correspondences than this (or fewer inliers after the robust fit) fail. Default 64.
   int64_t min_correspondences = 64;
-  // Random 8-point hypotheses (RANSAC) scored on all correspondences; the best starts the reweighted fit.
-  // Deterministic (fixed seed). Default 256.
+  // Random 8-point hypotheses (RANSAC) scored on all correspondences. Deterministic (fixed seed). Default 256.
   int hypotheses = 256;
+  // The cheapest hypotheses with distinct rotations (more than 2 degrees apart) that each start a robust
+  // refinement. Default 6.
+  int starts = 6;
+  // Refined solutions whose truncated cost is within this fraction of the cheapest count as equally good;
+  // of those the one with the most parallax is kept. Why: with about a hundred confident matches of a
+  // sideways-moving, yawing camera (the two-lap room seed 11, keyframes 0-3, 25 degrees and 0.49 m apart)
+  // the true pose and a wrong one with 17 degrees and 1.2 px of parallax differed by 3-13 % in cost either
+  // way, depending only on how the frames were compressed. Default 0.2.
+  double ambiguity_cost_margin = 0.2;
   // Levenberg-Marquardt iterations of each stage (Cauchy, then truncated) of the robust refinement on the
   // essential manifold. Default 20.
   int iterations = 20;
