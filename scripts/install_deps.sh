@@ -16,6 +16,9 @@ packages=(
   libyaml-cpp-dev libcli11-dev libnanoflann-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev
   python3 python3-numpy python3-scipy python3-yaml
+  # The independent Python client (clients/python) and its test (tests/services): gRPC for Python, and
+  # openssl for the test's TLS certificate.
+  python3-grpcio python3-protobuf openssl
   # deploy/docker-compose*.yml are checked with `docker-compose config` (tests/deploy).
   docker-compose
 )
