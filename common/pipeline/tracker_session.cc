@@ -22,6 +22,7 @@ struct TrackerSession::State {
   CameraCalibration tracking_calibration;
   std::optional<UndistortionMap> undistortion;
   ResizeGeometry geometry;
+  std::shared_ptr<PriorModel> prior_model;
   std::unique_ptr<Frontend> frontend;
   std::unique_ptr<LoopClosureWorker> loop_worker;
   bool refine = true;
@@ -32,6 +33,17 @@ struct TrackerSession::State {
   RgbImage last_image;
   std::vector<MapUpdate> map_updates;
   TrackerSessionStats stats;
+
+  // The prior model's answer for `image` (at the tracking resolution), fetched by the frontend only if the
+  // frame becomes a keyframe, within the Track / Finish call (so the reference stays valid).
+  PriorSource Priors(const RgbImage& image) const {
+    if (prior_model == nullptr) return nullptr;
+    return [model = prior_model, &image]() -> absl::StatusOr<MonocularPriors> {
+      absl::StatusOr<MonocularPriors> priors = model->Predict(image);
+      if (!priors.ok()) return absl::Status(priors.status().code(), absl::StrCat("priors: ", priors.status().message()));
+      return priors;
+    };
+  }
 
   absl::StatusOr<RgbImage> Prepare(const RgbImage& image) const {
     if (!undistortion) return ApplyResize(image, geometry);
@@ -102,6 +114,20 @@ struct TrackerSession::State {
   }
 };
 
+absl::StatusOr<std::shared_ptr<PriorModel>> LoadSessionPriorModel(const std::string& path,
+                                                                  const std::vector<std::string>& config_paths,
+                                                                  const std::string& device) {
+  SlamConfig config;
+  for (const std::string& config_path : config_paths) RETURN_IF_ERROR(LoadConfig(config_path, &config));
+  ASSIGN_OR_RETURN(config.prior_model.device, ParseDevice(device));
+  try {
+    ASSIGN_OR_RETURN(std::unique_ptr<PriorModel> model, PriorModel::Load(path, config.prior_model));
+    return std::shared_ptr<PriorModel>(std::move(model));
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("prior model ", path, ": ", e.what_without_backtrace()));
+  }
+}
+
 TrackerSession::TrackerSession(std::unique_ptr<State> state) : state_(std::move(state)) {}
 TrackerSession::~TrackerSession() = default;
 
@@ -120,6 +146,7 @@ absl::StatusOr<std::unique_ptr<TrackerSession>> TrackerSession::Create(
   RETURN_IF_ERROR(input_calibration.Validate());
   state->input_calibration = input_calibration;
   state->refine = options.refine;
+  state->prior_model = options.prior_model;
 
   CameraCalibration undistorted = input_calibration;
   if (!input_calibration.distortion.IsZero()) {
@@ -166,7 +193,7 @@ absl::StatusOr<FrameTrackResult> TrackerSession::Track(int64_t timestamp_ns, con
   Timer timer;
   try {
     ASSIGN_OR_RETURN(RgbImage prepared, s.Prepare(image));
-    ASSIGN_OR_RETURN(TrackResult result, s.frontend->Track(timestamp_ns, prepared));
+    ASSIGN_OR_RETURN(TrackResult result, s.frontend->Track(timestamp_ns, prepared, s.Priors(prepared)));
     if (result.is_keyframe) RETURN_IF_ERROR(s.QueueMapUpdate(MapUpdate::Kind::kKeyframes));
     RETURN_IF_ERROR(s.AfterFrame(result.is_keyframe));
     if (s.refine) s.frames.emplace_back(timestamp_ns, prepared);
@@ -194,7 +221,7 @@ absl::Status TrackerSession::Finish() {
   Timer timer;
   try {
     RETURN_IF_ERROR(s.FinishLoopClosure());
-    RETURN_IF_ERROR(s.frontend->Finish(&s.last_image));
+    RETURN_IF_ERROR(s.frontend->Finish(&s.last_image, s.Priors(s.last_image)));
     for (const auto& [timestamp_ns, image] : s.frames) {
       RETURN_IF_ERROR(s.frontend->RefineFramePose(timestamp_ns, image));
     }

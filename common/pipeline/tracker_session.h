@@ -28,6 +28,8 @@
 
 namespace hislam {
 
+class PriorModel;  // common/priors/prior_model.h (torch types)
+
 struct TrackerSessionOptions {
   // YAML files (deploy/config/tracker_default.yaml's keys), later ones override earlier ones, then
   // config_overrides (YAML text, e.g. a client's per-session settings). Empty: the built-in defaults.
@@ -43,7 +45,18 @@ struct TrackerSessionOptions {
   // Re-track every non-keyframe against its final keyframes at Finish (DROID's trajectory filler). Keeps
   // each frame's tracking-resolution image until then (memory_bytes() counts them). Default true.
   bool refine = true;
+  // Monocular depth and normal priors (HI-SLAM Sec. III-B): the network is run on each frame that becomes
+  // a keyframe, at the tracking resolution; the JDSA then aligns its depth (use_depth_priors) and the
+  // normals go with the keyframe states to the mapper. Null (the default): no priors. One model may serve
+  // many sessions (LoadSessionPriorModel).
+  std::shared_ptr<PriorModel> prior_model;
 };
+
+// Loads a TorchScript prior network (common/priors/prior_model.h) with the prior_model_* keys of the YAML
+// files, on `device`, for TrackerSessionOptions::prior_model. NotFound / InvalidArgument as PriorModel::Load.
+absl::StatusOr<std::shared_ptr<PriorModel>> LoadSessionPriorModel(const std::string& path,
+                                                                  const std::vector<std::string>& config_paths,
+                                                                  const std::string& device);
 
 struct FrameTrackResult {
   int64_t frame_index = -1;

@@ -95,7 +95,11 @@ absl::StatusOr<MonocularPriors> PriorModel::Predict(const RgbImage& image) {
         torch::tensor({options_.stddev[0], options_.stddev[1], options_.stddev[2]}, torch::kFloat32)
             .view({1, 3, 1, 1});
     x = (x - mean.to(x.device())) / stddev.to(x.device());
-    const torch::jit::IValue output = module_->forward({x});
+    torch::jit::IValue output;
+    {
+      std::lock_guard<std::mutex> lock(forward_mutex_);
+      output = module_->forward({x});
+    }
 
     torch::Tensor depth, normal;
     if (output.isTensor()) {

@@ -17,6 +17,7 @@
 
 #include <array>
 #include <memory>
+#include <mutex>
 #include <string>
 
 #include "absl/status/status.h"
@@ -53,13 +54,15 @@ class PriorModel {
   ~PriorModel();
 
   // Priors of one image at its own size. InvalidArgument for an empty image or an output the model should
-  // not give (wrong rank, channel count, non-tensor); Internal for errors inside the model.
+  // not give (wrong rank, channel count, non-tensor); Internal for errors inside the model. Thread-safe:
+  // one model serves all of a tracker service's sessions, and their forward passes take turns.
   absl::StatusOr<MonocularPriors> Predict(const RgbImage& image);
 
  private:
   PriorModel(std::unique_ptr<torch::jit::Module> module, const PriorModelOptions& options);
 
   std::unique_ptr<torch::jit::Module> module_;
+  std::mutex forward_mutex_;
   PriorModelOptions options_;
 };
 

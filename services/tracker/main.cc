@@ -37,7 +37,7 @@ int main(int argc, char** argv) {
   CommonFlags flags;
   AddCommonFlags(app, &flags);
   TrackerServiceOptions options;
-  std::string mapper_address, mapper_token_file, backend_address;
+  std::string mapper_address, mapper_token_file, backend_address, prior_model_path;
   double peer_wait_seconds = 60.0;
   app.add_option("--mapper", mapper_address, "the mapper service, host:port (none: sessions have no map)");
   app.add_option("--mapper-token-file", mapper_token_file,
@@ -50,6 +50,9 @@ int main(int argc, char** argv) {
   int64_t max_session_memory_mb = options.max_session_memory_bytes >> 20;
   app.add_option("--max-session-memory-mb", max_session_memory_mb, "host memory per session");
   app.add_option("--idle-timeout-seconds", options.idle_timeout_seconds, "close sessions idle this long");
+  app.add_option("--prior-model", prior_model_path,
+                 "TorchScript depth/normal prior network run on every keyframe (README: exporting Omnidata); "
+                 "its input settings are the YAML's prior_model_* keys");
   CLI11_PARSE(app, argc, argv);
   auto fail = [](const absl::Status& status) {
     std::fprintf(stderr, "hislam_tracker: %s\n", status.ToString().c_str());
@@ -68,6 +71,12 @@ int main(int argc, char** argv) {
   options.max_session_memory_bytes = max_session_memory_mb << 20;
   options.config_paths = flags.config_paths;
   options.device = flags.device;
+  if (!prior_model_path.empty()) {
+    absl::StatusOr<std::shared_ptr<hislam::PriorModel>> model =
+        hislam::LoadSessionPriorModel(prior_model_path, flags.config_paths, flags.device);
+    if (!model.ok()) return fail(model.status());
+    options.prior_model = *std::move(model);
+  }
   InstallTerminationHandlers();
   std::shared_ptr<grpc::Channel> mapper_channel;
   if (!mapper_address.empty()) {
@@ -102,7 +111,8 @@ int main(int argc, char** argv) {
              {{"port", std::to_string((*server)->port())},
               {"device", flags.device},
               {"mapper", mapper_address},
-              {"backend", backend_address.empty() ? "in-process" : backend_address}});
+              {"backend", backend_address.empty() ? "in-process" : backend_address},
+              {"prior_model", prior_model_path.empty() ? "none" : prior_model_path}});
   }
   (*server)->WaitForTerminationAndDrain(flags.drain_seconds);
   return 0;

@@ -170,6 +170,7 @@ grpc::Status TrackerService::CreateSession(grpc::ServerContext* context,
   session_options.device = options_.device;
   if (request->has_loop_closure()) session_options.loop_closure = request->loop_closure();
   session_options.external_loop_closure = options_.backend != nullptr;
+  session_options.prior_model = options_.prior_model;
   absl::StatusOr<std::unique_ptr<TrackerSession>> tracker =
       TrackerSession::Create(session_options, *calibration);
   if (!tracker.ok()) return ToGrpcStatus(tracker.status());

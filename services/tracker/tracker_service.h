@@ -37,6 +37,8 @@ struct TrackerServiceOptions {
   double max_frames_per_second = 120.0;  // per session, over a 2 s burst; above it RESOURCE_EXHAUSTED
   int64_t max_session_memory_bytes = int64_t{2} << 30;
   double idle_timeout_seconds = 300.0;
+  // Monocular prior network for every session (--prior-model); null: no priors.
+  std::shared_ptr<PriorModel> prior_model;
 };
 
 class TrackerService final : public v1::Slam::Service {

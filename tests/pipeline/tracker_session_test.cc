@@ -3,16 +3,20 @@
 
 #include <gtest/gtest.h>
 
+#include <torch/script.h>
+
 #include <cstdio>
 
 #include "common/synth/sequence.h"
+#include "tests/test_util/scratch_dir.h"
 #include "tests/test_util/two_lap_sequence.h"
 
 namespace hislam {
 namespace {
 
 // A session past its warm-up on the generated room, with the loop closure left to the caller.
-std::unique_ptr<TrackerSession> TrackingSession(int* frames_used) {
+std::unique_ptr<TrackerSession> TrackingSession(int* frames_used,
+                                                std::shared_ptr<PriorModel> prior_model = nullptr) {
   auto sequence = SyntheticSequence::Create(testing::TwoLapSynthOptions(320, 240, 600));
   EXPECT_TRUE(sequence.ok()) << sequence.status();
   TrackerSessionOptions options;
@@ -21,6 +25,7 @@ std::unique_ptr<TrackerSession> TrackingSession(int* frames_used) {
   options.loop_closure = true;
   options.external_loop_closure = true;
   options.refine = false;
+  options.prior_model = std::move(prior_model);
   auto session = TrackerSession::Create(options, (*sequence)->calibration());
   EXPECT_TRUE(session.ok()) << session.status();
   int frame = 0;
@@ -77,6 +82,46 @@ TEST(TrackerSessionTest, DropsABackendCorrectionComputedBeforeTheLastOneApplied)
   auto fresh = session->MakeBackendSnapshot(false, false, {});
   ASSERT_TRUE(fresh.ok());
   EXPECT_EQ(fresh->correction_version, snapshot->correction_version + 1);
+}
+
+// The services' prior path: one TorchScript network loaded for the sessions (here a stub written with
+// torch::jit, depth 2 + mean grey, normals facing the camera) gives every keyframe the mapper receives a
+// depth prior on the depth grid, a normal prior per pixel and, once tracking, the JDSA's alignment.
+TEST(TrackerSessionTest, AttachesModelPriorsToEveryKeyframeStateForTheMapper) {
+  torch::jit::Module module("PriorStub");
+  module.define(R"JIT(
+def forward(self, x):
+    small = torch.avg_pool2d(x, [2, 2])
+    depth = 2.0 + small.mean(1, keepdim=True)
+    normal = torch.zeros_like(small)
+    normal[:, 0] = 0.5
+    normal[:, 1] = 0.5
+    return (depth, normal)
+)JIT");
+  const std::string path = (testing::ScratchDir("session_priors") / "stub.pt").string();
+  module.save(path);
+  const std::vector<std::string> configs = {std::string(HISLAM_SOURCE_DIR) + "/deploy/config/demo_cpu.yaml"};
+  EXPECT_TRUE(absl::IsNotFound(LoadSessionPriorModel(path + ".missing", configs, "cpu").status()));
+  absl::StatusOr<std::shared_ptr<PriorModel>> model = LoadSessionPriorModel(path, configs, "cpu");
+  ASSERT_TRUE(model.ok()) << model.status();
+
+  int frames = 0;
+  std::unique_ptr<TrackerSession> session = TrackingSession(&frames, *model);
+  ASSERT_TRUE(session->tracking()) << "no tracking after " << frames << " frames";
+  const std::vector<MapUpdate> updates = session->TakeMapUpdates();
+  ASSERT_FALSE(updates.empty());
+  const std::vector<KeyframeState>& states = updates.back().states;
+  ASSERT_GE(states.size(), 2u);
+  for (const KeyframeState& state : states) {
+    ASSERT_TRUE(state.inverse_depth_prior.has_value()) << "keyframe " << state.id;
+    ASSERT_TRUE(state.normal_prior.has_value()) << "keyframe " << state.id;
+    EXPECT_EQ(state.inverse_depth_prior->size(), state.inverse_depth.size());
+    EXPECT_EQ(state.normal_prior->size(),
+              static_cast<size_t>(3 * state.calibration.width * state.calibration.height));
+    EXPECT_FALSE(state.prior_alignment.empty()) << "keyframe " << state.id;
+    // Normals facing the camera: (0, 0, -1) in the camera frame.
+    EXPECT_NEAR((*state.normal_prior)[2], -1.0f, 1e-4f);
+  }
 }
 
 }  // namespace
