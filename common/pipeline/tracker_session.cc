@@ -40,7 +40,8 @@ struct TrackerSession::State {
     if (prior_model == nullptr) return nullptr;
     return [model = prior_model, &image]() -> absl::StatusOr<MonocularPriors> {
       absl::StatusOr<MonocularPriors> priors = model->Predict(image);
-      if (!priors.ok()) return absl::Status(priors.status().code(), absl::StrCat("priors: ", priors.status().message()));
+      if (!priors.ok())
+        return absl::Status(priors.status().code(), absl::StrCat("priors: ", priors.status().message()));
       return priors;
     };
   }
@@ -114,9 +115,8 @@ struct TrackerSession::State {
   }
 };
 
-absl::StatusOr<std::shared_ptr<PriorModel>> LoadSessionPriorModel(const std::string& path,
-                                                                  const std::vector<std::string>& config_paths,
-                                                                  const std::string& device) {
+absl::StatusOr<std::shared_ptr<PriorModel>> LoadSessionPriorModel(
+    const std::string& path, const std::vector<std::string>& config_paths, const std::string& device) {
   SlamConfig config;
   for (const std::string& config_path : config_paths) RETURN_IF_ERROR(LoadConfig(config_path, &config));
   ASSIGN_OR_RETURN(config.prior_model.device, ParseDevice(device));

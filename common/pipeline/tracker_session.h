@@ -54,9 +54,8 @@ struct TrackerSessionOptions {
 
 // Loads a TorchScript prior network (common/priors/prior_model.h) with the prior_model_* keys of the YAML
 // files, on `device`, for TrackerSessionOptions::prior_model. NotFound / InvalidArgument as PriorModel::Load.
-absl::StatusOr<std::shared_ptr<PriorModel>> LoadSessionPriorModel(const std::string& path,
-                                                                  const std::vector<std::string>& config_paths,
-                                                                  const std::string& device);
+absl::StatusOr<std::shared_ptr<PriorModel>> LoadSessionPriorModel(
+    const std::string& path, const std::vector<std::string>& config_paths, const std::string& device);
 
 struct FrameTrackResult {
   int64_t frame_index = -1;

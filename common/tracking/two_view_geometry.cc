@@ -93,7 +93,8 @@ void DecomposeInFront(const Matrix3& essential, const torch::Tensor& x0, const t
   if (v.determinant() < 0.0) v.col(2) *= -1.0;
   Matrix3 rotate;
   rotate << 0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0;
-  const std::array<Matrix3, 2> rotations = {u * rotate * v.transpose(), u * rotate.transpose() * v.transpose()};
+  const std::array<Matrix3, 2> rotations = {u * rotate * v.transpose(),
+                                            u * rotate.transpose() * v.transpose()};
   const std::array<Vector3, 2> translations = {Vector3(u.col(2)), Vector3(-u.col(2))};
   int64_t best_count = -1;
   *best_rotation = Matrix3::Identity();
@@ -200,7 +201,8 @@ double RefineOnEssentialManifold(const torch::Tensor& x0, const torch::Tensor& x
 }
 
 // Median parallax (pixels of the correspondences' image) of x0 -> x1 after removing the rotation.
-double MedianParallax(const Matrix3& rotation, const torch::Tensor& x0, const torch::Tensor& x1, double focal) {
+double MedianParallax(const Matrix3& rotation, const torch::Tensor& x0, const torch::Tensor& x1,
+                      double focal) {
   const torch::Tensor rotated = torch::matmul(x0, MatrixTensor(rotation, x0.options()).t());
   const torch::Tensor rotated_pixels = rotated.narrow(-1, 0, 2) / rotated.narrow(-1, 2, 1).clamp_min(1e-9);
   return ((x1.narrow(-1, 0, 2) - rotated_pixels).norm(2, -1) * focal).median().item<double>();

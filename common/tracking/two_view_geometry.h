@@ -1,8 +1,8 @@
 // Relative pose and depth of two views from dense correspondences: the essential matrix by RANSAC over
 // 8-point samples, the decomposition with the cheirality test, robust Levenberg-Marquardt on the Sampson
 // distance over (R, t) from several distinct hypotheses (the one with the most parallax among the nearly
-// cheapest wins), and per-pixel triangulation. The frontend uses it to start the warm-up BA (HI-SLAM Sec. III-A) from
-// a global two-view solution instead of identity poses and constant depth.
+// cheapest wins), and per-pixel triangulation. The frontend uses it to start the warm-up BA (HI-SLAM Sec.
+// III-A) from a global two-view solution instead of identity poses and constant depth.
 //
 // Why: from identity poses the dense BA of the first keyframes can settle in the rotation/translation
 // (bas-relief) ambiguity of small baselines: on a synthetic room (seed 11) the warm-up estimated 5-6 degrees
@@ -29,7 +29,8 @@ struct TwoViewOptions {
   double min_confidence = 0.1;
   // Fewer usable correspondences than this (or fewer inliers after the robust fit) fail. Default 64.
   int64_t min_correspondences = 64;
-  // Random 8-point hypotheses (RANSAC) scored on all correspondences. Deterministic (fixed seed). Default 256.
+  // Random 8-point hypotheses (RANSAC) scored on all correspondences. Deterministic (fixed seed). Default
+  // 256.
   int hypotheses = 256;
   // The cheapest hypotheses with distinct rotations (more than 2 degrees apart) that each start a robust
   // refinement. Default 6.

@@ -2,7 +2,6 @@
 #include "common/pipeline/tracker_session.h"
 
 #include <gtest/gtest.h>
-
 #include <torch/script.h>
 
 #include <cstdio>
