@@ -161,6 +161,8 @@ def fetch_mesh(stub, pb, session_id, metadata, path):
 
 
 def run(args, pb, frame_pb, stub, metadata):
+    if args.stride < 1 or args.window < 1:
+        sys.exit("hislam_client.py: --stride and --window must be >= 1")
     paths, timestamps_ns, (fx, fy, cx, cy) = list_replica(args.dataset)
     paths, timestamps_ns = paths[::args.stride], timestamps_ns[::args.stride]
     if args.max_frames > 0:
@@ -174,6 +176,18 @@ def run(args, pb, frame_pb, stub, metadata):
     if args.loop_closure is not None:
         request.loop_closure = args.loop_closure == "on"
     session = stub.CreateSession(request, metadata=metadata, timeout=30)
+    try:
+        return stream_and_fetch(args, pb, frame_pb, stub, metadata, session, paths, timestamps_ns)
+    except BaseException:
+        # A failed run gives its slot back at once instead of after the server's idle timeout.
+        try:
+            stub.CloseSession(pb.CloseSessionRequest(session_id=session.session_id), metadata=metadata, timeout=10)
+        except grpc.RpcError:
+            pass
+        raise
+
+
+def stream_and_fetch(args, pb, frame_pb, stub, metadata, session, paths, timestamps_ns):
     print("session %s tracking at %dx%d" % (session.session_id, session.tracking_calibration.width,
                                              session.tracking_calibration.height), flush=True)
     # At most `window` frames in flight: the generator waits for answers instead of queueing the sequence.
@@ -197,18 +211,22 @@ def run(args, pb, frame_pb, stub, metadata):
     start = time.time()
     answered = rejected = keyframes = 0
     server_ms = 0.0
-    finished = False
-    for response in stub.StreamFrames(requests(), metadata=metadata):
+    finished = map_final = False
+    # The whole stream's deadline: generous, but a stuck server does not hang the client for ever.
+    for response in stub.StreamFrames(requests(), metadata=metadata, timeout=args.timeout):
         if response.finished:
             finished = True
+            keyframes = response.num_keyframes  # after the end of the sequence (last keyframe, removals)
+            map_final = response.map_final
             break
         credits.release()
         answered += 1
         server_ms += response.server_milliseconds
-        keyframes = response.num_keyframes
         if response.error:
             rejected += 1
             print("frame %d rejected: %s" % (response.frame_index, response.error), file=sys.stderr)
+        else:
+            keyframes = response.num_keyframes
         if answered % 10 == 0 or answered == len(paths):
             print("\r%d/%d frames, %d keyframes" % (answered, len(paths), keyframes), end="", flush=True)
     print()
@@ -225,7 +243,10 @@ def run(args, pb, frame_pb, stub, metadata):
     summary = {"session_id": session.session_id, "frames_sent": len(paths), "frames_answered": answered,
                "frames_rejected": rejected, "keyframes": keyframes, "seconds": round(seconds, 3),
                "server_ms_per_frame": round(server_ms / max(answered, 1), 2),
-               "trajectory_final": full.final, "trajectory_poses": len(full.trajectory.poses)}
+               "trajectory_final": full.final, "trajectory_poses": len(full.trajectory.poses),
+               "map_final": map_final}
+    if not map_final:
+        print("hislam_client.py: the mapper did not confirm the final map; the mesh may be older", file=sys.stderr)
     if not args.no_mesh:
         version, vertices, faces = fetch_mesh(stub, pb, session.session_id, metadata,
                                               os.path.join(args.out, "mesh.ply"))
@@ -242,6 +263,8 @@ def health(args, channel, metadata):
     # grpc.health.v1 by hand: HealthCheckRequest {string service = 1}, HealthCheckResponse {enum status = 1}
     # (1 = SERVING, 2 = NOT_SERVING); no generated code needed.
     service = args.service.encode()
+    if len(service) > 127:
+        sys.exit("hislam_client.py: --service name too long")
     request = (b"\x0a" + bytes([len(service)]) + service) if service else b""
     check = channel.unary_unary("/grpc.health.v1.Health/Check", request_serializer=lambda b: b,
                                 response_deserializer=lambda b: b)
@@ -269,6 +292,7 @@ def main():
     run_parser.add_argument("--loop-closure", choices=["on", "off"])
     run_parser.add_argument("--no-mesh", action="store_true")
     run_parser.add_argument("--keep-session", action="store_true")
+    run_parser.add_argument("--timeout", type=float, default=3600.0, help="seconds for the whole stream")
     health_parser = commands.add_parser("health")
     health_parser.add_argument("--service", default="")
     for name in ("trajectory", "mesh", "close"):
@@ -299,6 +323,9 @@ def main():
         return 0
     except grpc.RpcError as error:
         print("hislam_client.py: %s: %s" % (error.code().name, error.details()), file=sys.stderr)
+        return 2
+    except (OSError, RuntimeError, ValueError) as error:
+        print("hislam_client.py: %s" % error, file=sys.stderr)
         return 2
 
 

@@ -309,7 +309,10 @@ int64_t TrackerSession::memory_bytes() const {
       static_cast<int64_t>(s.tracking_calibration.width) * s.tracking_calibration.height * 3;
   // Per keyframe: the image, the 1/8 depth grid with its variance, and the matcher's feature pyramid
   // (about a third of an image's bytes at 1/8 resolution with its levels) - an estimate.
-  const int64_t keyframe_bytes = image_bytes + image_bytes / 4;
+  // With a prior model also the int8 normals at tracking resolution (an image's bytes) and the prior's
+  // float depth grid (a sixteenth of them).
+  const int64_t prior_bytes = s.prior_model != nullptr ? image_bytes + image_bytes / 16 : 0;
+  const int64_t keyframe_bytes = image_bytes + image_bytes / 4 + prior_bytes;
   return static_cast<int64_t>(s.frames.size()) * image_bytes + s.frontend->num_keyframes() * keyframe_bytes;
 }
 

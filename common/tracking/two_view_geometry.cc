@@ -229,9 +229,9 @@ absl::Status TwoViewOptions::Validate() const {
   if (starts < 1) {
     return absl::InvalidArgumentError(absl::StrCat("TwoViewOptions.starts must be >= 1, got ", starts));
   }
-  if (!(ambiguity_cost_margin >= 0.0)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("TwoViewOptions.ambiguity_cost_margin must be >= 0, got ", ambiguity_cost_margin));
+  if (!(ambiguity_cost_margin >= 0.0) || !std::isfinite(ambiguity_cost_margin)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "TwoViewOptions.ambiguity_cost_margin must be finite and >= 0, got ", ambiguity_cost_margin));
   }
   if (iterations < 1) {
     return absl::InvalidArgumentError(absl::StrCat("TwoViewOptions.iterations must be >= 1, got ", iterations));
@@ -360,7 +360,15 @@ absl::StatusOr<TwoViewGeometry> EstimateTwoViewGeometry(const torch::Tensor& tar
     // The refinement keeps E = [t]x R but may leave the cheirality of its start: decompose again.
     DecomposeInFront(So3<double>::Hat(candidate.translation) * candidate.rotation, x0, x1, threshold,
                      &candidate.rotation, &candidate.translation);
-    candidate.parallax = MedianParallax(candidate.rotation, x0, x1, focal);
+    // Parallax over the candidate's own inliers (as the result's), so that mismatches do not count.
+    const torch::Tensor inliers =
+        (SampsonResidual(MatrixTensor(So3<double>::Hat(candidate.translation) * candidate.rotation, f64), x0, x1)
+             .abs() < threshold)
+            .nonzero()
+            .squeeze(-1);
+    candidate.parallax = inliers.numel() == 0 ? 0.0
+                                              : MedianParallax(candidate.rotation, x0.index_select(0, inliers),
+                                                               x1.index_select(0, inliers), focal);
   }
   double cheapest = std::numeric_limits<double>::infinity();
   for (const Candidate& candidate : starts) cheapest = std::min(cheapest, candidate.cost);

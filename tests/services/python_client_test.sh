@@ -25,8 +25,9 @@ openssl req -x509 -newkey rsa:2048 -nodes -keyout "$dir/key.pem" -out "$dir/cert
 tls=(--tls-cert "$dir/cert.pem" --tls-key "$dir/key.pem")
 config="$source/deploy/config/demo_cpu.yaml"
 
-wait_port() {  # file -> the port of its "listening <port>" line
-  for _ in $(seq 100); do
+wait_port() {  # file -> the port of its "listening <port>" line (120 s: a loaded machine loads libtorch slowly)
+  local port
+  for _ in $(seq 1200); do
     port=$(awk '/^listening/{print $2}' "$1" 2>/dev/null)
     if [ -n "$port" ]; then echo "$port"; return 0; fi
     sleep 0.1
@@ -43,8 +44,14 @@ pids+=($!)
 tracker_port=$(wait_port "$dir/tracker.out") || fail "the tracker reported no port"
 
 secure=(--server "127.0.0.1:$tracker_port" --tls-ca "$dir/cert.pem" --stub-cache "$dir/stubs")
+# The tracker prints its port before it serves: it first waits for the mapper (NOT_SERVING until then).
 for port in "$mapper_port" "$tracker_port"; do
-  status=$($client --server "127.0.0.1:$port" --tls-ca "$dir/cert.pem" health || true)
+  status=""
+  for _ in $(seq 60); do
+    status=$($client --server "127.0.0.1:$port" --tls-ca "$dir/cert.pem" health 2> /dev/null || true)
+    [ "$status" = "SERVING" ] && break
+    sleep 0.5
+  done
   [ "$status" = "SERVING" ] || fail "health on port $port over TLS: '$status'"
 done
 if $client --server "127.0.0.1:$tracker_port" health > "$dir/plain.txt" 2>&1; then
@@ -75,8 +82,10 @@ echo "ate_m $ate mesh $mesh"
 awk -v a="$ate" 'BEGIN { exit !(a > 0 && a < 0.02) }' || fail "ATE $ate m"
 awk -v p="$precision" 'BEGIN { exit !(p > 70) }' || fail "mesh precision $precision %"
 
-for pid in "${pids[@]}"; do kill -TERM "$pid"; done
+for pid in "${pids[@]}"; do kill -TERM "$pid" || fail "service $pid had already exited"; done
 for pid in "${pids[@]}"; do
+  for _ in $(seq 300); do kill -0 "$pid" 2> /dev/null || break; sleep 0.1; done
+  kill -0 "$pid" 2> /dev/null && fail "service $pid still running 30 s after SIGTERM"
   code=0
   wait "$pid" || code=$?
   [ "$code" = 0 ] || fail "a service exited with $code after SIGTERM"

@@ -5,6 +5,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
 
 #include "common/camera/projection_tensor.h"
 
@@ -92,6 +97,65 @@ TEST(TwoViewGeometryTest, RefusesPureRotation) {
   absl::StatusOr<TwoViewGeometry> geometry =
       EstimateTwoViewGeometry(data.targets, data.weights, Intrinsics(), TwoViewOptions());
   EXPECT_TRUE(absl::IsFailedPrecondition(geometry.status())) << geometry.status();
+}
+
+TEST(TwoViewGeometryTest, RefusesPureRotationWithNoiseAndOutliers) {
+  // The multi-start selection prefers parallax among nearly equal costs; a wrong rotation with a translation
+  // in the bas-relief direction must still not turn a pure rotation into a baseline.
+  const Se3d rotation_only(So3<double>::Exp(Eigen::Vector3d(0.0, 0.2, 0.0)), Eigen::Vector3d::Zero());
+  for (uint64_t seed : {4, 7, 9}) {
+    const Correspondences data = Render(rotation_only, 0.15, 0.15, seed);
+    absl::StatusOr<TwoViewGeometry> geometry =
+        EstimateTwoViewGeometry(data.targets, data.weights, Intrinsics(), TwoViewOptions());
+    EXPECT_TRUE(absl::IsFailedPrecondition(geometry.status())) << "seed " << seed << ": " << geometry.status();
+  }
+}
+
+// A real ambiguous pair (tests/tracking/data/two_view_bas_relief_pair.txt): about a hundred confident
+// matches of a yawing, sideways-moving camera, where a bas-relief pose (17 instead of 25 degrees, 1.1 px of
+// parallax) costs about as little as the true one. The single-start estimate returned that wrong pose.
+TEST(TwoViewGeometryTest, KeepsTheTruePoseOfAnAmbiguousRealPair) {
+  std::ifstream in(std::string(HISLAM_SOURCE_DIR) + "/tests/tracking/data/two_view_bas_relief_pair.txt");
+  ASSERT_TRUE(in.good());
+  std::vector<double> intrinsics(4), truth(6);
+  torch::Tensor targets = torch::zeros({30, 40, 2}, torch::kFloat64);
+  torch::Tensor weights = torch::zeros({30, 40, 2}, torch::kFloat64);
+  std::string line;
+  int matches = 0;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream fields(line);
+    if (line.rfind("intrinsics", 0) == 0) {
+      std::string word;
+      fields >> word >> intrinsics[0] >> intrinsics[1] >> intrinsics[2] >> intrinsics[3];
+    } else if (line.rfind("truth", 0) == 0) {
+      std::string word;
+      fields >> word;
+      for (double& value : truth) fields >> value;
+    } else {
+      int u0 = 0, v0 = 0;
+      double u1 = 0.0, v1 = 0.0, confidence = 0.0;
+      fields >> u0 >> v0 >> u1 >> v1 >> confidence;
+      ASSERT_TRUE(u0 >= 0 && u0 < 40 && v0 >= 0 && v0 < 30) << line;
+      targets[v0][u0][0] = u1;
+      targets[v0][u0][1] = v1;
+      weights[v0][u0].fill_(confidence);
+      ++matches;
+    }
+  }
+  ASSERT_GT(matches, 90);
+  const Se3d expected(So3<double>::Exp(Eigen::Vector3d(truth[0], truth[1], truth[2])),
+                      Eigen::Vector3d(truth[3], truth[4], truth[5]));
+  absl::StatusOr<TwoViewGeometry> geometry =
+      EstimateTwoViewGeometry(targets, weights, torch::tensor(intrinsics, torch::kFloat64), TwoViewOptions());
+  ASSERT_TRUE(geometry.ok()) << geometry.status();
+  std::printf("rotation error %.2f deg, translation direction error %.2f deg, parallax %.2f px\n",
+              RotationErrorDegrees(geometry->second_from_first, expected),
+              TranslationDirectionErrorDegrees(geometry->second_from_first, expected),
+              geometry->median_parallax_pixels);
+  EXPECT_LT(RotationErrorDegrees(geometry->second_from_first, expected), 4.0);
+  EXPECT_LT(TranslationDirectionErrorDegrees(geometry->second_from_first, expected), 15.0);
+  EXPECT_GT(geometry->median_parallax_pixels, 4.0);
 }
 
 TEST(TwoViewGeometryTest, RefusesTooFewConfidentMatches) {
