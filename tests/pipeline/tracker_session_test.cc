@@ -8,6 +8,7 @@
 
 #include "common/synth/sequence.h"
 #include "tests/test_util/scratch_dir.h"
+#include "tests/test_util/stub_prior_model.h"
 #include "tests/test_util/two_lap_sequence.h"
 
 namespace hislam {
@@ -88,15 +89,7 @@ TEST(TrackerSessionTest, DropsABackendCorrectionComputedBeforeTheLastOneApplied)
 // depth prior on the depth grid, a normal prior per pixel and, once tracking, the JDSA's alignment.
 TEST(TrackerSessionTest, AttachesModelPriorsToEveryKeyframeStateForTheMapper) {
   torch::jit::Module module("PriorStub");
-  module.define(R"JIT(
-def forward(self, x):
-    small = torch.avg_pool2d(x, [2, 2])
-    depth = 2.0 + small.mean(1, keepdim=True)
-    normal = torch.zeros_like(small)
-    normal[:, 0] = 0.5
-    normal[:, 1] = 0.5
-    return (depth, normal)
-)JIT");
+  module.define(testing::kStubPriorModelSource);
   const std::string path = (testing::ScratchDir("session_priors") / "stub.pt").string();
   module.save(path);
   const std::vector<std::string> configs = {std::string(HISLAM_SOURCE_DIR) + "/deploy/config/demo_cpu.yaml"};

@@ -8,12 +8,12 @@
 #include <string>
 
 #include "tests/test_util/scratch_dir.h"
+#include "tests/test_util/stub_prior_model.h"
 
 namespace hislam {
 namespace {
 
-// A TorchScript module written here (no Python): depth = 2 + mean of the normalised input, normals facing
-// the camera in Omnidata's [0, 1] encoding, at half the input size.
+// A TorchScript module from its source, saved to the scratch folder.
 std::string SaveModule(const std::string& name, const std::string& source) {
   torch::jit::Module module("PriorStub");
   module.define(source);
@@ -22,15 +22,7 @@ std::string SaveModule(const std::string& name, const std::string& source) {
   return path;
 }
 
-const char* kTupleModel = R"JIT(
-def forward(self, x):
-    small = torch.avg_pool2d(x, [2, 2])
-    depth = 2.0 + small.mean(1, keepdim=True)
-    normal = torch.zeros_like(small)
-    normal[:, 0] = 0.5
-    normal[:, 1] = 0.5
-    return (depth, normal)
-)JIT";
+const char* kTupleModel = testing::kStubPriorModelSource;
 
 RgbImage GreyImage(int width, int height, uint8_t value) {
   RgbImage image(width, height);
