@@ -301,7 +301,14 @@ std::vector<MapUpdate> TrackerSession::TakeMapUpdates() { return std::exchange(s
 
 Trajectory TrackerSession::FullTrajectory() const { return state_->frontend->FullTrajectory(); }
 Trajectory TrackerSession::KeyframeTrajectory() const { return state_->frontend->KeyframeTrajectory(); }
-TrackerSessionStats TrackerSession::stats() const { return state_->stats; }
+TrackerSessionStats TrackerSession::stats() const {
+  TrackerSessionStats stats = state_->stats;
+  const FrontendStats& frontend = state_->frontend->stats();
+  stats.keyframes_with_priors = frontend.keyframes_with_depth_prior;
+  stats.prior_failures = frontend.prior_failures;
+  stats.last_prior_error = frontend.last_prior_error;
+  return stats;
+}
 
 int64_t TrackerSession::memory_bytes() const {
   const State& s = *state_;

@@ -84,6 +84,11 @@ struct TrackerSessionStats {
   double loop_wait_seconds = 0.0;  // tracking waited for the in-process backend (apply_after_keyframes)
   double tracking_seconds = 0.0;   // Track() calls
   double finish_seconds = 0.0;    // Finish()
+  // With a prior model: keyframes that got priors, and the model's failures (those keyframes are kept
+  // without priors) with the last message.
+  int64_t keyframes_with_priors = 0;
+  int64_t prior_failures = 0;
+  std::string last_prior_error;
 };
 
 class TrackerSession {

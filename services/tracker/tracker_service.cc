@@ -410,7 +410,10 @@ grpc::Status TrackerService::StreamFrames(
             {"keyframes", absl::StrCat(stats.keyframes)},
             {"loops", absl::StrCat(stats.loops_accepted)},
             {"tracking_seconds", absl::StrFormat("%.3f", stats.tracking_seconds)},
-            {"finish_seconds", absl::StrFormat("%.3f", stats.finish_seconds)}});
+            {"finish_seconds", absl::StrFormat("%.3f", stats.finish_seconds)},
+            {"keyframes_with_priors", absl::StrCat(stats.keyframes_with_priors)},
+            {"prior_failures", absl::StrCat(stats.prior_failures)},
+            {"last_prior_error", stats.last_prior_error}});
   return grpc::Status::OK;
 }
 

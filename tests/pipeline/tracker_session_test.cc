@@ -114,6 +114,34 @@ TEST(TrackerSessionTest, AttachesModelPriorsToEveryKeyframeStateForTheMapper) {
     // Normals facing the camera: (0, 0, -1) in the camera frame.
     EXPECT_NEAR((*state.normal_prior)[2], -1.0f, 1e-4f);
   }
+  EXPECT_GE(session->stats().keyframes_with_priors, static_cast<int64_t>(states.size()));
+  EXPECT_EQ(session->stats().prior_failures, 0) << session->stats().last_prior_error;
+}
+
+// A network that answers nonsense fails per keyframe: the session goes on without priors and says so.
+TEST(TrackerSessionTest, KeepsTrackingWithoutPriorsWhenTheModelFails) {
+  torch::jit::Module module("BrokenPrior");
+  module.define(R"JIT(
+def forward(self, x):
+    return 3
+)JIT");
+  const std::string path = (testing::ScratchDir("session_priors") / "broken.pt").string();
+  module.save(path);
+  absl::StatusOr<std::shared_ptr<PriorModel>> model =
+      LoadSessionPriorModel(path, {std::string(HISLAM_SOURCE_DIR) + "/deploy/config/demo_cpu.yaml"}, "cpu");
+  ASSERT_TRUE(model.ok()) << model.status();
+  int frames = 0;
+  std::unique_ptr<TrackerSession> session = TrackingSession(&frames, *model);
+  ASSERT_TRUE(session->tracking()) << "no tracking after " << frames << " frames";
+  const std::vector<MapUpdate> updates = session->TakeMapUpdates();
+  ASSERT_FALSE(updates.empty());
+  for (const KeyframeState& state : updates.back().states) {
+    EXPECT_FALSE(state.inverse_depth_prior.has_value()) << "keyframe " << state.id;
+  }
+  EXPECT_GE(session->stats().prior_failures, 2);
+  EXPECT_EQ(session->stats().keyframes_with_priors, 0);
+  EXPECT_NE(session->stats().last_prior_error.find("prior"), std::string::npos)
+      << session->stats().last_prior_error;
 }
 
 }  // namespace
