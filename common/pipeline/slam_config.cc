@@ -146,6 +146,7 @@ absl::Status LoadConfigNode(const YAML::Node& root, const std::string& path, Sla
        [&](const YAML::Node& v) { f.two_view.min_parallax_pixels = v.as<double>(); }},
       {"refine_from_interpolation", [&](const YAML::Node& v) { f.refine_from_interpolation = v.as<bool>(); }},
       {"refine_passes", [&](const YAML::Node& v) { f.refine_passes = v.as<int>(); }},
+      {"refine_keyframes", [&](const YAML::Node& v) { f.refine_keyframes = v.as<int>(); }},
       {"min_track_support", [&](const YAML::Node& v) { f.min_track_support = v.as<double>(); }},
       {"iterations", [&](const YAML::Node& v) { f.iterations = v.as<int>(); }},
       {"keyframe_removal_threshold",

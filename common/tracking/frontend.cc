@@ -52,6 +52,10 @@ absl::Status FrontendOptions::Validate() const {
   RETURN_IF_ERROR(Positive(pose_only_iterations, "pose_only_iterations"));
   RETURN_IF_ERROR(Positive(max_edge_age, "max_edge_age"));
   RETURN_IF_ERROR(Positive(refine_passes, "refine_passes"));
+  if (refine_keyframes < 2 || refine_keyframes > 8) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FrontendOptions.refine_keyframes must be in [2, 8], got ", refine_keyframes));
+  }
   if (!(min_track_support >= 0.0 && min_track_support <= 1.0)) {
     return absl::InvalidArgumentError(
         absl::StrCat("FrontendOptions.min_track_support must be in [0, 1], got ", min_track_support));
@@ -338,27 +342,31 @@ absl::Status Frontend::RetrackPendingFrames() {
   const int64_t n = buffer_.size();
   if (pending.empty() || n < 2 || options_.retrack_passes == 0) return absl::OkStatus();
   // No support check online: the pending frames' starting poses are the motion filter's, no better.
-  return TrackAgainstKeyframes(n - 2, n - 1, options_.retrack_passes, /*min_support=*/0.0, &pending);
+  return TrackAgainstKeyframes({n - 2, n - 1}, options_.retrack_passes, /*min_support=*/0.0, &pending);
 }
 
-absl::Status Frontend::TrackAgainstKeyframes(int64_t first, int64_t second, int passes, double min_support,
-                                             std::vector<PendingFrame>* frames) {
-  // Poses: [first keyframe, second keyframe, frame 0, frame 1, ...]; edges from both keyframes to each frame.
+absl::Status Frontend::TrackAgainstKeyframes(const std::vector<int64_t>& keyframes, int passes,
+                                             double min_support, std::vector<PendingFrame>* frames) {
+  // Poses: [keyframes..., frame 0, frame 1, ...]; edges from every keyframe to each frame.
   const int64_t count = static_cast<int64_t>(frames->size());
+  const int64_t sources = static_cast<int64_t>(keyframes.size());
   const int64_t h = buffer_.options().depth_height(), w = buffer_.options().depth_width();
-  std::vector<torch::Tensor> poses = {buffer_.camera_from_world()[first],
-                                      buffer_.camera_from_world()[second]};
-  std::vector<torch::Tensor> disps = {buffer_.inverse_depths()[first], buffer_.inverse_depths()[second]};
-  std::vector<const FrameFeatures*> features = {&keyframe_features_[first], &keyframe_features_[second]};
+  std::vector<torch::Tensor> poses, disps;
+  std::vector<const FrameFeatures*> features;
+  for (const int64_t keyframe : keyframes) {
+    poses.push_back(buffer_.camera_from_world()[keyframe]);
+    disps.push_back(buffer_.inverse_depths()[keyframe]);
+    features.push_back(&keyframe_features_[keyframe]);
+  }
   std::vector<int64_t> ii, jj, free_poses;
   for (int64_t k = 0; k < count; ++k) {
     poses.push_back((*frames)[k].camera_from_world);
     disps.push_back(torch::ones({h, w}, FloatOptions()));
     features.push_back(&(*frames)[k].features);
-    free_poses.push_back(2 + k);
-    for (int64_t source : {0, 1}) {
+    free_poses.push_back(sources + k);
+    for (int64_t source = 0; source < sources; ++source) {
       ii.push_back(source);
-      jj.push_back(2 + k);
+      jj.push_back(sources + k);
     }
   }
   DenseBaState state{torch::stack(poses).clone(), torch::stack(disps).clone()};
@@ -369,20 +377,20 @@ absl::Status Frontend::TrackAgainstKeyframes(int64_t first, int64_t second, int 
   problem.ii = torch::tensor(ii, longs).to(options_.device);
   problem.jj = torch::tensor(jj, longs).to(options_.device);
   RETURN_IF_ERROR(PoseOnlyPasses(features, free_poses, passes, /*match_first=*/true, &problem, &state));
-  // Support per frame: the better of its two edges' confident share of pixels (edges 2k and 2k+1).
+  // Support per frame: the best of its edges' confident share of pixels (edges sources * k ...).
   const torch::Tensor edge_support =
       problem.weights.mean(-1).sum({1, 2}).to(torch::kCPU, torch::kFloat64) / static_cast<double>(h * w);
-  const torch::Tensor frame_support = std::get<0>(edge_support.view({count, 2}).max(1)).contiguous();
+  const torch::Tensor frame_support = std::get<0>(edge_support.view({count, sources}).max(1)).contiguous();
   const double* support = frame_support.data_ptr<double>();
-  const int64_t reference_id = buffer_.ids()[first];
+  const int64_t reference_id = buffer_.ids()[keyframes[0]];
   ASSIGN_OR_RETURN(std::vector<Se3d> all, lie::Se3FromTensor(state.poses));
   ASSIGN_OR_RETURN(std::vector<Se3d> before, lie::Se3FromTensor(initial));
   for (int64_t k = 0; k < count; ++k) {
     // Degenerate frames (no confident match to either keyframe, or too few matched pixels to trust the
     // fit) keep their first estimate.
-    const bool finite = all[2 + k].AllFinite();
+    const bool finite = all[sources + k].AllFinite();
     const bool supported = std::isfinite(support[k]) && support[k] >= min_support;
-    const Se3d& pose = finite && supported ? all[2 + k] : before[2 + k];
+    const Se3d& pose = finite && supported ? all[sources + k] : before[sources + k];
     FrameRecord& record = frames_[(*frames)[k].record];
     record.reference_id = reference_id;
     record.camera_from_reference = pose * all[0].Inverse();
@@ -421,7 +429,16 @@ absl::Status Frontend::RefineFramePose(int64_t timestamp_ns, const RgbImage& ima
     std::vector<PendingFrame> frames;
     frames.push_back(
         {record, std::move(features), lie::Se3ToTensor(world_from_camera.Inverse(), FloatOptions())});
-    return TrackAgainstKeyframes(first, second, options_.refine_passes, options_.min_track_support, &frames);
+    // The two keyframes around the frame, then alternately earlier and later ones (refine_keyframes).
+    std::vector<int64_t> sources = {first, second};
+    for (int64_t before = first - 1, after = second + 1;
+         static_cast<int>(sources.size()) < options_.refine_keyframes && (before >= 0 || after < buffer_.size());) {
+      if (before >= 0) sources.push_back(before--);
+      if (after < buffer_.size() && static_cast<int>(sources.size()) < options_.refine_keyframes) {
+        sources.push_back(after++);
+      }
+    }
+    return TrackAgainstKeyframes(sources, options_.refine_passes, options_.min_track_support, &frames);
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("Frontend::RefineFramePose: ", e.what_without_backtrace()));
   }

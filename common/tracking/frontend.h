@@ -92,6 +92,12 @@ struct FrontendOptions {
   // (frames between two keyframes 27 frames apart were 5-9 cm off: one match from the interpolated start
   // was not enough), 9.7 mm with 3; the pass costs about 0.3 s per frame on 2 CPU cores.
   int refine_passes = 3;
+  // Keyframes RefineFramePose tracks a frame against: the two around it in time, then alternately the next
+  // earlier and later ones (2-8). Default 4. Why: where keyframe removals leave the two around a frame 0.6-0.9
+  // s apart, frames between them ended 9-13 cm off although both keyframes were within 7 mm (generated
+  // two-lap room seed 5, every 3rd frame: full ATE 17.5 mm with 2, 11.9 mm with 4, 11.1 mm with 6; seed 11
+  // 5.96 / 5.44 / 5.32 mm), at 1.5x (4) and 2.2x (6) the pass's time.
+  int refine_keyframes = 4;
   // A frame refined against two keyframes (RefineFramePose) keeps its starting pose (the keyframes'
   // interpolation) unless at least this share of its 1/8-resolution pixels is matched with confidence (sum
   // over pixels of the mean coordinate weight, best of its two edges, over the pixel count). Default 0.05.
@@ -331,10 +337,10 @@ class Frontend {
   // Tracks the pending frames against the last two keyframes and clears them.
   absl::Status RetrackPendingFrames();
   struct PendingFrame;
-  // Pose-only BA of frames against keyframes (buffer indices) first and second, `passes` rematches; the
-  // frames' records then refer to `first`. A frame whose better edge has under min_support of its pixels
-  // matched with confidence keeps its starting pose.
-  absl::Status TrackAgainstKeyframes(int64_t first, int64_t second, int passes, double min_support,
+  // Pose-only BA of frames against `keyframes` (buffer indices, at least one), `passes` rematches; the frames'
+  // records then refer to keyframes[0]. A frame whose best edge has under min_support of its pixels matched
+  // with confidence keeps its starting pose.
+  absl::Status TrackAgainstKeyframes(const std::vector<int64_t>& keyframes, int passes, double min_support,
                                      std::vector<PendingFrame>* frames);
   absl::Status NormalizeScale();
   // The current frame's priors (current_priors_) converted for the buffer; leaves `input` without priors

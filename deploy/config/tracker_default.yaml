@@ -65,6 +65,11 @@ refine_from_interpolation: true
 # Passes (rematch + pose-only BA) of that second pass per frame (1 pass left frames between keyframes far
 # apart 5-9 cm off on Augmented ICL-NUIM).
 refine_passes: 3
+# Keyframes that pass tracks each frame against: the two around it in time, then alternately the next
+# earlier and later ones (2-8). Measured (generated two-lap rooms, 320x240, every 3rd frame, loop closure
+# on; full / keyframe ATE): seed 5 17.5 mm with 2, 11.9 mm with 4, 11.1 mm with 6; seed 11 5.96 / 5.44 /
+# 5.32 mm; keyframes unchanged (4.1 / 3.8 mm); the pass took 118 / 178 / 255 s on 2 CPU cores.
+refine_keyframes: 4
 # That pass keeps a frame at its starting pose (the interpolation) unless at least this share of its 1/8
 # pixels is matched with confidence (best of its two edges; typical 35-45 %; a frame facing a texture-less
 # wall close up had 1.3 % and its fit ended 44 cm off).

@@ -108,6 +108,11 @@ TEST(FrontendTest, RejectsBadOptionsCalibrationAndImages) {
   options = FrontendOptions();
   options.two_view.min_correspondences = 4;
   EXPECT_FALSE(options.Validate().ok());
+  for (const int keyframes : {1, 9}) {
+    options = FrontendOptions();
+    options.refine_keyframes = keyframes;
+    EXPECT_FALSE(options.Validate().ok()) << keyframes;
+  }
   CameraCalibration odd = Calibration();
   odd.width = 250;
   EXPECT_FALSE(Frontend::Create(FrontendOptions(), odd).ok());
