@@ -80,9 +80,10 @@ Triangulation Triangulate(const torch::Tensor& rotation, const torch::Tensor& tr
 }
 
 // The decomposition (R, +-t) of `essential` that puts most of its inliers (Sampson distance below
-// `threshold`) in front of both cameras.
-void DecomposeInFront(const Matrix3& essential, const torch::Tensor& x0, const torch::Tensor& x1,
-                      double threshold, Matrix3* best_rotation, Vector3* best_translation) {
+// `threshold`) in front of both cameras. Returns those inliers' indices (the same for every decomposition:
+// they share E up to sign).
+torch::Tensor DecomposeInFront(const Matrix3& essential, const torch::Tensor& x0, const torch::Tensor& x1,
+                               double threshold, Matrix3* best_rotation, Vector3* best_translation) {
   const torch::TensorOptions f64 = x0.options().dtype(torch::kFloat64);
   const torch::Tensor start_inliers =
       (SampsonResidual(MatrixTensor(essential, f64), x0, x1).abs() < threshold).nonzero().squeeze(-1);
@@ -110,6 +111,7 @@ void DecomposeInFront(const Matrix3& essential, const torch::Tensor& x0, const t
       }
     }
   }
+  return start_inliers;
 }
 
 // Robust Gauss-Newton (Levenberg-Marquardt) on the essential manifold, E = [t]x R with
@@ -358,14 +360,10 @@ absl::StatusOr<TwoViewGeometry> EstimateTwoViewGeometry(const torch::Tensor& tar
     candidate.cost = RefineOnEssentialManifold(x0, x1, c, scale, threshold, options.iterations,
                                                &candidate.rotation, &candidate.translation);
     // The refinement keeps E = [t]x R but may leave the cheirality of its start: decompose again.
-    DecomposeInFront(So3<double>::Hat(candidate.translation) * candidate.rotation, x0, x1, threshold,
-                     &candidate.rotation, &candidate.translation);
     // Parallax over the candidate's own inliers (as the result's), so that mismatches do not count.
     const torch::Tensor inliers =
-        (SampsonResidual(MatrixTensor(So3<double>::Hat(candidate.translation) * candidate.rotation, f64), x0, x1)
-             .abs() < threshold)
-            .nonzero()
-            .squeeze(-1);
+        DecomposeInFront(So3<double>::Hat(candidate.translation) * candidate.rotation, x0, x1, threshold,
+                         &candidate.rotation, &candidate.translation);
     candidate.parallax = inliers.numel() == 0 ? 0.0
                                               : MedianParallax(candidate.rotation, x0.index_select(0, inliers),
                                                                x1.index_select(0, inliers), focal);

@@ -14,13 +14,17 @@
 namespace hislam {
 namespace {
 
+std::vector<std::string> DemoConfig() {
+  return {std::string(HISLAM_SOURCE_DIR) + "/deploy/config/demo_cpu.yaml"};
+}
+
 // A session past its warm-up on the generated room, with the loop closure left to the caller.
 std::unique_ptr<TrackerSession> TrackingSession(int* frames_used,
                                                 std::shared_ptr<PriorModel> prior_model = nullptr) {
   auto sequence = SyntheticSequence::Create(testing::TwoLapSynthOptions(320, 240, 600));
   EXPECT_TRUE(sequence.ok()) << sequence.status();
   TrackerSessionOptions options;
-  options.config_paths = {std::string(HISLAM_SOURCE_DIR) + "/deploy/config/demo_cpu.yaml"};
+  options.config_paths = DemoConfig();
   options.config_overrides = "resize_target_area: 19200\n";  // 160 x 120: quick
   options.loop_closure = true;
   options.external_loop_closure = true;
@@ -37,6 +41,15 @@ std::unique_ptr<TrackerSession> TrackingSession(int* frames_used,
   *frames_used = frame;
   std::printf("tracking after %d frames\n", frame);
   return *std::move(session);
+}
+
+// A TorchScript prior network from its source, saved to the scratch folder; returns the saved file.
+std::string SavePriorModule(const std::string& name, const std::string& source) {
+  torch::jit::Module module("PriorStub");
+  module.define(source);
+  const std::string path = (testing::ScratchDir("session_priors") / name).string();
+  module.save(path);
+  return path;
 }
 
 TEST(TrackerSessionTest, DropsABackendCorrectionComputedBeforeTheLastOneApplied) {
@@ -88,13 +101,9 @@ TEST(TrackerSessionTest, DropsABackendCorrectionComputedBeforeTheLastOneApplied)
 // torch::jit, depth 2 + mean grey, normals facing the camera) gives every keyframe the mapper receives a
 // depth prior on the depth grid, a normal prior per pixel and, once tracking, the JDSA's alignment.
 TEST(TrackerSessionTest, AttachesModelPriorsToEveryKeyframeStateForTheMapper) {
-  torch::jit::Module module("PriorStub");
-  module.define(testing::kStubPriorModelSource);
-  const std::string path = (testing::ScratchDir("session_priors") / "stub.pt").string();
-  module.save(path);
-  const std::vector<std::string> configs = {std::string(HISLAM_SOURCE_DIR) + "/deploy/config/demo_cpu.yaml"};
-  EXPECT_TRUE(absl::IsNotFound(LoadSessionPriorModel(path + ".missing", configs, "cpu").status()));
-  absl::StatusOr<std::shared_ptr<PriorModel>> model = LoadSessionPriorModel(path, configs, "cpu");
+  const std::string path = SavePriorModule("stub.pt", testing::kStubPriorModelSource);
+  EXPECT_TRUE(absl::IsNotFound(LoadSessionPriorModel(path + ".missing", DemoConfig(), "cpu").status()));
+  absl::StatusOr<std::shared_ptr<PriorModel>> model = LoadSessionPriorModel(path, DemoConfig(), "cpu");
   ASSERT_TRUE(model.ok()) << model.status();
 
   int frames = 0;
@@ -120,15 +129,11 @@ TEST(TrackerSessionTest, AttachesModelPriorsToEveryKeyframeStateForTheMapper) {
 
 // A network that answers nonsense fails per keyframe: the session goes on without priors and says so.
 TEST(TrackerSessionTest, KeepsTrackingWithoutPriorsWhenTheModelFails) {
-  torch::jit::Module module("BrokenPrior");
-  module.define(R"JIT(
+  const std::string path = SavePriorModule("broken.pt", R"JIT(
 def forward(self, x):
     return 3
 )JIT");
-  const std::string path = (testing::ScratchDir("session_priors") / "broken.pt").string();
-  module.save(path);
-  absl::StatusOr<std::shared_ptr<PriorModel>> model =
-      LoadSessionPriorModel(path, {std::string(HISLAM_SOURCE_DIR) + "/deploy/config/demo_cpu.yaml"}, "cpu");
+  absl::StatusOr<std::shared_ptr<PriorModel>> model = LoadSessionPriorModel(path, DemoConfig(), "cpu");
   ASSERT_TRUE(model.ok()) << model.status();
   int frames = 0;
   std::unique_ptr<TrackerSession> session = TrackingSession(&frames, *model);
