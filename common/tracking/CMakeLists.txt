@@ -5,5 +5,5 @@ file(GLOB HISLAM_TRACKING_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/
 if(HISLAM_TRACKING_SOURCES)
 hislam_add_library(NAME hislam_tracking SHARED
   SRCS ${HISLAM_TRACKING_SOURCES}
-  DEPS hislam_geometry_tensor hislam_camera_tensor hislam_priors hislam_camera hislam_geometry hislam_core ${TORCH_LIBRARIES})
+  DEPS hislam_geometry_tensor hislam_camera_tensor hislam_priors hislam_eval hislam_camera hislam_geometry hislam_core ${TORCH_LIBRARIES})
 endif()

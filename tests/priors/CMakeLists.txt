@@ -1,5 +1,5 @@
 hislam_add_test(NAME priors_test
-  SRCS monocular_priors_test.cc
+  SRCS monocular_priors_test.cc ground_truth_priors_test.cc
   DEPS hislam_priors hislam_io)
 hislam_add_test(NAME prior_model_test
   SRCS prior_model_test.cc

@@ -8,10 +8,13 @@
 #include <cstdio>
 #include <map>
 #include <memory>
+#include <random>
 #include <vector>
 
 #include "common/eval/trajectory_metrics.h"
+#include "common/priors/ground_truth_priors.h"
 #include "common/synth/sequence.h"
+#include "common/tracking/keyframe_depth_evaluation.h"
 #include "common/tracking/motion_filter.h"
 
 namespace hislam {
@@ -322,52 +325,15 @@ TEST(FrontendTest, SnapshotsAndAppliesAWorldCorrectionToEveryPose) {
 
 // On CPU, and on CUDA when available (device-agnostic frontend).
 // A monocular prior as the JDSA sees one: the frame's true inverse depth with a per-frame scale and offset
-// and a smooth 3 % ripple, prior = (1 / depth - offset) / scale * (1 + ripple).
+// and a smooth 3 % relative error.
 MonocularPriors DistortedPrior(const DepthImage& depth, int frame) {
-  const double scale = 0.6 + 0.35 * (frame % 5), offset = 0.02 * ((frame % 3) - 1);
-  MonocularPriors priors;
-  priors.width = depth.width;
-  priors.height = depth.height;
-  priors.inverse_depth.assign(priors.PixelCount(), 0.0f);
-  for (int y = 0; y < depth.height; ++y) {
-    for (int x = 0; x < depth.width; ++x) {
-      const float z = depth.at(x, y);
-      if (!(z > 0)) continue;
-      const double ripple = 0.03 * std::sin(0.05 * x + 0.3 * frame) * std::cos(0.04 * y);
-      const double value = (1.0 / z - offset) / scale * (1.0 + ripple);
-      if (value > 0)
-        priors.inverse_depth[static_cast<size_t>(y) * depth.width + x] = static_cast<float>(value);
-    }
-  }
-  return priors;
-}
-
-// Mean |depth - truth| (metres, the keyframe trajectory's Sim(3) scale, depths clamped to 10 m) of the
-// keyframes' 1/8-grid depths, truth at each grid pixel's centre (8 x + 3.5, 8 y + 3.5).
-double KeyframeDepthL1(const Frontend& frontend, const Trajectory& reference,
-                       const std::map<int64_t, DepthImage>& truth) {
-  auto alignment = EvaluateTrajectory(reference, frontend.KeyframeTrajectory());
-  EXPECT_TRUE(alignment.ok()) << alignment.status();
-  if (!alignment.ok()) return INFINITY;
-  const torch::Tensor disps =
-      frontend.buffer().inverse_depths().to(torch::kCPU, torch::kFloat64).contiguous();
-  double sum = 0.0;
-  int64_t count = 0;
-  for (int64_t k = 0; k < frontend.num_keyframes(); ++k) {
-    const DepthImage& depth = truth.at(frontend.buffer().timestamps_ns()[k]);
-    const torch::Tensor row = disps[k];
-    auto d = row.accessor<double, 2>();
-    for (int64_t y = 0; y < disps.size(1); ++y) {
-      for (int64_t x = 0; x < disps.size(2); ++x) {
-        const double z = 0.25 * (depth.at(8 * x + 3, 8 * y + 3) + depth.at(8 * x + 4, 8 * y + 3) +
-                                 depth.at(8 * x + 3, 8 * y + 4) + depth.at(8 * x + 4, 8 * y + 4));
-        if (!(z > 0) || !(d[y][x] > 0)) continue;
-        sum += std::abs(std::min(alignment->scale() / d[y][x], 10.0) - z);
-        ++count;
-      }
-    }
-  }
-  return count > 0 ? sum / count : INFINITY;
+  std::mt19937_64 rng(static_cast<uint64_t>(frame) + 1);
+  PriorDistortion distortion;
+  distortion.scale = 0.6 + 0.35 * (frame % 5);
+  distortion.offset = 0.02 * ((frame % 3) - 1);
+  distortion.noise = 0.03;
+  distortion.field = SmoothField::Random(&rng, depth.width, depth.height);
+  return DistortedDepthPrior(depth, distortion);
 }
 
 TEST(FrontendTest, JdsaWithDepthPriorsLowersKeyframeDepthErrorOnTexturelessSurfaces) {
@@ -417,16 +383,20 @@ TEST(FrontendTest, JdsaWithDepthPriorsLowersKeyframeDepthErrorOnTexturelessSurfa
   // The prior scales were estimated for every keyframe.
   EXPECT_TRUE(torch::isfinite(frontends[1]->buffer().prior_parameters()).all().item<bool>());
 
-  const double ba_only = KeyframeDepthL1(*frontends[0], reference, truth);
-  const double with_jdsa = KeyframeDepthL1(*frontends[1], reference, truth);
-  auto ate_ba = EvaluateTrajectory(reference, frontends[0]->KeyframeTrajectory());
-  auto ate_jdsa = EvaluateTrajectory(reference, frontends[1]->KeyframeTrajectory());
-  ASSERT_TRUE(ate_ba.ok() && ate_jdsa.ok());
-  std::printf("jdsa: keyframe depth L1 BA only %.4f m, BA + JDSA %.4f m; keyframe ATE %.4f m / %.4f m\n",
-              ba_only, with_jdsa, ate_ba->ate_m.rmse, ate_jdsa->ate_m.rmse);
+  auto ba_only = EvaluateKeyframeDepths(*frontends[0], truth, reference);
+  auto with_jdsa = EvaluateKeyframeDepths(*frontends[1], truth, reference);
+  ASSERT_TRUE(ba_only.ok()) << ba_only.status();
+  ASSERT_TRUE(with_jdsa.ok()) << with_jdsa.status();
+  std::printf("jdsa: keyframe depth L1 BA only %.4f m, BA + JDSA %.4f m, aligned prior %.4f m; "
+              "keyframe ATE %.4f m / %.4f m\n",
+              ba_only->estimate_l1_m, with_jdsa->estimate_l1_m, with_jdsa->aligned_prior_l1_m,
+              ba_only->keyframe_ate_m, with_jdsa->keyframe_ate_m);
+  EXPECT_EQ(with_jdsa->keyframes, frontends[1]->num_keyframes());
+  EXPECT_GT(with_jdsa->aligned_prior_pixels, 0);
+  EXPECT_LT(ba_only->aligned_prior_l1_m, 0.0);  // no prior was aligned without the JDSA
   // The bounds: depth L1 at most 0.8 x BA only, ATE not worse (within 2 mm of noise).
-  EXPECT_LT(with_jdsa, 0.8 * ba_only);
-  EXPECT_LT(ate_jdsa->ate_m.rmse, ate_ba->ate_m.rmse + 0.002);
+  EXPECT_LT(with_jdsa->estimate_l1_m, 0.8 * ba_only->estimate_l1_m);
+  EXPECT_LT(with_jdsa->keyframe_ate_m, ba_only->keyframe_ate_m + 0.002);
 }
 
 TEST(FrontendTest, KeepsPosesFiniteOnBlackAndRepeatedFrames) {

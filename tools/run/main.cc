@@ -49,7 +49,7 @@
 #include "common/priors/prior_model.h"
 #include "common/tracking/correlation_matcher.h"
 #include "common/tracking/frontend.h"
-#include "tools/run/keyframe_depth_evaluation.h"
+#include "common/tracking/keyframe_depth_evaluation.h"
 
 namespace hislam {
 namespace {

@@ -1,6 +1,6 @@
-// The depth rows of HI-SLAM's ablation table (Tab. V: aligned prior, BA only, BA + JDSA) for hislam_run:
-// keyframe depths of a Frontend against the dataset's ground-truth depth, in metres after the Sim(3)
-// alignment of the keyframe trajectory to the ground truth (the monocular map has no metric scale).
+// The depth rows of HI-SLAM's ablation table (Tab. V: aligned prior, BA only, BA + JDSA), for hislam_run
+// and the tests: keyframe depths of a Frontend against the dataset's ground-truth depth, in metres after the
+// Sim(3) alignment of the keyframe trajectory to the ground truth (the monocular map has no metric scale).
 //
 // Each keyframe's 1/8-grid pixel (x, y) sits at image position (8 x + 3.5, 8 y + 3.5) (DROID's grid), so
 // its ground truth is the mean of the four valid full-resolution depths nearest that centre; pixels without

@@ -1,4 +1,4 @@
-#include "tools/run/keyframe_depth_evaluation.h"
+#include "common/tracking/keyframe_depth_evaluation.h"
 
 #include <algorithm>
 #include <cmath>
