@@ -115,6 +115,16 @@ struct TrackerSession::State {
   }
 };
 
+namespace {
+
+bool SameModelInputs(const PriorModelOptions& a, const PriorModelOptions& b) {
+  return a.input_width == b.input_width && a.input_height == b.input_height && a.mean == b.mean &&
+         a.stddev == b.stddev && a.inverse_depth_output == b.inverse_depth_output &&
+         a.normals_in_unit_interval == b.normals_in_unit_interval;
+}
+
+}  // namespace
+
 absl::StatusOr<std::shared_ptr<PriorModel>> LoadSessionPriorModel(
     const std::string& path, const std::vector<std::string>& config_paths, const std::string& device) {
   SlamConfig config;
@@ -137,7 +147,15 @@ absl::StatusOr<std::unique_ptr<TrackerSession>> TrackerSession::Create(
   SlamConfig& config = state->config;
   for (const std::string& path : options.config_paths) RETURN_IF_ERROR(LoadConfig(path, &config));
   if (!options.config_overrides.empty()) {
+    const PriorModelOptions server_prior_model = config.prior_model;
     RETURN_IF_ERROR(LoadConfigText(options.config_overrides, "session config", &config));
+    // The prior network is loaded once for all of a service's sessions with the server's prior_model_*
+    // keys (LoadSessionPriorModel); a session's own values would be silently ignored, so they are refused.
+    if (!SameModelInputs(server_prior_model, config.prior_model)) {
+      return absl::InvalidArgumentError(
+          "session config: prior_model_* keys belong to the server's prior network (its --prior-model and "
+          "YAML); a session cannot change them");
+    }
   }
   if (options.loop_closure.has_value()) config.loop_closure = *options.loop_closure;
   ApplyLoopClosureSetting(&config);

@@ -43,13 +43,8 @@ std::unique_ptr<TrackerSession> TrackingSession(int* frames_used,
   return *std::move(session);
 }
 
-// A TorchScript prior network from its source, saved to the scratch folder; returns the saved file.
 std::string SavePriorModule(const std::string& name, const std::string& source) {
-  torch::jit::Module module("PriorStub");
-  module.define(source);
-  const std::string path = (testing::ScratchDir("session_priors") / name).string();
-  module.save(path);
-  return path;
+  return testing::SaveTorchScriptModule("session_priors", name, source);
 }
 
 TEST(TrackerSessionTest, DropsABackendCorrectionComputedBeforeTheLastOneApplied) {
@@ -147,6 +142,23 @@ def forward(self, x):
   EXPECT_EQ(session->stats().keyframes_with_priors, 0);
   EXPECT_NE(session->stats().last_prior_error.find("prior"), std::string::npos)
       << session->stats().last_prior_error;
+}
+
+// One prior network serves all sessions with the server's input settings: a session that asks for its own
+// is refused instead of silently getting the server's.
+TEST(TrackerSessionTest, RefusesPriorModelSettingsInASessionConfig) {
+  auto sequence = SyntheticSequence::Create(testing::TwoLapSynthOptions(320, 240, 10));
+  ASSERT_TRUE(sequence.ok()) << sequence.status();
+  TrackerSessionOptions options;
+  options.config_paths = DemoConfig();
+  options.config_overrides = "resize_target_area: 19200\nprior_model_input_width: 256\n";
+  absl::StatusOr<std::unique_ptr<TrackerSession>> session =
+      TrackerSession::Create(options, (*sequence)->calibration());
+  ASSERT_TRUE(absl::IsInvalidArgument(session.status())) << session.status();
+  EXPECT_NE(session.status().message().find("prior_model_"), std::string::npos) << session.status();
+  // Restating the server's own value changes nothing and is accepted.
+  options.config_overrides = "resize_target_area: 19200\nprior_model_input_width: 384\n";
+  EXPECT_TRUE(TrackerSession::Create(options, (*sequence)->calibration()).ok());
 }
 
 }  // namespace

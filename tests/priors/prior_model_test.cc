@@ -13,13 +13,8 @@
 namespace hislam {
 namespace {
 
-// A TorchScript module from its source, saved to the scratch folder.
 std::string SaveModule(const std::string& name, const std::string& source) {
-  torch::jit::Module module("PriorStub");
-  module.define(source);
-  const std::string path = (testing::ScratchDir("prior_model") / name).string();
-  module.save(path);
-  return path;
+  return testing::SaveTorchScriptModule("prior_model", name, source);
 }
 
 const char* kTupleModel = testing::kStubPriorModelSource;

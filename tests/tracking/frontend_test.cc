@@ -387,10 +387,11 @@ TEST(FrontendTest, JdsaWithDepthPriorsLowersKeyframeDepthErrorOnTexturelessSurfa
   auto with_jdsa = EvaluateKeyframeDepths(*frontends[1], truth, reference);
   ASSERT_TRUE(ba_only.ok()) << ba_only.status();
   ASSERT_TRUE(with_jdsa.ok()) << with_jdsa.status();
-  std::printf("jdsa: keyframe depth L1 BA only %.4f m, BA + JDSA %.4f m, aligned prior %.4f m; "
-              "keyframe ATE %.4f m / %.4f m\n",
-              ba_only->estimate_l1_m, with_jdsa->estimate_l1_m, with_jdsa->aligned_prior_l1_m,
-              ba_only->keyframe_ate_m, with_jdsa->keyframe_ate_m);
+  std::printf(
+      "jdsa: keyframe depth L1 BA only %.4f m, BA + JDSA %.4f m, aligned prior %.4f m; "
+      "keyframe ATE %.4f m / %.4f m\n",
+      ba_only->estimate_l1_m, with_jdsa->estimate_l1_m, with_jdsa->aligned_prior_l1_m,
+      ba_only->keyframe_ate_m, with_jdsa->keyframe_ate_m);
   EXPECT_EQ(with_jdsa->keyframes, frontends[1]->num_keyframes());
   EXPECT_GT(with_jdsa->aligned_prior_pixels, 0);
   EXPECT_LT(ba_only->aligned_prior_l1_m, 0.0);  // no prior was aligned without the JDSA
