@@ -15,6 +15,7 @@ Subcommands (the token comes from --token-file or $HISLAM_TOKEN):
 """
 
 import argparse
+import hashlib
 import importlib
 import json
 import os
@@ -36,23 +37,40 @@ MAX_MESSAGE_BYTES = 64 * 1024 * 1024
 
 
 def load_stubs(proto_root, cache_dir):
-    """Generates (once) and imports the Python modules of the public .proto files."""
-    os.makedirs(cache_dir, exist_ok=True)
-    marker = os.path.join(cache_dir, "hislam", "v1", "slam_service_pb2_grpc.py")
+    """Generates (once per content of the .proto files) and imports the Python modules of the public API.
+
+    The modules go to cache_dir/<hash of the .proto files>, so that checkouts with different .proto files
+    never share stubs; each is generated in a private folder and renamed into place, so that clients that
+    start at the same time never import a half-written module."""
     sources = [os.path.join(proto_root, "hislam", "v1", name + ".proto") for name in PROTO_FILES]
-    newest_source = max(os.path.getmtime(path) for path in sources)
-    if not os.path.exists(marker) or os.path.getmtime(marker) < newest_source:
+    digest = hashlib.sha256()
+    for path in sources:
+        with open(path, "rb") as f:
+            digest.update(f.read())
+    final_dir = os.path.join(cache_dir, digest.hexdigest()[:16])
+    if not os.path.isdir(final_dir):
         plugin = shutil.which("grpc_python_plugin")
         protoc = shutil.which("protoc")
         if plugin is None or protoc is None:
             sys.exit("hislam_client.py: protoc and grpc_python_plugin are needed "
                      "(apt-get install protobuf-compiler protobuf-compiler-grpc)")
-        command = [protoc, "-I", proto_root, "--python_out", cache_dir, "--grpc_python_out", cache_dir,
-                   "--plugin=protoc-gen-grpc_python=" + plugin] + sources
-        subprocess.run(command, check=True)
-        for package in ("hislam", os.path.join("hislam", "v1")):
-            open(os.path.join(cache_dir, package, "__init__.py"), "a").close()
-    sys.path.insert(0, cache_dir)
+        os.makedirs(cache_dir, exist_ok=True)
+        work_dir = tempfile.mkdtemp(prefix="generating_", dir=cache_dir)
+        try:
+            command = [protoc, "-I", proto_root, "--python_out", work_dir, "--grpc_python_out", work_dir,
+                       "--plugin=protoc-gen-grpc_python=" + plugin] + sources
+            subprocess.run(command, check=True)
+            for package in ("hislam", os.path.join("hislam", "v1")):
+                open(os.path.join(work_dir, package, "__init__.py"), "a").close()
+            try:
+                os.rename(work_dir, final_dir)
+            except OSError:
+                if not os.path.isdir(final_dir):  # not another client's finished copy: a real error
+                    raise
+        finally:
+            if os.path.isdir(work_dir):
+                shutil.rmtree(work_dir, ignore_errors=True)
+    sys.path.insert(0, final_dir)
     pb = importlib.import_module("hislam.v1.slam_service_pb2")
     frame_pb = importlib.import_module("hislam.v1.frame_pb2")
     grpc_stubs = importlib.import_module("hislam.v1.slam_service_pb2_grpc")
