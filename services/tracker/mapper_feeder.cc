@@ -127,7 +127,24 @@ grpc::Status MapperFeeder::Call(const v1::UpdateKeyframesRequest& request,
   return status;
 }
 
-absl::StatusOr<v1::UpdateKeyframesRequest> MapperFeeder::BuildRequest(const MapUpdate& update) {
+namespace {
+
+// The full wire form of a keyframe, encoded on first use (images and priors make this the costly part).
+absl::StatusOr<v1::KeyframeState*> EncodedOnce(const KeyframeState& state,
+                                               std::map<int64_t, v1::KeyframeState>* encoded) {
+  auto it = encoded->find(state.id);
+  if (it == encoded->end()) {
+    absl::StatusOr<v1::KeyframeState> proto = wire::ToProto(state);
+    if (!proto.ok()) return proto.status();
+    it = encoded->emplace(state.id, *std::move(proto)).first;
+  }
+  return &it->second;
+}
+
+}  // namespace
+
+absl::StatusOr<v1::UpdateKeyframesRequest> MapperFeeder::BuildRequest(
+    const MapUpdate& update, std::map<int64_t, v1::KeyframeState>* encoded) {
   v1::UpdateKeyframesRequest request;
   request.set_session_id(session_id_);
   request.set_kind(ToProto(update.kind));
@@ -140,35 +157,41 @@ absl::StatusOr<v1::UpdateKeyframesRequest> MapperFeeder::BuildRequest(const MapU
       geometry->set_depth_variance(wire::PackLittleEndian(state.depth_variance));
       for (const float value : state.prior_alignment) geometry->add_prior_alignment(value);
     } else {
-      absl::StatusOr<v1::KeyframeState> proto = wire::ToProto(state);
+      absl::StatusOr<v1::KeyframeState*> proto = EncodedOnce(state, encoded);
       if (!proto.ok()) return proto.status();
-      *request.add_new_keyframes() = *std::move(proto);
+      *request.add_new_keyframes() = std::move(**proto);  // used up: a rebuild starts a fresh cache
     }
   }
   return request;
 }
 
 absl::Status MapperFeeder::Send(const MapUpdate& update) {
+  std::map<int64_t, v1::KeyframeState> encoded;
   // Ahead of the update: new keyframes beyond one message's share go in staging requests.
   for (bool again = true; again;) {
     again = false;
+    size_t pending_bytes = 0;
+    for (const KeyframeState& state : update.states) {
+      if (sent_in_full_.count(state.id) > 0) continue;
+      absl::StatusOr<v1::KeyframeState*> proto = EncodedOnce(state, &encoded);
+      if (!proto.ok()) return proto.status();
+      pending_bytes += (*proto)->ByteSizeLong();
+    }
+    if (pending_bytes <= options_.max_new_keyframe_bytes) break;  // the update itself carries them
     v1::UpdateKeyframesRequest staging;
     staging.set_session_id(session_id_);
     staging.set_staging(true);
     staging.set_kind(v1::UPDATE_KIND_KEYFRAMES);
-    size_t bytes = 0, pending_bytes = 0;
+    size_t bytes = 0;
     for (const KeyframeState& state : update.states) {
       if (sent_in_full_.count(state.id) > 0) continue;
-      absl::StatusOr<v1::KeyframeState> proto = wire::ToProto(state);
-      if (!proto.ok()) return proto.status();
-      pending_bytes += proto->ByteSizeLong();
-      if (bytes + proto->ByteSizeLong() <= options_.max_new_keyframe_bytes ||
-          staging.new_keyframes().empty()) {
-        bytes += proto->ByteSizeLong();
-        *staging.add_new_keyframes() = *std::move(proto);
+      const v1::KeyframeState& proto = encoded.at(state.id);
+      const size_t size = proto.ByteSizeLong();
+      if (bytes + size <= options_.max_new_keyframe_bytes || staging.new_keyframes().empty()) {
+        bytes += size;
+        *staging.add_new_keyframes() = proto;
       }
     }
-    if (pending_bytes <= options_.max_new_keyframe_bytes) break;  // the update itself carries them
     for (int attempt = 0; attempt < options_.transport_attempts; ++attempt) {
       staging.set_update_index(next_update_index_);
       v1::UpdateKeyframesResponse response;
@@ -186,7 +209,7 @@ absl::Status MapperFeeder::Send(const MapUpdate& update) {
     if (!again) return absl::UnavailableError("mapper: staging keyframes failed");
   }
 
-  absl::StatusOr<v1::UpdateKeyframesRequest> request = BuildRequest(update);
+  absl::StatusOr<v1::UpdateKeyframesRequest> request = BuildRequest(update, &encoded);
   if (!request.ok()) return request.status();
   bool rebuilt = false;
   // A transport error after the mapper applied the request loses only the answer: the retry under the same
@@ -220,7 +243,8 @@ absl::Status MapperFeeder::Send(const MapUpdate& update) {
       // The mapper lacks a keyframe we thought it had: everything again in full.
       sent_in_full_.clear();
       rebuilt = true;
-      absl::StatusOr<v1::UpdateKeyframesRequest> full = BuildRequest(update);
+      encoded.clear();
+      absl::StatusOr<v1::UpdateKeyframesRequest> full = BuildRequest(update, &encoded);
       if (!full.ok()) return full.status();
       *request = *std::move(full);
       continue;

@@ -13,6 +13,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <set>
@@ -51,7 +52,10 @@ class MapperFeeder {
   absl::Status Send(const MapUpdate& update);
   // One call with this feeder's token and deadline; the context is cancellable from the destructor.
   grpc::Status Call(const v1::UpdateKeyframesRequest& request, v1::UpdateKeyframesResponse* response);
-  absl::StatusOr<v1::UpdateKeyframesRequest> BuildRequest(const MapUpdate& update);
+  // Keyframes the mapper has in full go as geometry; the rest in full, taken from `encoded` (by id; the
+  // staging requests' cache, filled where missing) and moved out of it into the request.
+  absl::StatusOr<v1::UpdateKeyframesRequest> BuildRequest(const MapUpdate& update,
+                                                          std::map<int64_t, v1::KeyframeState>* encoded);
 
   std::shared_ptr<v1::Mapper::Stub> stub_;
   const std::string session_id_, token_;
