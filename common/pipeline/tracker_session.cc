@@ -280,13 +280,12 @@ absl::StatusOr<BackendSnapshot> TrackerSession::MakeBackendSnapshot(
     out.inverse_depths = host(snapshot.inverse_depths);
     const std::vector<float> intrinsics = host(snapshot.intrinsics8);
     std::copy(intrinsics.begin(), intrinsics.end(), out.intrinsics8.begin());
-    bool missing = false;
-    for (const int64_t id : out.ids) missing = missing || known_ids.count(id) == 0;
-    if (missing) {
-      ASSIGN_OR_RETURN(std::vector<KeyframeState> states, s.frontend->buffer().ToKeyframeStates());
-      for (KeyframeState& state : states) {
-        if (known_ids.count(state.id) == 0) out.images.emplace(state.id, std::move(state.image));
-      }
+    // Images only of the keyframes the backend has not seen (it keeps them).
+    for (const int64_t id : out.ids) {
+      if (known_ids.count(id) > 0) continue;
+      ASSIGN_OR_RETURN(const int64_t index, s.frontend->buffer().IndexOfId(id));
+      ASSIGN_OR_RETURN(RgbImage image, s.frontend->buffer().HostImage(index));
+      out.images.emplace(id, std::move(image));
     }
     out.with_edges = with_edges;
     if (with_edges && !snapshot.edge_ii.empty()) {

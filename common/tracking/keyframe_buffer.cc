@@ -321,6 +321,21 @@ const std::map<std::string, torch::Tensor>& KeyframeBuffer::features(int64_t ind
   return features_[index];
 }
 
+absl::StatusOr<RgbImage> KeyframeBuffer::HostImage(int64_t index) const {
+  RETURN_IF_ERROR(CheckIndex(index));
+  try {
+    // [3, H, W] planar -> interleaved row-major RGB.
+    const torch::Tensor rgb = images_[index].permute({1, 2, 0}).to(torch::kCPU).contiguous();
+    RgbImage image;
+    image.width = static_cast<int>(options_.image_width);
+    image.height = static_cast<int>(options_.image_height);
+    image.pixels.assign(rgb.data_ptr<uint8_t>(), rgb.data_ptr<uint8_t>() + rgb.numel());
+    return image;
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("KeyframeBuffer::HostImage: ", e.what_without_backtrace()));
+  }
+}
+
 absl::StatusOr<KeyframeState> KeyframeBuffer::ToKeyframeState(int64_t index) const {
   RETURN_IF_ERROR(CheckIndex(index));
   KeyframeState state;
@@ -341,11 +356,7 @@ absl::StatusOr<KeyframeState> KeyframeBuffer::ToKeyframeState(int64_t index) con
     state.inverse_depth.assign(d.data_ptr<float>(), d.data_ptr<float>() + d.numel());
     state.depth_variance.assign(v.data_ptr<float>(), v.data_ptr<float>() + v.numel());
 
-    // [3, H, W] planar -> interleaved row-major RGB.
-    const torch::Tensor rgb = images_[index].permute({1, 2, 0}).to(torch::kCPU).contiguous();
-    state.image.width = static_cast<int>(options_.image_width);
-    state.image.height = static_cast<int>(options_.image_height);
-    state.image.pixels.assign(rgb.data_ptr<uint8_t>(), rgb.data_ptr<uint8_t>() + rgb.numel());
+    ASSIGN_OR_RETURN(state.image, HostImage(index));
 
     const torch::Tensor prior = prior_inverse_depths_[index].to(torch::kCPU, torch::kFloat32).contiguous();
     if ((prior > 0).any().item<bool>()) {

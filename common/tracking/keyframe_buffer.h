@@ -141,6 +141,8 @@ class KeyframeBuffer {
   std::map<std::string, torch::Tensor>& features(int64_t index);
   const std::map<std::string, torch::Tensor>& features(int64_t index) const;
 
+  // Host copy of one keyframe's image (interleaved RGB at the tracking resolution).
+  absl::StatusOr<RgbImage> HostImage(int64_t index) const;
   // Host copy of one keyframe as the plain exchange type (for the backend, the mapper and export).
   absl::StatusOr<KeyframeState> ToKeyframeState(int64_t index) const;
   absl::StatusOr<std::vector<KeyframeState>> ToKeyframeStates() const;
