@@ -70,20 +70,20 @@ struct TrackerSession::State {
 
   // A loop-closure result, from the in-process worker or the backend service: its loops are counted; after a
   // PGBA (pgba_seconds set) the corrections go to the frontend and the map gets a global update.
-  // snapshot_version: the frontend's correction_version when the PGBA's snapshot was taken. A correction
-  // computed before another one was applied would apply that one again on top of it: it is dropped
-  // (counted), and the next PGBA starts from the corrected poses.
+  // snapshot_version: the frontend's correction_version when the PGBA's snapshot was taken; a stale
+  // correction is dropped and counted (Frontend::ApplyWorldCorrectionsIfCurrent).
   absl::Status ApplyLoopResult(size_t loops, std::optional<double> pgba_seconds, int64_t snapshot_version,
                                const std::vector<int64_t>& ids, const std::vector<Sim3d>& corrections) {
     stats.loops_accepted += static_cast<int64_t>(loops);
     if (!pgba_seconds.has_value()) return absl::OkStatus();
-    if (snapshot_version != frontend->correction_version()) {
+    ASSIGN_OR_RETURN(const bool applied,
+                     frontend->ApplyWorldCorrectionsIfCurrent(snapshot_version, ids, corrections));
+    if (!applied) {
       ++stats.stale_corrections;
       return absl::OkStatus();
     }
     ++stats.pgba_runs;
     stats.pgba_seconds += *pgba_seconds;
-    RETURN_IF_ERROR(frontend->ApplyWorldCorrections(ids, corrections));
     return QueueMapUpdate(MapUpdate::Kind::kGlobalUpdate);
   }
 

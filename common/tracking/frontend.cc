@@ -904,6 +904,14 @@ absl::StatusOr<FrontendSnapshot> Frontend::Snapshot(bool with_edges) const {
   }
 }
 
+absl::StatusOr<bool> Frontend::ApplyWorldCorrectionsIfCurrent(
+    int64_t snapshot_correction_version, const std::vector<int64_t>& ids,
+    const std::vector<Sim3d>& new_world_from_old_world) {
+  if (snapshot_correction_version != correction_version_) return false;
+  RETURN_IF_ERROR(ApplyWorldCorrections(ids, new_world_from_old_world));
+  return true;
+}
+
 absl::Status Frontend::ApplyWorldCorrections(const std::vector<int64_t>& ids,
                                              const std::vector<Sim3d>& new_world_from_old_world) {
   if (ids.size() != new_world_from_old_world.size()) {

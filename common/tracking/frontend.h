@@ -274,6 +274,13 @@ class Frontend {
                                      const std::vector<Sim3d>& new_world_from_old_world);
   // Number of ApplyWorldCorrections() calls that changed the state.
   int64_t correction_version() const { return correction_version_; }
+  // ApplyWorldCorrections for a backend result computed on a snapshot taken at snapshot_correction_version
+  // (FrontendSnapshot::correction_version). A result computed before another correction was applied would
+  // apply that one again on top of it: it is dropped (false, nothing changed), and the next PGBA starts
+  // from the corrected poses. True when applied; errors as ApplyWorldCorrections.
+  absl::StatusOr<bool> ApplyWorldCorrectionsIfCurrent(int64_t snapshot_correction_version,
+                                                      const std::vector<int64_t>& ids,
+                                                      const std::vector<Sim3d>& new_world_from_old_world);
 
   // world_from_camera of every input frame (TUM-ready), with the current keyframe estimates.
   Trajectory FullTrajectory() const;

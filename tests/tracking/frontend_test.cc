@@ -313,6 +313,12 @@ TEST(FrontendTest, SnapshotsAndAppliesAWorldCorrectionToEveryPose) {
     EXPECT_LT((new_pose.rotation().Inverse() * d.rotation() * old_pose.rotation()).Log().norm(), 1e-5);
   }
   EXPECT_TRUE(torch::allclose(f.buffer().inverse_depths(), depths_before / 1.5, 1e-5, 1e-7));
+  // A result computed on a snapshot from before this correction is dropped and changes nothing.
+  absl::StatusOr<bool> stale = f.ApplyWorldCorrectionsIfCurrent(0, {light->ids[0]}, {d});
+  ASSERT_TRUE(stale.ok()) << stale.status();
+  EXPECT_FALSE(*stale);
+  EXPECT_EQ(f.correction_version(), 1);
+  EXPECT_TRUE(torch::allclose(f.buffer().inverse_depths(), depths_before / 1.5, 1e-5, 1e-7));
   // Tracking goes on from the corrected state.
   auto frame = sequence->RenderFrame(30);
   ASSERT_TRUE(frame.ok());

@@ -336,15 +336,16 @@ int Run(const std::string& dataset, const std::string& format, const std::string
                                   p.reprojection_cost_before, p.reprojection_cost_after, p.factor_cost_before,
                                   p.factor_cost_after, p.iterations, p.seconds, p.factor_seconds,
                                   p.max_scale_correction);
-      if (p.snapshot_correction_version != frontend.correction_version()) {
-        // Computed before another correction was applied: applying it would repeat that one.
+      ASSIGN_OR_RETURN(const bool applied,
+                       frontend.ApplyWorldCorrectionsIfCurrent(p.snapshot_correction_version,
+                                                               output->correction_ids, output->corrections));
+      if (!applied) {
         loop_log << "# pgba result dropped: its snapshot predates the last correction\n";
         ++stale_corrections;
         return absl::OkStatus();
       }
       ++pgba_runs;
       pgba_seconds += p.seconds;
-      RETURN_IF_ERROR(frontend.ApplyWorldCorrections(output->correction_ids, output->corrections));
       // One global update event: the map takes every keyframe's corrected pose and depth at once.
       if (mapping != nullptr) RETURN_IF_ERROR(mapping->OnGlobalUpdate(frontend));
     }
