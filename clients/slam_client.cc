@@ -4,14 +4,13 @@
 
 #include <chrono>
 #include <condition_variable>
-#include <fstream>
 #include <map>
 #include <mutex>
-#include <sstream>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "common/core/timer.h"
+#include "proto/wire/channel.h"
 #include "proto/wire/convert.h"
 #include "proto/wire/mesh_chunks.h"
 
@@ -24,33 +23,16 @@ absl::Status FromGrpc(const grpc::Status& status, const std::string& what) {
                       absl::StrCat(what, ": ", status.error_message()));
 }
 
-// Message limit on the client side: meshes arrive in chunks below it; raw frames are below it.
-constexpr int kMaxMessageBytes = 64 * 1024 * 1024;
-
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<SlamClient>> SlamClient::Create(const ClientOptions& options) {
   if (options.address.empty()) return absl::InvalidArgumentError("the server address is required");
   auto client = std::unique_ptr<SlamClient>(new SlamClient());
   client->options_ = options;
-  grpc::ChannelArguments arguments;
-  arguments.SetMaxReceiveMessageSize(kMaxMessageBytes);
-  arguments.SetMaxSendMessageSize(kMaxMessageBytes);
-  // Keepalive pings notice a server that went away while a stream waits for answers.
-  arguments.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 30000);
-  arguments.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10000);
-  arguments.SetInt(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
-  std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
-  if (!options.root_certificates.empty()) {
-    std::ifstream in(options.root_certificates);
-    if (!in) return absl::NotFoundError("cannot read " + options.root_certificates);
-    std::stringstream pem;
-    pem << in.rdbuf();
-    grpc::SslCredentialsOptions ssl;
-    ssl.pem_root_certs = pem.str();
-    credentials = grpc::SslCredentials(ssl);
-  }
-  client->channel_ = grpc::CreateCustomChannel(options.address, credentials, arguments);
+  absl::StatusOr<std::shared_ptr<grpc::Channel>> channel =
+      wire::MakeChannel(options.address, options.root_certificates);
+  if (!channel.ok()) return channel.status();
+  client->channel_ = *std::move(channel);
   client->slam_ = v1::Slam::NewStub(client->channel_);
   client->health_ = grpc::health::v1::Health::NewStub(client->channel_);
   return client;

@@ -52,3 +52,8 @@ endfunction()
 hislam_add_grpc_library(NAME hislam_grpc_api
   PROTOS hislam/v1/slam_service.proto hislam/v1/mapper_service.proto hislam/v1/backend_service.proto
          grpc/health/v1/health.proto)
+
+# Client channels with the project's message limits, keepalive and optional TLS (services and clients).
+hislam_add_library(NAME hislam_grpc_channel
+  SRCS wire/channel.cc
+  DEPS gRPC::grpc++ absl::status absl::statusor)

@@ -7,7 +7,7 @@ endif()
 
 add_library(hislam_service_support STATIC common/service_support.cc common/backend_messages.cc)
 target_include_directories(hislam_service_support PUBLIC ${PROJECT_SOURCE_DIR} ${HISLAM_CLI11_INCLUDE})
-target_link_libraries(hislam_service_support PUBLIC hislam_grpc_api hislam_wire hislam_sessions gRPC::grpc++ gRPC::grpc++_reflection
+target_link_libraries(hislam_service_support PUBLIC hislam_grpc_api hislam_grpc_channel hislam_wire hislam_sessions gRPC::grpc++ gRPC::grpc++_reflection
                                                     absl::status absl::statusor absl::strings absl::time)
 
 add_library(hislam_mapper_service STATIC mapper/mapper_service.cc)

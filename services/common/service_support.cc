@@ -116,21 +116,7 @@ absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> MakeServerCredentials(c
 }
 
 absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(const std::string& address, const TlsFiles& tls) {
-  grpc::ChannelArguments arguments;
-  arguments.SetMaxReceiveMessageSize(kMaxMessageBytes);
-  arguments.SetMaxSendMessageSize(kMaxMessageBytes);
-  arguments.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 30000);
-  arguments.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10000);
-  arguments.SetInt(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
-  std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
-  if (!tls.root_certificates.empty()) {
-    absl::StatusOr<std::string> roots = ReadFile(tls.root_certificates);
-    if (!roots.ok()) return roots.status();
-    grpc::SslCredentialsOptions options;
-    options.pem_root_certs = *roots;
-    credentials = grpc::SslCredentials(options);
-  }
-  return grpc::CreateCustomChannel(address, credentials, arguments);
+  return wire::MakeChannel(address, tls.root_certificates);
 }
 
 void LogEvent(const std::string& service, const std::string& event,

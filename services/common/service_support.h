@@ -13,6 +13,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "proto/wire/channel.h"
 
 namespace hislam::services {
 
@@ -23,9 +24,9 @@ int64_t SteadyNowNs();
 grpc::Status ToGrpcStatus(const absl::Status& status);
 absl::Status FromGrpcStatus(const grpc::Status& status);
 
-// Largest message a service accepts or sends: a raw 640x480 frame is 0.9 MB; meshes are chunked below
-// this, and a tracker-to-mapper update with a few new keyframes stays below it. 64 MiB.
-inline constexpr int kMaxMessageBytes = 64 * 1024 * 1024;
+// Largest message a service accepts or sends (64 MiB, wire::kMaxMessageBytes, the clients' limit too): a
+// tracker-to-mapper update with a few new keyframes stays below it.
+using wire::kMaxMessageBytes;
 
 // The bearer token of a deployment: from a file (first line, whitespace trimmed) or an environment
 // variable. Empty means authentication is off.
@@ -44,6 +45,7 @@ struct TlsFiles {
 };
 
 absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> MakeServerCredentials(const TlsFiles& tls);
+// wire::MakeChannel with the TLS roots of `tls`.
 absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(const std::string& address, const TlsFiles& tls);
 
 // One JSON object per line on stderr: {"time": ..., "service": ..., "event": ..., <fields>}.

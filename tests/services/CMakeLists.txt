@@ -28,7 +28,7 @@ if(TARGET hislam_tracker AND TARGET hislam_mapper AND TARGET hislam_backend_serv
     add_test(NAME PythonClient.StreamsARoomOverTlsAndGetsTrajectoryAndMesh
              COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.sh ${HISLAM_SYSTEM_PYTHON3}
                      $<TARGET_FILE:hislam_tracker> $<TARGET_FILE:hislam_mapper> $<TARGET_FILE:hislam_synth_tool>
-                     $<TARGET_FILE:hislam_eval_tool> ${PROJECT_SOURCE_DIR})
+                     $<TARGET_FILE:hislam_eval_tool> ${PROJECT_SOURCE_DIR} $<TARGET_FILE:hislam_healthcheck>)
     set_tests_properties(PythonClient.StreamsARoomOverTlsAndGetsTrajectoryAndMesh PROPERTIES
                          TIMEOUT 900 ENVIRONMENT "OMP_NUM_THREADS=1")
   else()

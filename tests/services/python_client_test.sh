@@ -2,12 +2,13 @@
 # PythonClient.StreamsARoomOverTlsAndGetsTrajectoryAndMesh: the independent Python client
 # (clients/python/hislam_client.py, generated from proto/ only) against hislam_tracker + hislam_mapper as
 # separate processes on ephemeral loopback ports, both serving TLS with a certificate made here and the
-# tracker reaching the mapper over TLS. Checks: grpc.health.v1 SERVING on both over TLS; a plaintext
+# tracker reaching the mapper over TLS. Checks: grpc.health.v1 SERVING on both over TLS (the Python client's
+# health and the project's hislam_healthcheck --tls-ca, as a TLS deployment's probes run it); a plaintext
 # connection and a request without the token are refused; a 40-frame generated room streamed as its JPEG
 # files' bytes gives all answers, ATE < 2 cm and mesh precision > 70 %; SIGTERM stops both cleanly.
-# Usage: python_client_test.sh PYTHON TRACKER MAPPER SYNTH EVAL SOURCE_DIR
+# Usage: python_client_test.sh PYTHON TRACKER MAPPER SYNTH EVAL SOURCE_DIR HEALTHCHECK
 set -euo pipefail
-python=$1 tracker=$2 mapper=$3 synth=$4 evaluate=$5 source=$6
+python=$1 tracker=$2 mapper=$3 synth=$4 evaluate=$5 source=$6 healthcheck=$7
 client="$python $source/clients/python/hislam_client.py"
 dir=$(mktemp -d "${TMPDIR:-/tmp}/hislam_pyclient.XXXXXX")
 pids=()
@@ -56,6 +57,13 @@ for port in "$mapper_port" "$tracker_port"; do
 done
 if $client --server "127.0.0.1:$tracker_port" health > "$dir/plain.txt" 2>&1; then
   fail "a plaintext connection to the TLS tracker was answered"
+fi
+for port in "$mapper_port" "$tracker_port"; do
+  [ "$("$healthcheck" "127.0.0.1:$port" --tls-ca "$dir/cert.pem" 2> "$dir/healthcheck.log")" = SERVING ] ||
+    fail "hislam_healthcheck --tls-ca on port $port: $(cat "$dir/healthcheck.log")"
+done
+if "$healthcheck" "127.0.0.1:$tracker_port" > /dev/null 2>&1; then
+  fail "hislam_healthcheck without TLS reported the TLS tracker healthy"
 fi
 
 "$synth" --config "$source/deploy/config/synth_default.yaml" --out "$dir/room" --width 320 --height 240 \
