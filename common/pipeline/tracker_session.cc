@@ -324,6 +324,10 @@ TrackerSessionStats TrackerSession::stats() const {
   stats.keyframes_with_priors = frontend.keyframes_with_depth_prior;
   stats.prior_failures = frontend.prior_failures;
   stats.last_prior_error = frontend.last_prior_error;
+  stats.motion_filter_ms = frontend.motion_filter_ms;
+  stats.matcher_ms = frontend.matcher_ms;
+  stats.ba_ms = frontend.ba_ms;
+  stats.jdsa_ms = frontend.jdsa_ms;
   return stats;
 }
 

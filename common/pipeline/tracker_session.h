@@ -84,6 +84,11 @@ struct TrackerSessionStats {
   double loop_wait_seconds = 0.0;  // tracking waited for the in-process backend (apply_after_keyframes)
   double tracking_seconds = 0.0;   // Track() calls
   double finish_seconds = 0.0;    // Finish()
+  // The frontend's stages over all Track() calls (FrontendStats): motion filter, matching, BA, JDSA.
+  double motion_filter_ms = 0.0;
+  double matcher_ms = 0.0;
+  double ba_ms = 0.0;
+  double jdsa_ms = 0.0;
   // With a prior model: keyframes that got priors, and the model's failures (those keyframes are kept
   // without priors) with the last message.
   int64_t keyframes_with_priors = 0;

@@ -1,0 +1,368 @@
+// hislam_bench_pipeline: the whole system at camera rate on one machine (a benchmark, not a test). The
+// tracker (frontend + JDSA, the loop-closure backend in its own thread) runs on the calling thread and the
+// neural mapper in a second thread, fed the tracker's map updates as the services feed the mapper process;
+// both on --device.
+//
+//   hislam_bench_pipeline [--device cpu|cuda[:N]] [--config deploy/config/tracker_default.yaml ...]
+//                         [--width 512 --height 384] [--sequence-frames 600] [--frames F] [--seed 7]
+//                         [--loops 2]
+//                         [--loop-closure on|off] [--no-refine] [--mesh-metrics] [--native-rate]
+//
+// A generated room (the two-lap path of the loop-closure tests, so that a loop is closed: --loops laps in
+// --sequence-frames frames), of which the first --frames frames (default all) are rendered before anything is
+// timed and then run. Prints `key value` lines:
+//   fps_end_to_end            frames / wall time from the first frame in to the last pose out, with the
+//                             mapper and the backend running beside the tracker
+//   frame_ms_mean/p50/p95/max latency of one frame (Track(): frame in, pose out)
+//   stage_ms_per_frame_*      the frontend's stages (motion filter, matcher, BA, JDSA) per frame while
+//                             streaming
+//   keyframes, keyframes_per_second
+//   mapping_ms_per_10_iterations, mapping_iterations, mapping_updates, mapping_updates_coalesced (updates
+//                             the mapper took together because it was still busy with an earlier one)
+//   pgba_runs, pgba_ms_mean   Sim(3) PGBA per loop closure
+//   finish_seconds            end of sequence: final BA, trajectory filler, final mapping and the mesh
+//   ate_rmse_m, ate_keyframes_rmse_m (Sim(3)-aligned against the generator's poses); with --mesh-metrics
+//                             mesh_accuracy_cm, mesh_completion_ratio_pct, mesh_precision_pct
+//   peak_rss_mb               resident memory of the process
+//   gpu_memory_peak_mib       CUDA builds on a CUDA device: device-wide memory in use, sampled every 10 ms,
+//                             minus what was in use before the sessions were created (includes the CUDA
+//                             context and the caching allocator's reserve, as nvidia-smi shows them)
+// --native-rate feeds the frames at the sequence's frame rate instead of as fast as the tracker takes them.
+#include <sys/resource.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdio>
+#include <deque>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#ifdef HISLAM_HAVE_CUDART
+#include <cuda_runtime_api.h>
+#endif
+
+#include "common/core/timer.h"
+#include "common/eval/mesh_metrics.h"
+#include "common/eval/trajectory_metrics.h"
+#include "common/pipeline/mapper_session.h"
+#include "common/pipeline/tracker_session.h"
+#include "common/synth/sequence.h"
+
+namespace hislam {
+namespace {
+
+// The mapper beside the tracker: map updates are applied in order in this thread. While it is busy, newer
+// non-final updates replace queued ones (their states are all current keyframes; a global update stays a
+// global update), so a slow mapper lags instead of piling up work.
+class MappingThread {
+ public:
+  explicit MappingThread(MapperSession* session) : session_(session), thread_([this] { Run(); }) {}
+  ~MappingThread() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    wake_.notify_all();
+    thread_.join();
+  }
+
+  void Push(std::vector<MapUpdate> updates) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (MapUpdate& update : updates) {
+      if (!queue_.empty() && queue_.back().kind != MapUpdate::Kind::kFinal &&
+          update.kind != MapUpdate::Kind::kFinal) {
+        if (queue_.back().kind == MapUpdate::Kind::kGlobalUpdate)
+          update.kind = MapUpdate::Kind::kGlobalUpdate;
+        queue_.back() = std::move(update);
+        ++coalesced_;
+      } else {
+        queue_.push_back(std::move(update));
+      }
+    }
+    wake_.notify_all();
+  }
+
+  // Waits until every pushed update was applied; the first error, if any.
+  absl::Status Drain() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    idle_.wait(lock, [&] { return queue_.empty() && !busy_; });
+    return status_;
+  }
+  int64_t applied() const { return applied_.load(); }
+  int64_t coalesced() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return coalesced_;
+  }
+
+ private:
+  void Run() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    while (true) {
+      wake_.wait(lock, [&] { return stop_ || !queue_.empty(); });
+      if (queue_.empty()) return;  // stopping
+      MapUpdate update = std::move(queue_.front());
+      queue_.pop_front();
+      busy_ = true;
+      lock.unlock();
+      absl::Status status;
+      switch (update.kind) {
+        case MapUpdate::Kind::kKeyframes:
+          status = session_->OnKeyframes(update.states);
+          break;
+        case MapUpdate::Kind::kGlobalUpdate:
+          status = session_->OnGlobalUpdate(update.states);
+          break;
+        case MapUpdate::Kind::kFinal:
+          status = session_->OnFinal(update.states);
+          break;
+      }
+      ++applied_;
+      lock.lock();
+      busy_ = false;
+      if (!status.ok() && status_.ok()) status_ = status;
+      if (queue_.empty()) idle_.notify_all();
+    }
+  }
+
+  MapperSession* session_;
+  mutable std::mutex mutex_;
+  std::condition_variable wake_, idle_;
+  std::deque<MapUpdate> queue_;
+  bool busy_ = false, stop_ = false;
+  absl::Status status_;
+  int64_t coalesced_ = 0;
+  std::atomic<int64_t> applied_{0};
+  std::thread thread_;
+};
+
+// Peak device-wide memory in use on one CUDA device, sampled in a thread (CUDA builds only).
+class GpuMemorySampler {
+ public:
+  explicit GpuMemorySampler(int device_index) {
+#ifdef HISLAM_HAVE_CUDART
+    if (device_index < 0) return;
+    baseline_ = InUse(device_index);
+    if (baseline_ < 0) return;
+    peak_ = baseline_;
+    thread_ = std::thread([this, device_index] {
+      while (!stop_.load()) {
+        const int64_t used = InUse(device_index);
+        if (used > peak_.load()) peak_.store(used);
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+    });
+#endif
+  }
+  ~GpuMemorySampler() {
+    stop_.store(true);
+    if (thread_.joinable()) thread_.join();
+  }
+  // MiB above the baseline; negative when not measured.
+  double PeakMib() const { return baseline_ < 0 ? -1.0 : (peak_.load() - baseline_) / (1024.0 * 1024.0); }
+
+ private:
+#ifdef HISLAM_HAVE_CUDART
+  static int64_t InUse(int device_index) {
+    if (cudaSetDevice(device_index) != cudaSuccess) return -1;
+    size_t free_bytes = 0, total_bytes = 0;
+    if (cudaMemGetInfo(&free_bytes, &total_bytes) != cudaSuccess) return -1;
+    return static_cast<int64_t>(total_bytes - free_bytes);
+  }
+#endif
+  int64_t baseline_ = -1;
+  std::atomic<int64_t> peak_{-1};
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
+// -1 for the CPU, N for cuda:N (0 for cuda).
+int CudaIndex(const std::string& device) {
+  if (device.rfind("cuda", 0) != 0) return -1;
+  return device.size() > 5 ? std::stoi(device.substr(5)) : 0;
+}
+
+double Percentile(std::vector<double> values, double q) {
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  const size_t i = std::min(values.size() - 1, static_cast<size_t>(q * (values.size() - 1) + 0.5));
+  return values[i];
+}
+
+int Run(const std::vector<std::string>& config_paths, const std::string& device, int width, int height,
+        int sequence_frames, int frames, uint64_t seed, int loops, const std::string& loop_closure,
+        bool refine, bool mesh_metrics, bool native_rate) {
+  SynthOptions synth;
+  synth.seed = seed;
+  synth.num_frames = sequence_frames;
+  if (frames <= 0 || frames > sequence_frames) frames = sequence_frames;
+  synth.path.num_loops = loops;
+  synth.camera.width = width;
+  synth.camera.height = height;
+  synth.scene.texel_size_m = 0.01;
+  auto sequence = SyntheticSequence::Create(synth);
+  if (!sequence.ok()) {
+    std::fprintf(stderr, "hislam_bench_pipeline: %s\n", sequence.status().ToString().c_str());
+    return 1;
+  }
+  std::vector<SynthFrame> rendered;
+  rendered.reserve(frames);
+  Trajectory ground_truth;
+  for (int i = 0; i < frames; ++i) {
+    auto frame = (*sequence)->RenderFrame(i);
+    if (!frame.ok()) {
+      std::fprintf(stderr, "hislam_bench_pipeline: %s\n", frame.status().ToString().c_str());
+      return 1;
+    }
+    frame->depth = DepthImage();  // not needed: keep the memory figure the pipeline's
+    ground_truth.push_back({frame->timestamp_ns, frame->world_from_camera});
+    rendered.push_back(*std::move(frame));
+  }
+  std::printf("device %s\nwidth %d\nheight %d\nframes %d\n", device.c_str(), width, height, frames);
+
+  GpuMemorySampler gpu_memory(CudaIndex(device));
+  TrackerSessionOptions tracker_options;
+  tracker_options.config_paths = config_paths;
+  tracker_options.device = device;
+  tracker_options.refine = refine;
+  if (loop_closure != "config") tracker_options.loop_closure = loop_closure == "on";
+  auto tracker = TrackerSession::Create(tracker_options, (*sequence)->calibration());
+  if (!tracker.ok()) {
+    std::fprintf(stderr, "hislam_bench_pipeline: %s\n", tracker.status().ToString().c_str());
+    return 1;
+  }
+  MapperSessionOptions mapper_options;
+  mapper_options.config_paths = config_paths;
+  mapper_options.device = device;
+  auto mapper = MapperSession::Create(mapper_options, (*tracker)->tracking_calibration());
+  if (!mapper.ok()) {
+    std::fprintf(stderr, "hislam_bench_pipeline: %s\n", mapper.status().ToString().c_str());
+    return 1;
+  }
+  std::printf("tracking_width %d\ntracking_height %d\n", (*tracker)->tracking_calibration().width,
+              (*tracker)->tracking_calibration().height);
+  MappingThread mapping(mapper->get());
+
+  std::vector<double> frame_ms;
+  frame_ms.reserve(frames);
+  const Timer wall;
+  for (int i = 0; i < frames; ++i) {
+    if (native_rate) {
+      const double due = (rendered[i].timestamp_ns - rendered[0].timestamp_ns) * 1e-9;
+      const double wait = due - wall.ElapsedSeconds();
+      if (wait > 0) std::this_thread::sleep_for(std::chrono::duration<double>(wait));
+    }
+    const Timer frame_timer;
+    auto result = (*tracker)->Track(rendered[i].timestamp_ns, rendered[i].rgb);
+    if (!result.ok()) {
+      std::fprintf(stderr, "hislam_bench_pipeline: frame %d: %s\n", i, result.status().ToString().c_str());
+      return 1;
+    }
+    frame_ms.push_back(frame_timer.ElapsedMilliseconds());
+    mapping.Push((*tracker)->TakeMapUpdates());
+  }
+  const double streaming_seconds = wall.ElapsedSeconds();
+  const TrackerSessionStats streaming = (*tracker)->stats();  // the stages while streaming (not Finish's)
+  const Timer finish_timer;
+  if (absl::Status s = (*tracker)->Finish(); !s.ok()) {
+    std::fprintf(stderr, "hislam_bench_pipeline: finish: %s\n", s.ToString().c_str());
+    return 1;
+  }
+  mapping.Push((*tracker)->TakeMapUpdates());
+  if (absl::Status s = mapping.Drain(); !s.ok()) {
+    std::fprintf(stderr, "hislam_bench_pipeline: mapping: %s\n", s.ToString().c_str());
+    return 1;
+  }
+  auto mesh = (*mapper)->Mesh();
+  const double finish_seconds = finish_timer.ElapsedSeconds();
+
+  const TrackerSessionStats stats = (*tracker)->stats();
+  const MapperSessionStats map_stats = (*mapper)->stats();
+  double mean_ms = 0.0;
+  for (double ms : frame_ms) mean_ms += ms / frames;
+  std::printf("fps_end_to_end %.2f\n", frames / streaming_seconds);
+  std::printf("frame_ms_mean %.2f\nframe_ms_p50 %.2f\nframe_ms_p95 %.2f\nframe_ms_max %.2f\n", mean_ms,
+              Percentile(frame_ms, 0.5), Percentile(frame_ms, 0.95), Percentile(frame_ms, 1.0));
+  std::printf("stage_ms_per_frame_motion_filter %.2f\nstage_ms_per_frame_matcher %.2f\n",
+              streaming.motion_filter_ms / frames, streaming.matcher_ms / frames);
+  std::printf("stage_ms_per_frame_ba %.2f\nstage_ms_per_frame_jdsa %.2f\n", streaming.ba_ms / frames,
+              streaming.jdsa_ms / frames);
+  std::printf("keyframes %lld\nkeyframes_per_second %.2f\n", static_cast<long long>(stats.keyframes),
+              stats.keyframes / streaming_seconds);
+  std::printf("mapping_iterations %lld\nmapping_ms_per_10_iterations %.1f\n",
+              static_cast<long long>(map_stats.iterations),
+              map_stats.iterations > 0 ? 1e4 * map_stats.mapping_seconds / map_stats.iterations : 0.0);
+  std::printf("mapping_updates %lld\nmapping_updates_coalesced %lld\n",
+              static_cast<long long>(mapping.applied()), static_cast<long long>(mapping.coalesced()));
+  std::printf("loops_accepted %lld\npgba_runs %lld\npgba_ms_mean %.1f\n",
+              static_cast<long long>(stats.loops_accepted), static_cast<long long>(stats.pgba_runs),
+              stats.pgba_runs > 0 ? 1e3 * stats.pgba_seconds / stats.pgba_runs : 0.0);
+  std::printf("finish_seconds %.2f\n", finish_seconds);
+
+  auto ate = EvaluateTrajectory(ground_truth, (*tracker)->FullTrajectory());
+  auto ate_keyframes = EvaluateTrajectory(ground_truth, (*tracker)->KeyframeTrajectory());
+  if (ate.ok()) std::printf("ate_rmse_m %.5f\n", ate->ate_m.rmse);
+  if (ate_keyframes.ok()) std::printf("ate_keyframes_rmse_m %.5f\n", ate_keyframes->ate_m.rmse);
+  if (mesh_metrics && mesh.ok() && ate.ok()) {
+    MeshMetricsOptions options;
+    options.estimate_transform = ate->reference_from_estimate.Matrix();
+    auto metrics = EvaluateMesh(*mesh, (*sequence)->GroundTruthMesh(), options);
+    if (metrics.ok()) {
+      std::printf("mesh_accuracy_cm %.2f\nmesh_completion_ratio_pct %.1f\nmesh_precision_pct %.1f\n",
+                  metrics->accuracy_cm, metrics->completion_ratio_pct, metrics->precision_pct);
+    } else {
+      std::fprintf(stderr, "hislam_bench_pipeline: mesh metrics: %s\n", metrics.status().ToString().c_str());
+    }
+  } else if (!mesh.ok()) {
+    std::fprintf(stderr, "hislam_bench_pipeline: mesh: %s\n", mesh.status().ToString().c_str());
+  }
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  std::printf("peak_rss_mb %.1f\n", usage.ru_maxrss / 1024.0);
+  const double gpu_mib = gpu_memory.PeakMib();
+  if (gpu_mib >= 0) std::printf("gpu_memory_peak_mib %.0f\n", gpu_mib);
+  return 0;
+}
+
+}  // namespace
+}  // namespace hislam
+
+int main(int argc, char** argv) {
+  CLI::App app("hislam_bench_pipeline: tracker, backend and mapper together on a generated room");
+  std::vector<std::string> config_paths = {std::string(HISLAM_SOURCE_DIR) +
+                                           "/deploy/config/tracker_default.yaml"};
+  std::string device = "cpu", loop_closure = "config";
+  int width = 512, height = 384, sequence_frames = 600, frames = 0, loops = 2;
+  uint64_t seed = 7;
+  bool no_refine = false, mesh_metrics = false, native_rate = false;
+  app.add_option("--config", config_paths, "YAML files, later ones override earlier ones")
+      ->capture_default_str();
+  app.add_option("--device", device, "cpu, cuda or cuda:N")->capture_default_str();
+  app.add_option("--width", width, "image width")->check(CLI::Range(64, 4096))->capture_default_str();
+  app.add_option("--height", height, "image height")->check(CLI::Range(48, 4096))->capture_default_str();
+  app.add_option("--sequence-frames", sequence_frames, "frames of the whole generated path")
+      ->check(CLI::Range(10, 100000))
+      ->capture_default_str();
+  app.add_option("--frames", frames, "frames to run from its start (0: all)")->check(CLI::Range(0, 100000));
+  app.add_option("--seed", seed, "room seed")->capture_default_str();
+  app.add_option("--loops", loops, "laps of the camera path")
+      ->check(CLI::Range(1, 10))
+      ->capture_default_str();
+  app.add_option("--loop-closure", loop_closure, "on|off|config")
+      ->check(CLI::IsMember({"on", "off", "config"}))
+      ->capture_default_str();
+  app.add_flag("--no-refine", no_refine, "skip the trajectory filler at the end");
+  app.add_flag("--mesh-metrics", mesh_metrics, "evaluate the final mesh against the generated room");
+  app.add_flag("--native-rate", native_rate, "feed frames at the sequence's frame rate");
+  CLI11_PARSE(app, argc, argv);
+  if (device != "cpu" && device.rfind("cuda", 0) != 0) {
+    std::fprintf(stderr, "hislam_bench_pipeline: --device must be cpu, cuda or cuda:N\n");
+    return 2;
+  }
+  return hislam::Run(config_paths, device, width, height, sequence_frames, frames, seed, loops, loop_closure,
+                     !no_refine, mesh_metrics, native_rate);
+}
