@@ -1,5 +1,8 @@
 #include "common/pipeline/mapper_session.h"
 
+#include <c10/core/Stream.h>
+#include <c10/core/StreamGuard.h>
+#include <c10/core/impl/VirtualGuardImpl.h>
 #include <c10/util/Exception.h>
 
 #include <optional>
@@ -19,6 +22,12 @@ struct MapperSession::State {
   bool finished = false;
   std::optional<TriangleMesh> final_mesh;  // from the final update (with its final iterations)
   std::optional<std::pair<int64_t, TriangleMesh>> cached;
+  std::optional<c10::Stream> stream;  // MapperSessionOptions::own_cuda_stream
+
+  // Makes the session's stream current for one call (nothing without one).
+  void UseStream(std::optional<c10::StreamGuard>* guard) const {
+    if (stream.has_value()) guard->emplace(*stream);
+  }
 
   absl::Status CheckStates(const std::vector<KeyframeState>& states) const {
     if (finished) return absl::FailedPreconditionError("the session's map is final");
@@ -61,6 +70,12 @@ absl::StatusOr<std::unique_ptr<MapperSession>> MapperSession::Create(
   auto state = std::make_unique<State>();
   state->calibration = tracking_calibration;
   try {
+    if (options.own_cuda_stream && device.is_cuda()) {
+      const c10::impl::VirtualGuardImpl cuda(device.type());
+      state->stream = cuda.getStreamFromGlobalPool(device);
+    }
+    std::optional<c10::StreamGuard> guard;
+    state->UseStream(&guard);
     ASSIGN_OR_RETURN(state->mapping, KeyframeMapping::Create(config.mapping, tracking_calibration, device));
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("MapperSession: ", e.what_without_backtrace()));
@@ -71,6 +86,8 @@ absl::StatusOr<std::unique_ptr<MapperSession>> MapperSession::Create(
 absl::Status MapperSession::OnKeyframes(const std::vector<KeyframeState>& states) {
   RETURN_IF_ERROR(state_->CheckStates(states));
   try {
+    std::optional<c10::StreamGuard> guard;
+    state_->UseStream(&guard);
     RETURN_IF_ERROR(state_->mapping->OnKeyframes(states));
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("MapperSession::OnKeyframes: ", e.what_without_backtrace()));
@@ -82,6 +99,8 @@ absl::Status MapperSession::OnKeyframes(const std::vector<KeyframeState>& states
 absl::Status MapperSession::OnGlobalUpdate(const std::vector<KeyframeState>& states) {
   RETURN_IF_ERROR(state_->CheckStates(states));
   try {
+    std::optional<c10::StreamGuard> guard;
+    state_->UseStream(&guard);
     RETURN_IF_ERROR(state_->mapping->OnGlobalUpdateStates(states));
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("MapperSession::OnGlobalUpdate: ", e.what_without_backtrace()));
@@ -93,6 +112,8 @@ absl::Status MapperSession::OnGlobalUpdate(const std::vector<KeyframeState>& sta
 absl::Status MapperSession::OnFinal(const std::vector<KeyframeState>& states) {
   RETURN_IF_ERROR(state_->CheckStates(states));
   try {
+    std::optional<c10::StreamGuard> guard;
+    state_->UseStream(&guard);
     KeyframeMappingSummary summary;
     ASSIGN_OR_RETURN(TriangleMesh mesh, state_->mapping->FinishStates(&states, &summary));
     state_->final_mesh = state_->ToTrackerFrame(std::move(mesh));
@@ -112,6 +133,8 @@ absl::StatusOr<TriangleMesh> MapperSession::Mesh() {
   if (s.final_mesh.has_value()) return *s.final_mesh;
   if (s.cached.has_value() && s.cached->first == s.version) return s.cached->second;
   try {
+    std::optional<c10::StreamGuard> guard;
+    s.UseStream(&guard);
     ASSIGN_OR_RETURN(TriangleMesh mesh, s.mapping->ExtractMesh());
     s.cached = std::make_pair(s.version, s.ToTrackerFrame(std::move(mesh)));
   } catch (const c10::Error& e) {

@@ -25,6 +25,12 @@ struct MapperSessionOptions {
   std::vector<std::string> config_paths;
   std::string config_overrides;
   std::string device = "cpu";
+  // On a CUDA device: queue the map's work on a CUDA stream of its own (one of torch's pool streams, which
+  // do not synchronise with the default stream) instead of the calling thread's current stream, so that a
+  // tracker in the same process (hislam_bench_pipeline) never waits behind the mapper's kernels. The
+  // session's tensors are all made and used under that stream. No effect on the CPU. Default false: not
+  // yet measured on a GPU (hislam_bench_pipeline --mapper-stream own|current compares the two).
+  bool own_cuda_stream = false;
 };
 
 struct MapperSessionStats {

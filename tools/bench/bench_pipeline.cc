@@ -7,6 +7,7 @@
 //                         [--width 512 --height 384] [--sequence-frames 600] [--frames F] [--seed 7]
 //                         [--loops 2]
 //                         [--loop-closure on|off] [--no-refine] [--mesh-metrics] [--native-rate]
+//                         [--mapper-stream current|own]
 //
 // A generated room (the two-lap path of the loop-closure tests, so that a loop is closed: --loops laps in
 // --sequence-frames frames), of which the first --frames frames (default all) are rendered before anything is
@@ -28,6 +29,8 @@
 //                             minus what was in use before the sessions were created (includes the CUDA
 //                             context and the caching allocator's reserve, as nvidia-smi shows them)
 // --native-rate feeds the frames at the sequence's frame rate instead of as fast as the tracker takes them.
+// --mapper-stream own puts the mapper's CUDA work on a stream of its own (MapperSessionOptions::
+// own_cuda_stream); current (the default) leaves it on the thread's current stream.
 #include <sys/resource.h>
 
 #include <CLI/CLI.hpp>
@@ -195,7 +198,7 @@ double Percentile(std::vector<double> values, double q) {
 
 int Run(const std::vector<std::string>& config_paths, const std::string& device, int width, int height,
         int sequence_frames, int frames, uint64_t seed, int loops, const std::string& loop_closure,
-        bool refine, bool mesh_metrics, bool native_rate) {
+        bool refine, bool mesh_metrics, bool native_rate, bool own_mapper_stream) {
   SynthOptions synth;
   synth.seed = seed;
   synth.num_frames = sequence_frames;
@@ -222,7 +225,8 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
     ground_truth.push_back({frame->timestamp_ns, frame->world_from_camera});
     rendered.push_back(*std::move(frame));
   }
-  std::printf("device %s\nwidth %d\nheight %d\nframes %d\n", device.c_str(), width, height, frames);
+  std::printf("device %s\nwidth %d\nheight %d\nframes %d\nmapper_stream %s\n", device.c_str(), width, height,
+              frames, own_mapper_stream ? "own" : "current");
 
   GpuMemorySampler gpu_memory(CudaIndex(device));
   TrackerSessionOptions tracker_options;
@@ -238,6 +242,7 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
   MapperSessionOptions mapper_options;
   mapper_options.config_paths = config_paths;
   mapper_options.device = device;
+  mapper_options.own_cuda_stream = own_mapper_stream;
   auto mapper = MapperSession::Create(mapper_options, (*tracker)->tracking_calibration());
   if (!mapper.ok()) {
     std::fprintf(stderr, "hislam_bench_pipeline: %s\n", mapper.status().ToString().c_str());
@@ -335,7 +340,7 @@ int main(int argc, char** argv) {
   CLI::App app("hislam_bench_pipeline: tracker, backend and mapper together on a generated room");
   std::vector<std::string> config_paths = {std::string(HISLAM_SOURCE_DIR) +
                                            "/deploy/config/tracker_default.yaml"};
-  std::string device = "cpu", loop_closure = "config";
+  std::string device = "cpu", loop_closure = "config", mapper_stream = "current";
   int width = 512, height = 384, sequence_frames = 600, frames = 0, loops = 2;
   uint64_t seed = 7;
   bool no_refine = false, mesh_metrics = false, native_rate = false;
@@ -358,11 +363,14 @@ int main(int argc, char** argv) {
   app.add_flag("--no-refine", no_refine, "skip the trajectory filler at the end");
   app.add_flag("--mesh-metrics", mesh_metrics, "evaluate the final mesh against the generated room");
   app.add_flag("--native-rate", native_rate, "feed frames at the sequence's frame rate");
+  app.add_option("--mapper-stream", mapper_stream, "current|own: the mapper's CUDA stream")
+      ->check(CLI::IsMember({"current", "own"}))
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   if (device != "cpu" && device.rfind("cuda", 0) != 0) {
     std::fprintf(stderr, "hislam_bench_pipeline: --device must be cpu, cuda or cuda:N\n");
     return 2;
   }
   return hislam::Run(config_paths, device, width, height, sequence_frames, frames, seed, loops, loop_closure,
-                     !no_refine, mesh_metrics, native_rate);
+                     !no_refine, mesh_metrics, native_rate, mapper_stream == "own");
 }
