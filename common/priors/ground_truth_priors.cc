@@ -36,6 +36,7 @@ MonocularPriors DistortedDepthPrior(const DepthImage& depth, const PriorDistorti
   for (int y = 0; y < depth.height; ++y) {
     for (int x = 0; x < depth.width; ++x) {
       const float z = depth.at(x, y);
+      // (Infinite depths are skipped too: 1 / z = 0 would otherwise give a prior where there is no depth.)
       if (!(z > 0) || !std::isfinite(z)) continue;
       const double value = (1.0 / z - distortion.offset) / distortion.scale *
                            (1.0 + distortion.noise * distortion.field.At(x, y));

@@ -8,7 +8,8 @@
 namespace hislam::wire {
 
 absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(const std::string& address,
-                                                           const std::string& root_certificates_pem_file) {
+                                                           const std::string& root_certificates_pem_file,
+                                                           const std::string& tls_server_name) {
   grpc::ChannelArguments arguments;
   arguments.SetMaxReceiveMessageSize(kMaxMessageBytes);
   arguments.SetMaxSendMessageSize(kMaxMessageBytes);
@@ -21,9 +22,14 @@ absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(const std::string& ad
     if (!in) return absl::NotFoundError("cannot read " + root_certificates_pem_file);
     std::stringstream pem;
     pem << in.rdbuf();
+    // Empty roots would make gRPC fall back to the system's roots silently (also for a folder's path).
+    if (in.bad() || pem.str().empty()) {
+      return absl::InvalidArgumentError(root_certificates_pem_file + " holds no PEM certificates");
+    }
     grpc::SslCredentialsOptions ssl;
     ssl.pem_root_certs = pem.str();
     credentials = grpc::SslCredentials(ssl);
+    if (!tls_server_name.empty()) arguments.SetSslTargetNameOverride(tls_server_name);
   }
   return grpc::CreateCustomChannel(address, credentials, arguments);
 }

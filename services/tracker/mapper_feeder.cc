@@ -185,11 +185,14 @@ absl::Status MapperFeeder::Send(const MapUpdate& update) {
     size_t bytes = 0;
     for (const KeyframeState& state : update.states) {
       if (sent_in_full_.count(state.id) > 0) continue;
-      const v1::KeyframeState& proto = encoded.at(state.id);
-      const size_t size = proto.ByteSizeLong();
+      auto it = encoded.find(state.id);
+      const size_t size = it->second.ByteSizeLong();
       if (bytes + size <= options_.max_new_keyframe_bytes || staging.new_keyframes().empty()) {
         bytes += size;
-        *staging.add_new_keyframes() = proto;
+        // Moved, not copied: a large backlog is held once. A staged keyframe is needed again only as
+        // geometry, or in full after a rebuild, which encodes afresh.
+        *staging.add_new_keyframes() = std::move(it->second);
+        encoded.erase(it);
       }
     }
     for (int attempt = 0; attempt < options_.transport_attempts; ++attempt) {

@@ -3,7 +3,8 @@
 # (clients/python/hislam_client.py, generated from proto/ only) against hislam_tracker + hislam_mapper as
 # separate processes on ephemeral loopback ports, both serving TLS with a certificate made here and the
 # tracker reaching the mapper over TLS. Checks: grpc.health.v1 SERVING on both over TLS (the Python client's
-# health and the project's hislam_healthcheck --tls-ca, as a TLS deployment's probes run it); a plaintext
+# health and the project's hislam_healthcheck --tls-ca, as a TLS deployment's probes run it, with and
+# without --tls-server-name; an empty CA file is an error, not a fall-back to the system roots); a plaintext
 # connection and a request without the token are refused; a 40-frame generated room streamed as its JPEG
 # files' bytes gives all answers, ATE < 2 cm and mesh precision > 70 %; SIGTERM stops both cleanly.
 # Usage: python_client_test.sh PYTHON TRACKER MAPPER SYNTH EVAL SOURCE_DIR HEALTHCHECK
@@ -65,6 +66,14 @@ done
 if "$healthcheck" "127.0.0.1:$tracker_port" > /dev/null 2>&1; then
   fail "hislam_healthcheck without TLS reported the TLS tracker healthy"
 fi
+[ "$("$healthcheck" "127.0.0.1:$tracker_port" --tls-ca "$dir/cert.pem" --tls-server-name localhost 2>&1)" = SERVING ] ||
+  fail "hislam_healthcheck --tls-server-name localhost"
+if "$healthcheck" "127.0.0.1:$tracker_port" --tls-ca "$dir/cert.pem" --tls-server-name other.example > /dev/null 2>&1; then
+  fail "hislam_healthcheck accepted a certificate for another name"
+fi
+: > "$dir/empty.pem"
+code=0; "$healthcheck" "127.0.0.1:$tracker_port" --tls-ca "$dir/empty.pem" > /dev/null 2>&1 || code=$?
+[ "$code" = 1 ] || fail "hislam_healthcheck with an empty CA file exited $code, not 1"
 
 "$synth" --config "$source/deploy/config/synth_default.yaml" --out "$dir/room" --width 320 --height 240 \
   --seed 1 > /dev/null || fail "hislam_synth"

@@ -400,6 +400,8 @@ TEST(FrontendTest, JdsaWithDepthPriorsLowersKeyframeDepthErrorOnTexturelessSurfa
       ba_only->keyframe_ate_m, with_jdsa->keyframe_ate_m);
   EXPECT_EQ(with_jdsa->keyframes, frontends[1]->num_keyframes());
   EXPECT_GT(with_jdsa->aligned_prior_pixels, 0);
+  EXPECT_GT(with_jdsa->estimate_pixels, 0);
+  EXPECT_GT(ba_only->estimate_pixels, 0);
   EXPECT_LT(ba_only->aligned_prior_l1_m, 0.0);  // no prior was aligned without the JDSA
   // The bounds: depth L1 at most 0.8 x BA only, ATE not worse (within 2 mm of noise).
   EXPECT_LT(with_jdsa->estimate_l1_m, 0.8 * ba_only->estimate_l1_m);

@@ -26,8 +26,9 @@
 //                             mesh_accuracy_cm, mesh_completion_ratio_pct, mesh_precision_pct
 //   peak_rss_mb               resident memory of the process
 //   gpu_memory_peak_mib       CUDA builds on a CUDA device: device-wide memory in use, sampled every 10 ms,
-//                             minus what was in use before the sessions were created (includes the CUDA
-//                             context and the caching allocator's reserve, as nvidia-smi shows them)
+//                             minus what was in use before the sessions were created but after the CUDA
+//                             context was made (so it includes the caching allocator's reserve, not the
+//                             context's few hundred MiB; nvidia-smi shows both)
 // --native-rate feeds the frames at the sequence's frame rate instead of as fast as the tracker takes them.
 // --mapper-stream own puts the mapper's CUDA work on a stream of its own (MapperSessionOptions::
 // own_cuda_stream); current (the default) leaves it on the thread's current stream.
@@ -41,6 +42,7 @@
 #include <cstdio>
 #include <deque>
 #include <mutex>
+#include <regex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -297,7 +299,7 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
   std::printf("stage_ms_per_frame_ba %.2f\nstage_ms_per_frame_jdsa %.2f\n", streaming.ba_ms / frames,
               streaming.jdsa_ms / frames);
   std::printf("keyframes %lld\nkeyframes_per_second %.2f\n", static_cast<long long>(stats.keyframes),
-              stats.keyframes / streaming_seconds);
+              streaming.keyframes / streaming_seconds);
   std::printf("mapping_iterations %lld\nmapping_ms_per_10_iterations %.1f\n",
               static_cast<long long>(map_stats.iterations),
               map_stats.iterations > 0 ? 1e4 * map_stats.mapping_seconds / map_stats.iterations : 0.0);
@@ -367,7 +369,7 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"current", "own"}))
       ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
-  if (device != "cpu" && device.rfind("cuda", 0) != 0) {
+  if (!std::regex_match(device, std::regex("cpu|cuda(:[0-9]+)?"))) {
     std::fprintf(stderr, "hislam_bench_pipeline: --device must be cpu, cuda or cuda:N\n");
     return 2;
   }
