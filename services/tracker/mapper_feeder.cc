@@ -165,7 +165,7 @@ absl::StatusOr<v1::UpdateKeyframesRequest> MapperFeeder::BuildRequest(
   return request;
 }
 
-absl::Status MapperFeeder::Send(const MapUpdate& update) {
+absl::Status MapperFeeder::Send(const MapUpdate& update, bool may_rebuild) {
   std::map<int64_t, v1::KeyframeState> encoded;
   // Ahead of the update: new keyframes beyond one message's share go in staging requests.
   for (bool again = true; again;) {
@@ -214,7 +214,6 @@ absl::Status MapperFeeder::Send(const MapUpdate& update) {
 
   absl::StatusOr<v1::UpdateKeyframesRequest> request = BuildRequest(update, &encoded);
   if (!request.ok()) return request.status();
-  bool rebuilt = false;
   // A transport error after the mapper applied the request loses only the answer: the retry under the same
   // index is then answered "applied before" with the next index, and that is our own update.
   bool maybe_applied = false;
@@ -242,15 +241,11 @@ absl::Status MapperFeeder::Send(const MapUpdate& update) {
       map_version_ = response.map_version();
       return absl::OkStatus();
     }
-    if (status.error_code() == grpc::StatusCode::FAILED_PRECONDITION && !rebuilt) {
-      // The mapper lacks a keyframe we thought it had: everything again in full.
+    if (status.error_code() == grpc::StatusCode::FAILED_PRECONDITION && may_rebuild) {
+      // The mapper lacks a keyframe we thought it had: everything again in full, staged like any backlog
+      // so that a large map does not exceed one message.
       sent_in_full_.clear();
-      rebuilt = true;
-      encoded.clear();
-      absl::StatusOr<v1::UpdateKeyframesRequest> full = BuildRequest(update, &encoded);
-      if (!full.ok()) return full.status();
-      *request = *std::move(full);
-      continue;
+      return Send(update, /*may_rebuild=*/false);
     }
     if (!IsTransportError(status)) break;
     maybe_applied = true;

@@ -49,11 +49,12 @@ class MapperFeeder {
 
  private:
   void Run();
-  absl::Status Send(const MapUpdate& update);
+  // may_rebuild: after FAILED_PRECONDITION (the mapper lost keyframes), send everything in full once.
+  absl::Status Send(const MapUpdate& update, bool may_rebuild = true);
   // One call with this feeder's token and deadline; the context is cancellable from the destructor.
   grpc::Status Call(const v1::UpdateKeyframesRequest& request, v1::UpdateKeyframesResponse* response);
   // Keyframes the mapper has in full go as geometry; the rest in full, taken from `encoded` (by id; the
-  // staging requests' cache, filled where missing) and moved out of it into the request.
+  // staging pass's cache, filled where missing) and moved out of it into the request.
   absl::StatusOr<v1::UpdateKeyframesRequest> BuildRequest(const MapUpdate& update,
                                                           std::map<int64_t, v1::KeyframeState>* encoded);
 

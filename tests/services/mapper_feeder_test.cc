@@ -149,6 +149,31 @@ TEST_F(MapperFeederTest, MapperThatLostKeyframesGetsThemAgainInFull) {
   EXPECT_EQ(mapper_.known.size(), 3u);
 }
 
+// Sent again in full, a lost map goes in staging requests like any backlog: no message grows with the map.
+TEST_F(MapperFeederTest, LostKeyframesOfALargeMapAreStagedAgain) {
+  MapperFeederOptions options;
+  options.max_new_keyframe_bytes = 20000;  // about two 64x48 keyframes
+  MapperFeeder feeder(stub_, "s", "", options);
+  feeder.Push({Update(MapUpdate::Kind::kKeyframes, 6)});
+  ASSERT_TRUE(feeder.Flush(30).ok());
+  size_t before = 0;
+  {
+    std::lock_guard<std::mutex> lock(mapper_.mutex);
+    mapper_.known.clear();
+    before = mapper_.requests.size();
+  }
+  feeder.Push({Update(MapUpdate::Kind::kKeyframes, 7)});
+  ASSERT_TRUE(feeder.Flush(30).ok());
+  std::lock_guard<std::mutex> lock(mapper_.mutex);
+  int staging = 0;
+  for (size_t i = before; i < mapper_.requests.size(); ++i) {
+    EXPECT_LE(mapper_.requests[i].ByteSizeLong(), 2u * options.max_new_keyframe_bytes);
+    if (mapper_.requests[i].staging()) ++staging;
+  }
+  EXPECT_GE(staging, 2);
+  EXPECT_EQ(mapper_.known.size(), 7u);
+}
+
 TEST_F(MapperFeederTest, UnreachableMapperIsReportedNotHidden) {
   server_->Shutdown();
   MapperFeederOptions options;
