@@ -24,9 +24,10 @@ struct MapperSession::State {
   std::optional<std::pair<int64_t, TriangleMesh>> cached;
   std::optional<c10::Stream> stream;  // MapperSessionOptions::own_cuda_stream
 
-  // Makes the session's stream current for one call (nothing without one).
-  void UseStream(std::optional<c10::StreamGuard>* guard) const {
-    if (stream.has_value()) guard->emplace(*stream);
+  // Makes the session's stream current while the returned guard lives (nothing without one).
+  std::optional<c10::StreamGuard> UseStream() const {
+    if (!stream.has_value()) return std::nullopt;
+    return std::optional<c10::StreamGuard>(std::in_place, *stream);
   }
 
   absl::Status CheckStates(const std::vector<KeyframeState>& states) const {
@@ -74,8 +75,7 @@ absl::StatusOr<std::unique_ptr<MapperSession>> MapperSession::Create(
       const c10::impl::VirtualGuardImpl cuda(device.type());
       state->stream = cuda.getStreamFromGlobalPool(device);
     }
-    std::optional<c10::StreamGuard> guard;
-    state->UseStream(&guard);
+    const std::optional<c10::StreamGuard> guard = state->UseStream();
     ASSIGN_OR_RETURN(state->mapping, KeyframeMapping::Create(config.mapping, tracking_calibration, device));
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("MapperSession: ", e.what_without_backtrace()));
@@ -86,8 +86,7 @@ absl::StatusOr<std::unique_ptr<MapperSession>> MapperSession::Create(
 absl::Status MapperSession::OnKeyframes(const std::vector<KeyframeState>& states) {
   RETURN_IF_ERROR(state_->CheckStates(states));
   try {
-    std::optional<c10::StreamGuard> guard;
-    state_->UseStream(&guard);
+    const std::optional<c10::StreamGuard> guard = state_->UseStream();
     RETURN_IF_ERROR(state_->mapping->OnKeyframes(states));
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("MapperSession::OnKeyframes: ", e.what_without_backtrace()));
@@ -99,8 +98,7 @@ absl::Status MapperSession::OnKeyframes(const std::vector<KeyframeState>& states
 absl::Status MapperSession::OnGlobalUpdate(const std::vector<KeyframeState>& states) {
   RETURN_IF_ERROR(state_->CheckStates(states));
   try {
-    std::optional<c10::StreamGuard> guard;
-    state_->UseStream(&guard);
+    const std::optional<c10::StreamGuard> guard = state_->UseStream();
     RETURN_IF_ERROR(state_->mapping->OnGlobalUpdateStates(states));
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("MapperSession::OnGlobalUpdate: ", e.what_without_backtrace()));
@@ -112,8 +110,7 @@ absl::Status MapperSession::OnGlobalUpdate(const std::vector<KeyframeState>& sta
 absl::Status MapperSession::OnFinal(const std::vector<KeyframeState>& states) {
   RETURN_IF_ERROR(state_->CheckStates(states));
   try {
-    std::optional<c10::StreamGuard> guard;
-    state_->UseStream(&guard);
+    const std::optional<c10::StreamGuard> guard = state_->UseStream();
     KeyframeMappingSummary summary;
     ASSIGN_OR_RETURN(TriangleMesh mesh, state_->mapping->FinishStates(&states, &summary));
     state_->final_mesh = state_->ToTrackerFrame(std::move(mesh));
@@ -133,8 +130,7 @@ absl::StatusOr<TriangleMesh> MapperSession::Mesh() {
   if (s.final_mesh.has_value()) return *s.final_mesh;
   if (s.cached.has_value() && s.cached->first == s.version) return s.cached->second;
   try {
-    std::optional<c10::StreamGuard> guard;
-    s.UseStream(&guard);
+    const std::optional<c10::StreamGuard> guard = s.UseStream();
     ASSIGN_OR_RETURN(TriangleMesh mesh, s.mapping->ExtractMesh());
     s.cached = std::make_pair(s.version, s.ToTrackerFrame(std::move(mesh)));
   } catch (const c10::Error& e) {
