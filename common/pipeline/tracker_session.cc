@@ -320,14 +320,7 @@ Trajectory TrackerSession::FullTrajectory() const { return state_->frontend->Ful
 Trajectory TrackerSession::KeyframeTrajectory() const { return state_->frontend->KeyframeTrajectory(); }
 TrackerSessionStats TrackerSession::stats() const {
   TrackerSessionStats stats = state_->stats;
-  const FrontendStats& frontend = state_->frontend->stats();
-  stats.keyframes_with_priors = frontend.keyframes_with_depth_prior;
-  stats.prior_failures = frontend.prior_failures;
-  stats.last_prior_error = frontend.last_prior_error;
-  stats.motion_filter_ms = frontend.motion_filter_ms;
-  stats.matcher_ms = frontend.matcher_ms;
-  stats.ba_ms = frontend.ba_ms;
-  stats.jdsa_ms = frontend.jdsa_ms;
+  stats.frontend = state_->frontend->stats();
   return stats;
 }
 

@@ -24,6 +24,7 @@
 #include "common/geometry/se3.h"
 #include "common/io/trajectory.h"
 #include "common/pipeline/backend_session.h"
+#include "common/tracking/frontend_stats.h"
 #include "common/tracking/keyframe_state.h"
 
 namespace hislam {
@@ -84,16 +85,10 @@ struct TrackerSessionStats {
   double loop_wait_seconds = 0.0;  // tracking waited for the in-process backend (apply_after_keyframes)
   double tracking_seconds = 0.0;   // Track() calls
   double finish_seconds = 0.0;    // Finish()
-  // The frontend's stages over all Track() calls (FrontendStats): motion filter, matching, BA, JDSA.
-  double motion_filter_ms = 0.0;
-  double matcher_ms = 0.0;
-  double ba_ms = 0.0;
-  double jdsa_ms = 0.0;
-  // With a prior model: keyframes that got priors, and the model's failures (those keyframes are kept
-  // without priors) with the last message.
-  int64_t keyframes_with_priors = 0;
-  int64_t prior_failures = 0;
-  std::string last_prior_error;
+  // The frontend's own: stage times over all Track() calls (motion filter, matching, BA, JDSA) and, with a
+  // prior model, the keyframes that got priors and the model's failures (those keyframes are kept without
+  // priors) with the last message.
+  FrontendStats frontend;
 };
 
 class TrackerSession {

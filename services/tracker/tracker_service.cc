@@ -411,9 +411,9 @@ grpc::Status TrackerService::StreamFrames(
             {"loops", absl::StrCat(stats.loops_accepted)},
             {"tracking_seconds", absl::StrFormat("%.3f", stats.tracking_seconds)},
             {"finish_seconds", absl::StrFormat("%.3f", stats.finish_seconds)},
-            {"keyframes_with_priors", absl::StrCat(stats.keyframes_with_priors)},
-            {"prior_failures", absl::StrCat(stats.prior_failures)},
-            {"last_prior_error", stats.last_prior_error}});
+            {"keyframes_with_priors", absl::StrCat(stats.frontend.keyframes_with_depth_prior)},
+            {"prior_failures", absl::StrCat(stats.frontend.prior_failures)},
+            {"last_prior_error", stats.frontend.last_prior_error}});
   return grpc::Status::OK;
 }
 

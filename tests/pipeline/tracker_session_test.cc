@@ -118,8 +118,8 @@ TEST(TrackerSessionTest, AttachesModelPriorsToEveryKeyframeStateForTheMapper) {
     // Normals facing the camera: (0, 0, -1) in the camera frame.
     EXPECT_NEAR((*state.normal_prior)[2], -1.0f, 1e-4f);
   }
-  EXPECT_GE(session->stats().keyframes_with_priors, static_cast<int64_t>(states.size()));
-  EXPECT_EQ(session->stats().prior_failures, 0) << session->stats().last_prior_error;
+  EXPECT_GE(session->stats().frontend.keyframes_with_depth_prior, static_cast<int64_t>(states.size()));
+  EXPECT_EQ(session->stats().frontend.prior_failures, 0) << session->stats().frontend.last_prior_error;
 }
 
 // A network that answers nonsense fails per keyframe: the session goes on without priors and says so.
@@ -138,10 +138,10 @@ def forward(self, x):
   for (const KeyframeState& state : updates.back().states) {
     EXPECT_FALSE(state.inverse_depth_prior.has_value()) << "keyframe " << state.id;
   }
-  EXPECT_GE(session->stats().prior_failures, 2);
-  EXPECT_EQ(session->stats().keyframes_with_priors, 0);
-  EXPECT_NE(session->stats().last_prior_error.find("prior"), std::string::npos)
-      << session->stats().last_prior_error;
+  EXPECT_GE(session->stats().frontend.prior_failures, 2);
+  EXPECT_EQ(session->stats().frontend.keyframes_with_depth_prior, 0);
+  EXPECT_NE(session->stats().frontend.last_prior_error.find("prior"), std::string::npos)
+      << session->stats().frontend.last_prior_error;
 }
 
 // One prior network serves all sessions with the server's input settings: a session that asks for its own

@@ -295,9 +295,9 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
   std::printf("frame_ms_mean %.2f\nframe_ms_p50 %.2f\nframe_ms_p95 %.2f\nframe_ms_max %.2f\n", mean_ms,
               Percentile(frame_ms, 0.5), Percentile(frame_ms, 0.95), Percentile(frame_ms, 1.0));
   std::printf("stage_ms_per_frame_motion_filter %.2f\nstage_ms_per_frame_matcher %.2f\n",
-              streaming.motion_filter_ms / frames, streaming.matcher_ms / frames);
-  std::printf("stage_ms_per_frame_ba %.2f\nstage_ms_per_frame_jdsa %.2f\n", streaming.ba_ms / frames,
-              streaming.jdsa_ms / frames);
+              streaming.frontend.motion_filter_ms / frames, streaming.frontend.matcher_ms / frames);
+  std::printf("stage_ms_per_frame_ba %.2f\nstage_ms_per_frame_jdsa %.2f\n", streaming.frontend.ba_ms / frames,
+              streaming.frontend.jdsa_ms / frames);
   std::printf("keyframes %lld\nkeyframes_per_second %.2f\n", static_cast<long long>(stats.keyframes),
               streaming.keyframes / streaming_seconds);
   std::printf("mapping_iterations %lld\nmapping_ms_per_10_iterations %.1f\n",
