@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/camera/projection_tensor.h"
 #include "common/core/status_macros.h"
+#include "common/tracking/matcher_kernels.h"
 
 namespace hislam {
 namespace {
@@ -144,9 +145,11 @@ torch::Tensor GlobalShift(const torch::Tensor& src, const torch::Tensor& dst,
 
 // Coarse-to-fine correlation search. src/dst: per level [E,K,hl,wl]; src_pts: 1/8 coordinates [E,N,2] where
 // the source descriptor is taken; centre: start of the search in the destination (1/8 coordinates).
+// With use_kernels each level after the correlation volume is one CUDA kernel (matcher_kernels.cu) that
+// computes the same window, prior, argmax and parabola per point.
 SearchResult Search(const std::vector<torch::Tensor>& src, const std::vector<torch::Tensor>& dst,
                     const torch::Tensor& src_pts, torch::Tensor centre, int top_level, int radius,
-                    double prior_weight, double prior_scale) {
+                    double prior_weight, double prior_scale, bool use_kernels) {
   const torch::Tensor start = centre;
   const int side = 2 * radius + 1;
   const auto opts = centre.options();
@@ -161,6 +164,13 @@ SearchResult Search(const std::vector<torch::Tensor>& src, const std::vector<tor
         SampleBilinear(src[level], ToLevel(src_pts, level), SamplePadding::kZeros);  // [E,K,N]
     const int64_t hl = dst[level].size(2), wl = dst[level].size(3);
     const torch::Tensor volume = CorrelationVolume(a, dst[level]);
+    if (use_kernels) {
+      SearchLevelOutput step = SearchLevelOnCuda(volume, centre, start, level, hl, wl, radius,
+                                                 prior_weight / (prior_scale * prior_scale), level == 0);
+      if (level == 0) out.distinct = step.distinct;
+      centre = step.next_centre;
+      continue;
+    }
     const torch::Tensor cand = centre.unsqueeze(2) + s * offsets;  // [E,N,M,2]
     // Correlation minus a quadratic penalty on the distance from the current reprojection (the BA's
     // estimate is the prior; weakly distinctive descriptors otherwise pick far spurious peaks).
@@ -205,9 +215,16 @@ struct RefineResult {
 
 // Translation-only inverse-compositional Lucas-Kanade (coarse to fine over the image stages). tmpl/target:
 // per stage [E,3,Hs,Ws] (gray, gx, gy); tmpl_pts, init: full-res coordinates [E,N,2].
+// With use_kernels all stages run as one CUDA kernel (matcher_kernels.cu) with the same formulas per point.
 RefineResult Refine(const std::vector<torch::Tensor>& tmpl, const std::vector<torch::Tensor>& target,
                     const torch::Tensor& tmpl_pts, const torch::Tensor& init,
-                    const CorrelationMatcherOptions& o) {
+                    const CorrelationMatcherOptions& o, bool use_kernels) {
+  const int stages = static_cast<int>(std::min(tmpl.size(), target.size()));
+  if (use_kernels) {
+    RefineOutput k = RefineOnCuda(tmpl, target, tmpl_pts, init, std::min(o.refine_stages, stages),
+                                  o.patch_size, o.refine_iterations, o.max_step_px);
+    return RefineResult{k.position, k.ncc, k.texture};
+  }
   const auto opts = init.options();
   const int ps = o.patch_size;
   const torch::Tensor k = torch::arange(ps, opts) - 0.5 * (ps - 1);
@@ -218,7 +235,6 @@ RefineResult Refine(const std::vector<torch::Tensor>& tmpl, const std::vector<to
   };
   torch::Tensor pos = init;
   RefineResult out;
-  const int stages = static_cast<int>(std::min(tmpl.size(), target.size()));
   for (int stage = std::min(o.refine_stages, stages) - 1; stage >= 0; --stage) {
     const torch::Tensor t =
         SampleBilinear(tmpl[stage], patch_points(ToLevel(tmpl_pts, stage)), SamplePadding::kBorder)
@@ -420,6 +436,9 @@ absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& reques
       }
       return torch::stack(parts, 0);
     };
+    const bool use_kernels =
+        options_.cuda_kernels && MatcherKernelsApply(first->descriptor_pyramid[0], options_.search_radius,
+                                                     options_.refine_stages, options_.patch_size);
     std::vector<torch::Tensor> out_targets, out_weights;
     const int64_t kChunk = options_.edge_batch;
     for (int64_t begin = 0; begin < num_edges; begin += kChunk) {
@@ -450,9 +469,9 @@ absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& reques
       }
       // Forward: coarse-to-fine correlation search, then sub-pixel LK at full resolution.
       const SearchResult fwd = Search(di, dj, p, search_start, levels - 1, options_.search_radius,
-                                      options_.motion_prior_weight, options_.motion_prior_scale);
+                                      options_.motion_prior_weight, options_.motion_prior_scale, use_kernels);
       const torch::Tensor p_full = EighthToFull(p);
-      const RefineResult ref = Refine(gi, gj, p_full, EighthToFull(fwd.best), options_);
+      const RefineResult ref = Refine(gi, gj, p_full, EighthToFull(fwd.best), options_, use_kernels);
       const torch::Tensor target = FullToEighth(ref.position);
 
       torch::Tensor weight = Ramp(ref.texture, options_.texture_low, options_.texture_high) *
@@ -462,9 +481,10 @@ absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& reques
       if (options_.forward_backward) {
         // Backward: j's descriptor at the target searched around p in i (level 0), then LK of j's patch at
         // the target back into i; a consistent match returns to p.
-        const SearchResult bwd = Search(dj, di, target, p, 0, options_.search_radius,
-                                        options_.motion_prior_weight, options_.motion_prior_scale);
-        const RefineResult back = Refine(gj, gi, ref.position, EighthToFull(bwd.best), options_);
+        const SearchResult bwd =
+            Search(dj, di, target, p, 0, options_.search_radius, options_.motion_prior_weight,
+                   options_.motion_prior_scale, use_kernels);
+        const RefineResult back = Refine(gj, gi, ref.position, EighthToFull(bwd.best), options_, use_kernels);
         const torch::Tensor err = (back.position - p_full).norm(2, -1);
         weight = weight * (-0.5 * (err / options_.forward_backward_px).pow(2)).exp().unsqueeze(-1);
       }

@@ -62,6 +62,10 @@ struct CorrelationMatcherOptions {
   // Edges processed together; bounds the temporary correlation memory (about 7 MB per edge at 32x24 with
   // the defaults, float32).
   int edge_batch = 8;
+  // CUDA builds, float32 features on a CUDA device: each search level and the whole Lucas-Kanade refinement
+  // run as single kernels (common/tracking/matcher_kernels.cu) instead of many small tensor ops, whose launch
+  // overhead dominates on a GPU. The tensor code stays the reference (CPU, and this flag off).
+  bool cuda_kernels = true;
 
   absl::Status Validate() const;
 };

@@ -45,6 +45,11 @@ max_factors: 48
 
 # Weight-free matcher: forward-backward consistency check (about 30% of the matcher time).
 forward_backward: true
+# Edges matched together (bounds the correlation volumes: about 38 MB per edge at 384 x 512, float32), and,
+# in CUDA builds on a CUDA device, each search level and the Lucas-Kanade refinement as single fused
+# kernels (common/tracking/matcher_kernels.cu) instead of many small tensor ops.
+matcher_edge_batch: 8
+matcher_cuda_kernels: true
 
 # Dense BA: poses of the window kept fixed as the gauge; Gauss-Newton iterations per update step (DROID: 2;
 # the weight-free matcher converges much better with 4); robust loss on the per-pixel residual norm

@@ -13,6 +13,7 @@
 
 #include "common/camera/projection_tensor.h"
 #include "common/synth/sequence.h"
+#include "common/tracking/matcher_kernels.h"
 
 namespace hislam {
 namespace {
@@ -451,6 +452,70 @@ TEST(CorrelationMatcherTest, MatchesOnCuda) {
   CheckAccuracy(s);
   const Stats cpu = Evaluate(*m, kPairs, false, torch::kCPU);
   EXPECT_NEAR(s.epe_median, cpu.epe_median, 0.05);
+}
+
+TEST(CorrelationMatcherTest, KernelsNeverTakeCpuOrFloat64Tensors) {
+  const torch::Tensor cpu = torch::zeros({2, 2});
+  EXPECT_FALSE(MatcherKernelsApply(cpu, 3, 3, 8));
+  if (MatcherKernelsBuilt() && torch::cuda::is_available()) {
+    const torch::Tensor cuda = cpu.to(torch::kCUDA);
+    EXPECT_TRUE(MatcherKernelsApply(cuda, 3, 3, 8));
+    EXPECT_FALSE(MatcherKernelsApply(cuda.to(torch::kDouble), 3, 3, 8));
+    EXPECT_FALSE(MatcherKernelsApply(cuda, 9, 3, 8));  // radius beyond the kernel's fixed window
+  }
+}
+
+// The fused CUDA kernels (matcher_kernels.cu) against the tensor code they replace, on the same CUDA
+// features: the same targets and weights up to float rounding, which can move an argmax on a near tie, so
+// the comparison allows a small share of points to differ.
+TEST(CorrelationMatcherTest, CudaKernelsMatchTheTensorCode) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device";
+  if (!MatcherKernelsBuilt()) GTEST_SKIP() << "built without HISLAM_WITH_CUDA";
+  CorrelationMatcherOptions with_kernels;
+  CorrelationMatcherOptions tensor_code;
+  tensor_code.cuda_kernels = false;
+  auto fast = CorrelationMatcher::Create(with_kernels);
+  auto reference = CorrelationMatcher::Create(tensor_code);
+  ASSERT_TRUE(fast.ok() && reference.ok());
+  Fixture& fx = Fixture::Get();
+  std::vector<FrameFeatures> features;
+  for (int i = 0; i < 12; ++i) {
+    auto f = (*reference)->ComputeFeatures(fx.Image(i).to(torch::kCUDA));
+    ASSERT_TRUE(f.ok()) << f.status();
+    features.push_back(*f);
+  }
+  std::vector<const FrameFeatures*> table;
+  for (auto& f : features) table.push_back(&f);
+  std::vector<int64_t> ii, jj;
+  for (auto [i, j] : kPairs) {
+    ii.push_back(i);
+    jj.push_back(j);
+  }
+  const int64_t e = static_cast<int64_t>(kPairs.size());
+  MatchRequest request;
+  request.ii = torch::tensor(ii, torch::kLong).to(torch::kCUDA);
+  request.jj = torch::tensor(jj, torch::kLong).to(torch::kCUDA);
+  torch::manual_seed(3);
+  request.coords = (PixelGrid(e, torch::kCPU) + (torch::rand({e, kH8, kW8, 2}) * 2.0 - 1.0)).to(torch::kCUDA);
+  auto a = (*fast)->Match(request, table);
+  auto b = (*reference)->Match(request, table);
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE(b.ok()) << b.status();
+  const torch::Tensor target_diff = (a->targets - b->targets).norm(2, -1).cpu();
+  const torch::Tensor weight_diff = (a->weights - b->weights).abs().amax(-1).cpu();
+  const double points = static_cast<double>(target_diff.numel());
+  const double close_targets = (target_diff < 1e-3).sum().item<double>() / points;
+  const double close_weights = (weight_diff < 1e-3).sum().item<double>() / points;
+  std::printf(
+      "[matcher] kernels vs tensor code: %.4f of targets within 1e-3, %.4f of weights; median target "
+      "difference %.2e\n",
+      close_targets, close_weights, target_diff.median().item<double>());
+  EXPECT_GT(close_targets, 0.98);
+  EXPECT_GT(close_weights, 0.98);
+  EXPECT_LT(target_diff.median().item<double>(), 1e-4);
+  // And the kernels really ran: this test must not pass by comparing the tensor code with itself.
+  EXPECT_TRUE(MatcherKernelsApply(features[0].descriptor_pyramid[0], with_kernels.search_radius,
+                                  with_kernels.refine_stages, with_kernels.patch_size));
 }
 
 }  // namespace
