@@ -10,6 +10,7 @@
 #include "absl/strings/str_format.h"
 #include "common/core/status_macros.h"
 #include "common/geometry/lie_tensor.h"
+#include "common/tracking/dense_ba_kernels.h"
 
 namespace hislam {
 namespace {
@@ -169,6 +170,12 @@ DenseBaLinearization Linearize(const DenseBaProblem& problem, const DenseBaOptio
                                const torch::Tensor& poses, const torch::Tensor& disps, bool with_jacobians) {
   const int64_t e = problem.ii.size(0), h = disps.size(1), w = disps.size(2), p = h * w;
   const auto opts = disps.options();
+  if (with_jacobians && options.cuda_kernels && DenseBaKernelsApply(disps)) {
+    return LinearizeOnCuda(problem, options, poses, disps);
+  }
+  const torch::Tensor pose_i = poses.index_select(0, problem.ii);
+  const torch::Tensor pose_j = poses.index_select(0, problem.jj);
+  const torch::Tensor t_ji = lie::Se3Compose(pose_j, lie::Se3Inverse(pose_i));  // [E, 7]
   const torch::Tensor fx = problem.intrinsics[0], fy = problem.intrinsics[1];
   const torch::Tensor cx = problem.intrinsics[2], cy = problem.intrinsics[3];
   const torch::Tensor xs = (torch::arange(w, opts) - cx) / fx;  // normalised ray of each column
@@ -177,10 +184,6 @@ DenseBaLinearization Linearize(const DenseBaProblem& problem, const DenseBaOptio
       torch::stack(
           {xs.view({1, w}).expand({h, w}), ys.view({h, 1}).expand({h, w}), torch::ones({h, w}, opts)}, -1)
           .view({1, p, 3});
-
-  const torch::Tensor pose_i = poses.index_select(0, problem.ii);
-  const torch::Tensor pose_j = poses.index_select(0, problem.jj);
-  const torch::Tensor t_ji = lie::Se3Compose(pose_j, lie::Se3Inverse(pose_i));  // [E, 7]
   const torch::Tensor trans = t_ji.slice(1, 0, 3).view({e, 1, 3});
   const torch::Tensor d = disps.index_select(0, problem.ii).view({e, p});
   // Homogeneous point (x, y, 1, d) moved by T_ji: spatial part R (x, y, 1) + t d, fourth coordinate d.
@@ -358,10 +361,13 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
   DenseBaSummary local;
   local.num_free_poses = static_cast<int>(free_poses.size());
   local.num_optimised_depth_maps = static_cast<int>(num_sources);
+  torch::Tensor last_valid;
   for (int iter = 0; iter < options.iterations; ++iter) {
     const DenseBaLinearization lin = Linearize(problem, options, state->poses, state->disps, true);
     if (iter == 0) local.initial_cost = Cost(lin);
-    const torch::Tensor jac = torch::cat({lin.jacobian_i, lin.jacobian_j}, -1);  // [E, P, 2, 12]
+    const torch::Tensor jac = lin.jacobian.defined()
+                                  ? lin.jacobian
+                                  : torch::cat({lin.jacobian_i, lin.jacobian_j}, -1);  // [E, P, 2, 12]
     const torch::Tensor wjac = jac * lin.weights.unsqueeze(-1);
     const torch::Tensor blocks =
         torch::matmul(wjac.reshape({e, 2 * p, kEdgeDof}).transpose(1, 2), jac.reshape({e, 2 * p, kEdgeDof}));
@@ -430,10 +436,12 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
     const torch::Tensor updated = (state->disps.index_select(0, sources) + dz.view({num_sources, h, w}))
                                       .clamp_min(options.min_inverse_depth);
     state->disps.index_copy_(0, sources, updated);
-    local.num_valid_residuals = lin.valid.sum().item<int64_t>();
+    last_valid = lin.valid;
     local.iterations = iter + 1;
   }
   if (summary != nullptr) {
+    // Counted once at the end: a per-iteration count would wait for the GPU every iteration.
+    if (last_valid.defined()) local.num_valid_residuals = last_valid.sum().item<int64_t>();
     local.final_cost = Cost(Linearize(problem, options, state->poses, state->disps, false));
     *summary = local;
   }
@@ -457,10 +465,12 @@ absl::Status RunPoseOnlyBa(const DenseBaProblem& problem, const std::vector<int6
   const int64_t e = graph.num_edges, p = graph.height * graph.width;
   DenseBaSummary local;
   local.num_free_poses = static_cast<int>(unique.size());
+  torch::Tensor last_valid;
   for (int iter = 0; iter < options.iterations; ++iter) {
     const DenseBaLinearization lin = Linearize(problem, options, state->poses, state->disps, true);
     if (iter == 0) local.initial_cost = Cost(lin);
-    const torch::Tensor jac = torch::cat({lin.jacobian_i, lin.jacobian_j}, -1);
+    const torch::Tensor jac =
+        lin.jacobian.defined() ? lin.jacobian : torch::cat({lin.jacobian_i, lin.jacobian_j}, -1);
     const torch::Tensor wjac = jac * lin.weights.unsqueeze(-1);
     const torch::Tensor blocks =
         torch::matmul(wjac.reshape({e, 2 * p, kEdgeDof}).transpose(1, 2), jac.reshape({e, 2 * p, kEdgeDof}));
@@ -474,10 +484,11 @@ absl::Status RunPoseOnlyBa(const DenseBaProblem& problem, const std::vector<int6
     }
     local.last_step_norm = dx.norm().item<double>();
     UpdatePoses(graph, dx, &state->poses);
-    local.num_valid_residuals = lin.valid.sum().item<int64_t>();
+    last_valid = lin.valid;
     local.iterations = iter + 1;
   }
   if (summary != nullptr) {
+    if (last_valid.defined()) local.num_valid_residuals = last_valid.sum().item<int64_t>();
     local.final_cost = Cost(Linearize(problem, options, state->poses, state->disps, false));
     *summary = local;
   }

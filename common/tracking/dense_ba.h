@@ -73,6 +73,10 @@ struct DenseBaOptions {
   double robust_loss_scale = 0.2;
   // Also compute the per-pixel marginal variance of the inverse depths at the last iteration.
   bool compute_depth_variance = false;
+  // CUDA builds, float32 state on a CUDA device: the linearisation (reprojection, weights, Jacobians) runs
+  // as one kernel (common/tracking/dense_ba_kernels.cu) instead of about eighty small tensor ops, whose
+  // launch overhead dominates on a GPU. The tensor code stays the reference (CPU, and this flag off).
+  bool cuda_kernels = true;
 
   absl::Status Validate() const;
 };
@@ -145,6 +149,9 @@ struct DenseBaLinearization {
   torch::Tensor jacobian_i;     // [E, P, 2, 6] d(reprojection) / d(left perturbation of pose i)
   torch::Tensor jacobian_j;     // [E, P, 2, 6] d(reprojection) / d(left perturbation of pose j)
   torch::Tensor jacobian_disp;  // [E, P, 2] d(reprojection) / d(d_i(p))
+  // [E, P, 2, 12] = [jacobian_i, jacobian_j] when the CUDA kernel filled it (the two are views of it then);
+  // undefined otherwise.
+  torch::Tensor jacobian;
 };
 
 // Validates the problem against the state (as the solvers do) and linearises the reprojection; without

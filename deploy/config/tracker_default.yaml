@@ -58,6 +58,9 @@ num_fixed_poses: 1
 ba_iterations: 4
 robust_loss: cauchy
 robust_loss_scale: 0.2
+# CUDA builds on a CUDA device: the BA's linearisation (reprojection, weights, Jacobians) as one fused
+# kernel (common/tracking/dense_ba_kernels.cu) instead of about eighty small tensor ops.
+ba_cuda_kernels: true
 
 # Non-keyframes: pose-only BA iterations and rematches against the newest keyframe, and passes of tracking
 # again against both keyframes around them once the next keyframe exists (0: off).

@@ -16,6 +16,7 @@
 #include "common/geometry/se3.h"
 #include "common/synth/sequence.h"
 #include "common/synth/synth_options.h"
+#include "common/tracking/dense_ba_kernels.h"
 
 namespace hislam {
 namespace {
@@ -226,6 +227,73 @@ TEST(DenseBaTest, RecoversPosesAndDepthsOnCuda) {
   if (!torch::cuda::is_available()) GTEST_SKIP() << "CUDA not available";
   ExpectRecovery(torch::kFloat32, torch::kCUDA, 1e-3, 0.01, 0.005);
   ExpectRecovery(torch::kFloat64, torch::kCUDA, 1e-3, 0.01, 0.005);
+}
+
+double MaxRelative(const torch::Tensor& x, const torch::Tensor& y) {
+  return ((x - y).abs().max() / y.abs().max().clamp_min(1e-12)).item<double>();
+}
+
+// The CUDA kernel's per-pixel arithmetic (dense_ba_kernels_math.h), run on the host, against the tensor
+// linearisation, for every robust loss: CI has no GPU, so this is where that arithmetic is checked.
+TEST(DenseBaTest, KernelArithmeticMatchesTheTensorCodeOnCpu) {
+  DenseBaProblem problem;
+  DenseBaState gt;
+  MakeProblem(EdgesWithin(2), torch::kFloat32, torch::kCPU, &problem, &gt);
+  const DenseBaState state = Perturbed(gt, 1);
+  for (auto loss : {DenseBaOptions::RobustLoss::kNone, DenseBaOptions::RobustLoss::kHuber,
+                    DenseBaOptions::RobustLoss::kCauchy}) {
+    DenseBaOptions options;
+    options.robust_loss = loss;
+    DenseBaLinearization reference;
+    ASSERT_TRUE(LinearizeDenseBa(problem, options, state, &reference).ok());
+    const DenseBaLinearization kernel =
+        LinearizeWithKernelArithmetic(problem, options, state.poses, state.disps);
+    ASSERT_GT(reference.valid.sum().item<int64_t>(), reference.valid.numel() / 2);
+    EXPECT_TRUE(torch::equal(kernel.valid, reference.valid));
+    EXPECT_LT(MaxRelative(kernel.residuals, reference.residuals), 1e-4);
+    EXPECT_LT(MaxRelative(kernel.weights, reference.weights), 1e-4);
+    EXPECT_LT(MaxRelative(kernel.jacobian_i, reference.jacobian_i), 1e-4);
+    EXPECT_LT(MaxRelative(kernel.jacobian_j, reference.jacobian_j), 1e-4);
+    EXPECT_LT(MaxRelative(kernel.jacobian_disp, reference.jacobian_disp), 1e-4);
+  }
+}
+
+// The CUDA linearisation kernel (dense_ba_kernels.cu) against the tensor code it replaces, for every robust
+// loss, and a whole BA run with and without it.
+TEST(DenseBaTest, CudaLinearizationKernelMatchesTheTensorCode) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "CUDA not available";
+  DenseBaProblem problem;
+  DenseBaState gt;
+  MakeProblem(EdgesWithin(2), torch::kFloat32, torch::kCUDA, &problem, &gt);
+  const DenseBaState state = Perturbed(gt, 1);
+  if (!DenseBaKernelsApply(state.disps)) GTEST_SKIP() << "built without HISLAM_WITH_CUDA";
+  EXPECT_FALSE(DenseBaKernelsApply(state.disps.cpu()));
+  EXPECT_FALSE(DenseBaKernelsApply(state.disps.to(torch::kDouble)));
+  for (auto loss : {DenseBaOptions::RobustLoss::kNone, DenseBaOptions::RobustLoss::kHuber,
+                    DenseBaOptions::RobustLoss::kCauchy}) {
+    DenseBaOptions fast;
+    fast.robust_loss = loss;
+    DenseBaOptions reference = fast;
+    reference.cuda_kernels = false;
+    DenseBaLinearization a, b;
+    ASSERT_TRUE(LinearizeDenseBa(problem, fast, state, &a).ok());
+    ASSERT_TRUE(LinearizeDenseBa(problem, reference, state, &b).ok());
+    ASSERT_TRUE(a.jacobian.defined());  // the kernel ran
+    ASSERT_FALSE(b.jacobian.defined());
+    EXPECT_TRUE(torch::equal(a.valid, b.valid));
+    EXPECT_LT(MaxRelative(a.residuals, b.residuals), 1e-4);
+    EXPECT_LT(MaxRelative(a.weights, b.weights), 1e-4);
+    EXPECT_LT(MaxRelative(a.jacobian_i, b.jacobian_i), 1e-4);
+    EXPECT_LT(MaxRelative(a.jacobian_j, b.jacobian_j), 1e-4);
+    EXPECT_LT(MaxRelative(a.jacobian_disp, b.jacobian_disp), 1e-4);
+  }
+  DenseBaOptions fast, reference;
+  reference.cuda_kernels = false;
+  DenseBaState x = Clone(state), y = Clone(state);
+  ASSERT_TRUE(DenseBundleAdjust(problem, fast, &x).ok());
+  ASSERT_TRUE(DenseBundleAdjust(problem, reference, &y).ok());
+  EXPECT_LT((x.poses - y.poses).abs().max().item<double>(), 1e-4);
+  EXPECT_LT(((x.disps - y.disps).abs().max() / y.disps.abs().max()).item<double>(), 1e-4);
 }
 
 TEST(DenseBaTest, JacobiansMatchFiniteDifferences) {

@@ -1,0 +1,117 @@
+#include "common/tracking/dense_ba_kernels.h"
+
+#include <c10/util/Exception.h>
+
+#include <string>
+#include <vector>
+
+#include "common/tracking/dense_ba_kernels_math.h"
+
+#ifdef HISLAM_WITH_CUDA
+#include <c10/cuda/CUDAGuard.h>
+#include <c10/cuda/CUDAStream.h>
+#endif
+
+namespace hislam {
+namespace {
+
+// Allocates the outputs next to the inputs (same device) and points the kernel arguments at them; *keep
+// holds the contiguous inputs alive until the kernel has been queued or run.
+dense_ba_kernels::LinearizeArgs PrepareArgs(const DenseBaProblem& problem, const DenseBaOptions& options,
+                                            const torch::Tensor& poses, const torch::Tensor& disps,
+                                            DenseBaLinearization* lin, std::vector<torch::Tensor>* keep) {
+  const int64_t e = problem.ii.size(0), h = disps.size(1), w = disps.size(2), p = h * w;
+  *keep = {poses.contiguous(),
+           disps.contiguous(),
+           problem.ii.contiguous(),
+           problem.jj.contiguous(),
+           problem.intrinsics.contiguous(),
+           problem.targets.contiguous(),
+           problem.weights.contiguous()};
+  const auto opts = disps.options();
+  lin->residuals = torch::empty({e, p, 2}, opts);
+  lin->weights = torch::empty({e, p, 2}, opts);
+  lin->valid = torch::empty({e, p}, opts.dtype(torch::kBool));
+  lin->jacobian = torch::empty({e, p, 2, 12}, opts);
+  lin->jacobian_disp = torch::empty({e, p, 2}, opts);
+  lin->jacobian_i = lin->jacobian.narrow(-1, 0, 6);
+  lin->jacobian_j = lin->jacobian.narrow(-1, 6, 6);
+  dense_ba_kernels::LinearizeArgs args;
+  args.poses = (*keep)[0].data_ptr<float>();
+  args.disps = (*keep)[1].data_ptr<float>();
+  args.ii = (*keep)[2].data_ptr<int64_t>();
+  args.jj = (*keep)[3].data_ptr<int64_t>();
+  args.intrinsics = (*keep)[4].data_ptr<float>();
+  args.targets = (*keep)[5].data_ptr<float>();
+  args.weights_in = (*keep)[6].data_ptr<float>();
+  args.residuals = lin->residuals.data_ptr<float>();
+  args.weights = lin->weights.data_ptr<float>();
+  args.valid = lin->valid.data_ptr<bool>();
+  args.jacobian = lin->jacobian.data_ptr<float>();
+  args.jacobian_disp = lin->jacobian_disp.data_ptr<float>();
+  args.edges = e;
+  args.height = static_cast<int>(h);
+  args.width = static_cast<int>(w);
+  args.min_homogeneous_depth = static_cast<float>(options.min_homogeneous_depth);
+  args.min_depth = static_cast<float>(options.min_depth);
+  args.weight_scale = static_cast<float>(options.weight_scale);
+  switch (options.robust_loss) {
+    case DenseBaOptions::RobustLoss::kNone:
+      args.robust = dense_ba_kernels::Robust::kNone;
+      break;
+    case DenseBaOptions::RobustLoss::kHuber:
+      args.robust = dense_ba_kernels::Robust::kHuber;
+      break;
+    case DenseBaOptions::RobustLoss::kCauchy:
+      args.robust = dense_ba_kernels::Robust::kCauchy;
+      break;
+  }
+  args.robust_scale = static_cast<float>(options.robust_loss_scale);
+  return args;
+}
+
+}  // namespace
+
+DenseBaLinearization LinearizeWithKernelArithmetic(const DenseBaProblem& problem,
+                                                   const DenseBaOptions& options, const torch::Tensor& poses,
+                                                   const torch::Tensor& disps) {
+  TORCH_CHECK(!disps.is_cuda() && disps.scalar_type() == torch::kFloat32,
+              "LinearizeWithKernelArithmetic: CPU float32 tensors only");
+  DenseBaLinearization lin;
+  std::vector<torch::Tensor> keep;
+  const dense_ba_kernels::LinearizeArgs args = PrepareArgs(problem, options, poses, disps, &lin, &keep);
+  const int64_t work = args.edges * args.height * args.width;
+  for (int64_t index = 0; index < work; ++index) dense_ba_kernels::LinearizeOne(args, index);
+  return lin;
+}
+
+#ifdef HISLAM_WITH_CUDA
+
+bool DenseBaKernelsApply(const torch::Tensor& disps) {
+  return disps.defined() && disps.is_cuda() && disps.scalar_type() == torch::kFloat32;
+}
+
+DenseBaLinearization LinearizeOnCuda(const DenseBaProblem& problem, const DenseBaOptions& options,
+                                     const torch::Tensor& poses, const torch::Tensor& disps) {
+  const c10::cuda::CUDAGuard guard(disps.device());
+  DenseBaLinearization lin;
+  std::vector<torch::Tensor> keep;
+  const dense_ba_kernels::LinearizeArgs args = PrepareArgs(problem, options, poses, disps, &lin, &keep);
+  const std::string error = dense_ba_kernels::LaunchLinearize(
+      args, static_cast<void*>(c10::cuda::getCurrentCUDAStream(disps.device().index()).stream()));
+  TORCH_CHECK(error.empty(), "LinearizeOnCuda: ", error);
+  return lin;
+}
+
+#else  // !HISLAM_WITH_CUDA
+
+bool DenseBaKernelsApply(const torch::Tensor&) { return false; }
+
+DenseBaLinearization LinearizeOnCuda(const DenseBaProblem&, const DenseBaOptions&, const torch::Tensor&,
+                                     const torch::Tensor&) {
+  TORCH_CHECK(false, "LinearizeOnCuda: this build has no CUDA kernels (HISLAM_WITH_CUDA off)");
+}
+
+#endif  // HISLAM_WITH_CUDA
+
+}  // namespace hislam

@@ -1,0 +1,28 @@
+// Torch face of the dense BA's CUDA linearisation kernel (dense_ba_kernels.cu). Builds without
+// HISLAM_WITH_CUDA have no kernel: DenseBaKernelsApply() is false there and the BA keeps its tensor code,
+// which is also the reference the kernel is tested against (tests/tracking/dense_ba_test.cc).
+#pragma once
+
+#include <torch/types.h>
+
+#include "common/tracking/dense_ba.h"
+
+namespace hislam {
+
+// Whether the kernel can linearise a problem whose inverse depths are `disps` (float32 on a CUDA device,
+// in a build with the kernels).
+bool DenseBaKernelsApply(const torch::Tensor& disps);
+
+// The linearisation (residuals, weights, valid, jacobian [E,P,2,12] with jacobian_i / jacobian_j as views
+// of it, jacobian_disp) at poses [N,7] and inverse depths [N,h,w]; each thread forms its edge's T_ji itself.
+// Throws c10::Error on a CUDA failure.
+DenseBaLinearization LinearizeOnCuda(const DenseBaProblem& problem, const DenseBaOptions& options,
+                                     const torch::Tensor& poses, const torch::Tensor& disps);
+
+// The kernel's own per-pixel arithmetic (dense_ba_kernels_math.h) run on the host over CPU float32
+// tensors: lets the CPU tests check that arithmetic against the tensor code where no GPU is available.
+DenseBaLinearization LinearizeWithKernelArithmetic(const DenseBaProblem& problem,
+                                                   const DenseBaOptions& options, const torch::Tensor& poses,
+                                                   const torch::Tensor& disps);
+
+}  // namespace hislam

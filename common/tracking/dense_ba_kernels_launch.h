@@ -1,0 +1,41 @@
+// Plain-C++ interface of the dense BA's CUDA linearisation kernel (dense_ba_kernels.cu): no torch and no
+// CUDA types, so the kernel compiles with nvcc alone. Arrays are contiguous float32 on the device (indices
+// int64); "stream" is a cudaStream_t.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+namespace hislam {
+namespace dense_ba_kernels {
+
+// Robust loss on the per-pixel residual norm, as DenseBaOptions::RobustLoss.
+enum class Robust : int { kNone = 0, kHuber = 1, kCauchy = 2 };
+
+struct LinearizeArgs {
+  const float* poses = nullptr;       // [N, 7] world-to-camera (tx ty tz qx qy qz qw)
+  const float* disps = nullptr;       // [N, P] inverse depths
+  const int64_t* ii = nullptr;        // [E] source keyframe of each edge
+  const int64_t* jj = nullptr;        // [E] target keyframe of each edge
+  const float* intrinsics = nullptr;  // [4] fx, fy, cx, cy (1/8 resolution)
+  const float* targets = nullptr;     // [E, P, 2]
+  const float* weights_in = nullptr;  // [E, P, 2]
+  float* residuals = nullptr;         // [E, P, 2] out
+  float* weights = nullptr;           // [E, P, 2] out
+  bool* valid = nullptr;              // [E, P] out
+  float* jacobian = nullptr;          // [E, P, 2, 12] out: [J_i, J_j]
+  float* jacobian_disp = nullptr;     // [E, P, 2] out
+  int64_t edges = 0;
+  int height = 0, width = 0;
+  float min_homogeneous_depth = 0.2f;
+  float min_depth = 0.0f;
+  float weight_scale = 1.0f;
+  Robust robust = Robust::kNone;
+  float robust_scale = 1.0f;
+};
+
+// Launch on the stream; an empty string on success, else CUDA's error message.
+std::string LaunchLinearize(const LinearizeArgs& args, void* stream);
+
+}  // namespace dense_ba_kernels
+}  // namespace hislam

@@ -1,0 +1,133 @@
+// The per-(edge, pixel) arithmetic of the dense BA's CUDA linearisation (dense_ba_kernels.cu), callable from
+// the kernel and from host code, so that the CPU tests check this exact arithmetic against the tensor
+// reference (DenseBaKernelMathTest) and the GPU test only has the launch left to check.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+
+#include "common/tracking/dense_ba_kernels_launch.h"
+
+#ifdef __CUDACC__
+#define HISLAM_HOST_DEVICE __host__ __device__
+#else
+#define HISLAM_HOST_DEVICE
+#endif
+
+namespace hislam {
+namespace dense_ba_kernels {
+
+// R(q) p = p + w t + u x t with t = 2 u x p (lie_tensor.cc's QuatRotate).
+HISLAM_HOST_DEVICE inline void Rotate(const float q[4], const float p[3], float out[3]) {
+  const float t[3] = {2.0f * (q[1] * p[2] - q[2] * p[1]), 2.0f * (q[2] * p[0] - q[0] * p[2]),
+                      2.0f * (q[0] * p[1] - q[1] * p[0])};
+  out[0] = p[0] + q[3] * t[0] + (q[1] * t[2] - q[2] * t[1]);
+  out[1] = p[1] + q[3] * t[1] + (q[2] * t[0] - q[0] * t[2]);
+  out[2] = p[2] + q[3] * t[2] + (q[0] * t[1] - q[1] * t[0]);
+}
+
+// T_ji = T_j T_i^-1 as rotation matrix and translation (lie::Se3Compose(pose_j, lie::Se3Inverse(pose_i))).
+HISLAM_HOST_DEVICE inline void RelativePose(const float* pose_i, const float* pose_j, float r[9],
+                                            float t[3]) {
+  const float qi_inv[4] = {-pose_i[3], -pose_i[4], -pose_i[5], pose_i[6]};
+  float ti_inv[3];
+  Rotate(qi_inv, pose_i, ti_inv);
+  for (int k = 0; k < 3; ++k) ti_inv[k] = -ti_inv[k];
+  const float* qj = pose_j + 3;
+  float moved[3];
+  Rotate(qj, ti_inv, moved);
+  for (int k = 0; k < 3; ++k) t[k] = moved[k] + pose_j[k];
+  // q = normalise(q_j q_i^-1), Hamilton product in (x y z w) order.
+  const float* p = qj;
+  const float* q = qi_inv;
+  float x = p[3] * q[0] + p[0] * q[3] + p[1] * q[2] - p[2] * q[1];
+  float y = p[3] * q[1] - p[0] * q[2] + p[1] * q[3] + p[2] * q[0];
+  float z = p[3] * q[2] + p[0] * q[1] - p[1] * q[0] + p[2] * q[3];
+  float w = p[3] * q[3] - p[0] * q[0] - p[1] * q[1] - p[2] * q[2];
+  const float inv_norm = 1.0f / sqrtf(x * x + y * y + z * z + w * w);
+  x *= inv_norm;
+  y *= inv_norm;
+  z *= inv_norm;
+  w *= inv_norm;
+  r[0] = 1.0f - 2.0f * (y * y + z * z);
+  r[1] = 2.0f * (x * y - z * w);
+  r[2] = 2.0f * (x * z + y * w);
+  r[3] = 2.0f * (x * y + z * w);
+  r[4] = 1.0f - 2.0f * (x * x + z * z);
+  r[5] = 2.0f * (y * z - x * w);
+  r[6] = 2.0f * (x * z - y * w);
+  r[7] = 2.0f * (y * z + x * w);
+  r[8] = 1.0f - 2.0f * (x * x + y * y);
+}
+
+// One (edge, pixel): index = edge * P + pixel.
+HISLAM_HOST_DEVICE inline void LinearizeOne(const LinearizeArgs& a, int64_t index) {
+  const int64_t pixels = static_cast<int64_t>(a.height) * a.width;
+  const int64_t e = index / pixels, p = index % pixels;
+  const int row = static_cast<int>(p / a.width), col = static_cast<int>(p % a.width);
+  const float fx = a.intrinsics[0], fy = a.intrinsics[1], cx = a.intrinsics[2], cy = a.intrinsics[3];
+  float r[9], t[3];
+  RelativePose(a.poses + 7 * a.ii[e], a.poses + 7 * a.jj[e], r, t);
+  // Hat(t) R, the upper right block of Ad(T_ji) = [[R, Hat(t) R], [0, R]].
+  float tr[9];
+  for (int c = 0; c < 3; ++c) {
+    tr[c] = -t[2] * r[3 + c] + t[1] * r[6 + c];
+    tr[3 + c] = t[2] * r[c] - t[0] * r[6 + c];
+    tr[6 + c] = -t[1] * r[c] + t[0] * r[3 + c];
+  }
+  const float d = a.disps[a.ii[e] * pixels + p];
+  // Homogeneous point (x, y, 1, d) moved by T_ji: spatial part R (x, y, 1) + t d.
+  const float rx = (static_cast<float>(col) - cx) / fx, ry = (static_cast<float>(row) - cy) / fy;
+  const float x = r[0] * rx + r[1] * ry + r[2] + t[0] * d;
+  const float y = r[3] * rx + r[4] * ry + r[5] + t[1] * d;
+  const float z = r[6] * rx + r[7] * ry + r[8] + t[2] * d;
+  bool valid = z > a.min_homogeneous_depth && d > 0.0f;
+  if (a.min_depth > 0.0f) valid = valid && d * a.min_depth <= 1.0f && z >= d * a.min_depth;
+  const float inv_z = 1.0f / (valid ? z : 1.0f);
+  const float u = fx * x * inv_z + cx, v = fy * y * inv_z + cy;
+  const float* target = a.targets + 2 * index;
+  const float res_u = valid ? target[0] - u : 0.0f, res_v = valid ? target[1] - v : 0.0f;
+  const float mask = valid ? 1.0f : 0.0f;
+  float w_u = a.weights_in[2 * index] * a.weight_scale * mask;
+  float w_v = a.weights_in[2 * index + 1] * a.weight_scale * mask;
+  if (a.robust != Robust::kNone) {
+    const float norm = sqrtf(res_u * res_u + res_v * res_v);
+    const float k = a.robust_scale;
+    const float robust = a.robust == Robust::kHuber ? fminf(k / fmaxf(norm, 1e-12f), 1.0f)
+                                                    : 1.0f / (1.0f + (norm / k) * (norm / k));
+    w_u *= robust;
+    w_v *= robust;
+  }
+  a.residuals[2 * index] = res_u;
+  a.residuals[2 * index + 1] = res_v;
+  a.weights[2 * index] = w_u;
+  a.weights[2 * index + 1] = w_v;
+  a.valid[index] = valid;
+  // d(pixel)/d(spatial point), zero where invalid.
+  const float vz = inv_z * mask;
+  const float jp[2][3] = {{fx * vz, 0.0f, -fx * x * vz * inv_z}, {0.0f, fy * vz, -fy * y * vz * inv_z}};
+  // Hat(X) of the moved point; left perturbation of T_j: d(X)/d(v) = d I, d(X)/d(omega) = -Hat(X).
+  const float hat[3][3] = {{0.0f, -z, y}, {z, 0.0f, -x}, {-y, x, 0.0f}};
+  float* jac = a.jacobian + 24 * index;
+  for (int k = 0; k < 2; ++k) {
+    float jj[6];
+    for (int c = 0; c < 3; ++c) {
+      jj[c] = jp[k][c] * d;
+      jj[3 + c] = -(jp[k][0] * hat[0][c] + jp[k][1] * hat[1][c] + jp[k][2] * hat[2][c]);
+    }
+    // T_i <- Exp(delta) T_i: J_i = -J_j Ad(T_ji).
+    for (int c = 0; c < 3; ++c) {
+      const float translation_part = jj[0] * r[c] + jj[1] * r[3 + c] + jj[2] * r[6 + c];
+      const float rotation_part = jj[0] * tr[c] + jj[1] * tr[3 + c] + jj[2] * tr[6 + c] + jj[3] * r[c] +
+                                  jj[4] * r[3 + c] + jj[5] * r[6 + c];
+      jac[12 * k + c] = -translation_part;
+      jac[12 * k + 3 + c] = -rotation_part;
+    }
+    for (int c = 0; c < 6; ++c) jac[12 * k + 6 + c] = jj[c];
+    // d(X)/d(d) = t.
+    a.jacobian_disp[2 * index + k] = jp[k][0] * t[0] + jp[k][1] * t[1] + jp[k][2] * t[2];
+  }
+}
+
+}  // namespace dense_ba_kernels
+}  // namespace hislam
