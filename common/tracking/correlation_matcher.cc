@@ -145,8 +145,8 @@ torch::Tensor GlobalShift(const torch::Tensor& src, const torch::Tensor& dst,
 
 // Coarse-to-fine correlation search. src/dst: per level [E,K,hl,wl]; src_pts: 1/8 coordinates [E,N,2] where
 // the source descriptor is taken; centre: start of the search in the destination (1/8 coordinates).
-// With use_kernels each level after the correlation volume is one CUDA kernel (matcher_kernels.cu) that
-// computes the same window, prior, argmax and parabola per point.
+// With use_kernels each level after the correlation volume is one fused step (matcher_kernels_math.h; a
+// CUDA kernel on CUDA) computing the same window, prior, argmax and parabola per point.
 SearchResult Search(const std::vector<torch::Tensor>& src, const std::vector<torch::Tensor>& dst,
                     const torch::Tensor& src_pts, torch::Tensor centre, int top_level, int radius,
                     double prior_weight, double prior_scale, bool use_kernels) {
@@ -165,8 +165,8 @@ SearchResult Search(const std::vector<torch::Tensor>& src, const std::vector<tor
     const int64_t hl = dst[level].size(2), wl = dst[level].size(3);
     const torch::Tensor volume = CorrelationVolume(a, dst[level]);
     if (use_kernels) {
-      SearchLevelOutput step = SearchLevelOnCuda(volume, centre, start, level, hl, wl, radius,
-                                                 prior_weight / (prior_scale * prior_scale), level == 0);
+      SearchLevelOutput step = FusedSearchLevel(volume, centre, start, level, hl, wl, radius,
+                                                prior_weight / (prior_scale * prior_scale), level == 0);
       if (level == 0) out.distinct = step.distinct;
       centre = step.next_centre;
       continue;
@@ -215,14 +215,14 @@ struct RefineResult {
 
 // Translation-only inverse-compositional Lucas-Kanade (coarse to fine over the image stages). tmpl/target:
 // per stage [E,3,Hs,Ws] (gray, gx, gy); tmpl_pts, init: full-res coordinates [E,N,2].
-// With use_kernels all stages run as one CUDA kernel (matcher_kernels.cu) with the same formulas per point.
+// With use_kernels all stages run as one fused step (a CUDA kernel on CUDA) with the same formulas per point.
 RefineResult Refine(const std::vector<torch::Tensor>& tmpl, const std::vector<torch::Tensor>& target,
                     const torch::Tensor& tmpl_pts, const torch::Tensor& init,
                     const CorrelationMatcherOptions& o, bool use_kernels) {
   const int stages = static_cast<int>(std::min(tmpl.size(), target.size()));
   if (use_kernels) {
-    RefineOutput k = RefineOnCuda(tmpl, target, tmpl_pts, init, std::min(o.refine_stages, stages),
-                                  o.patch_size, o.refine_iterations, o.max_step_px);
+    RefineOutput k = FusedRefine(tmpl, target, tmpl_pts, init, std::min(o.refine_stages, stages),
+                                 o.patch_size, o.refine_iterations, o.max_step_px);
     return RefineResult{k.position, k.ncc, k.texture};
   }
   const auto opts = init.options();
@@ -437,8 +437,9 @@ absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& reques
       return torch::stack(parts, 0);
     };
     const bool use_kernels =
-        options_.cuda_kernels && MatcherKernelsApply(first->descriptor_pyramid[0], options_.search_radius,
-                                                     options_.refine_stages, options_.patch_size);
+        options_.cuda_kernels &&
+        FusedMatcherApplies(first->descriptor_pyramid[0], options_.search_radius, options_.refine_stages,
+                            options_.patch_size, options_.fused_arithmetic_on_cpu);
     std::vector<torch::Tensor> out_targets, out_weights;
     const int64_t kChunk = options_.edge_batch;
     for (int64_t begin = 0; begin < num_edges; begin += kChunk) {

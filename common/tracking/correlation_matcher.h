@@ -66,6 +66,9 @@ struct CorrelationMatcherOptions {
   // run as single kernels (common/tracking/matcher_kernels.cu) instead of many small tensor ops, whose launch
   // overhead dominates on a GPU. The tensor code stays the reference (CPU, and this flag off).
   bool cuda_kernels = true;
+  // Tests only: run the kernels' per-point arithmetic as a host loop for float32 CPU features too, so that
+  // CI (no GPU) checks that arithmetic against the tensor code. Slower than the tensor code on the CPU.
+  bool fused_arithmetic_on_cpu = false;
 
   absl::Status Validate() const;
 };

@@ -308,23 +308,42 @@ void Assemble(const Graph& graph, const torch::Tensor& blocks, const torch::Tens
   }
 }
 
-// Applies T <- Exp(dx) T to the free poses; dx [F * 6] float64 on the host.
-void UpdatePoses(const Graph& graph, const torch::Tensor& dx, torch::Tensor* poses) {
+// Applies T <- Exp(dx) T to the free poses; dx [F * 6] float64 on the host. The retraction runs on the host
+// (Se3d, double) next to the reduced solve: on a GPU the same few dozen poses as tensor ops (Exp, compose,
+// select) cost about fifty kernel launches per iteration, this costs one download and two uploads. Poses with
+// a zero step (e.g. no valid residual) are not written, so they stay bit-identical.
+absl::Status UpdatePoses(const Graph& graph, const torch::Tensor& dx, torch::Tensor* poses) {
   const torch::Tensor free = IndexTensor(graph.free_poses, poses->device());
-  const torch::Tensor delta = dx.view({-1, kDof}).to(poses->device(), poses->scalar_type());
-  const torch::Tensor old_poses = poses->index_select(0, free);
-  // A zero step (e.g. no valid residual) leaves a pose bit-identical instead of renormalising it.
-  const torch::Tensor moved = (delta != 0).any(-1, /*keepdim=*/true);
-  poses->index_copy_(0, free, torch::where(moved, lie::Se3Compose(lie::Se3Exp(delta), old_poses), old_poses));
+  ASSIGN_OR_RETURN(const std::vector<Se3d> old, lie::Se3FromTensor(poses->index_select(0, free)));
+  const auto d = dx.accessor<double, 1>();
+  std::vector<int64_t> moved_index;
+  std::vector<Se3d> moved;
+  for (size_t slot = 0; slot < graph.free_poses.size(); ++slot) {
+    Eigen::Matrix<double, 6, 1> delta;
+    for (int k = 0; k < kDof; ++k) delta[k] = d[static_cast<int64_t>(slot) * kDof + k];
+    if ((delta.array() == 0.0).all()) continue;
+    moved_index.push_back(graph.free_poses[slot]);
+    moved.push_back(Se3d::Exp(delta) * old[slot]);
+  }
+  if (moved.empty()) return absl::OkStatus();
+  poses->index_copy_(0, IndexTensor(moved_index, poses->device()),
+                     lie::Se3ToTensor(moved, poses->options()).view({-1, 7}));
+  return absl::OkStatus();
 }
 
-// Per-edge pose update [E, 12] (zeros for fixed poses) on the device.
-torch::Tensor EdgeDelta(const Graph& graph, const torch::Tensor& dx, const torch::Tensor& ii,
-                        const torch::Tensor& jj, const torch::TensorOptions& opts) {
-  torch::Tensor full = torch::zeros({graph.num_poses, kDof}, opts);
-  full.index_copy_(0, IndexTensor(graph.free_poses, opts.device()),
-                   dx.view({-1, kDof}).to(opts.device(), opts.dtype()));
-  return torch::cat({full.index_select(0, ii), full.index_select(0, jj)}, -1);
+// Per-edge pose update [E, 12] (zeros for fixed poses), assembled on the host from dx and uploaded once.
+torch::Tensor EdgeDelta(const Graph& graph, const torch::Tensor& dx, const torch::TensorOptions& opts) {
+  torch::Tensor host = torch::zeros({graph.num_edges, kEdgeDof}, torch::kFloat64);
+  auto h = host.accessor<double, 2>();
+  const auto d = dx.accessor<double, 1>();
+  for (int64_t e = 0; e < graph.num_edges; ++e) {
+    for (int side = 0; side < 2; ++side) {
+      const int64_t slot = graph.pose_slot[side == 0 ? graph.ii[e] : graph.jj[e]];
+      if (slot < 0) continue;
+      for (int k = 0; k < kDof; ++k) h[e][side * kDof + k] = d[slot * kDof + k];
+    }
+  }
+  return host.to(opts.device(), opts.dtype());
 }
 
 absl::Status CheckOptions(const DenseBaOptions& options, DenseBaState* state) {
@@ -396,7 +415,7 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
         return absl::InternalError("DenseBundleAdjust: non-finite pose update");
       }
       local.last_step_norm = dx.norm().item<double>();
-      const torch::Tensor dx_edge = EdgeDelta(graph, dx, problem.ii, problem.jj, opts);  // [E, 12]
+      const torch::Tensor dx_edge = EdgeDelta(graph, dx, opts);                          // [E, 12]
       const torch::Tensor e_dx = (cross * dx_edge.unsqueeze(1)).sum(-1);                 // [E, P]
       dz = c_inv * (wz - torch::zeros({num_sources, p}, opts).index_add_(0, edge_slot, e_dx));
       if (options.compute_depth_variance && iter + 1 == options.iterations) {
@@ -428,7 +447,7 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
         local.depth_variance.index_copy_(0, sources,
                                          (c_inv + c_inv.square() * corr).view({num_sources, h, w}));
       }
-      UpdatePoses(graph, dx, &state->poses);
+      RETURN_IF_ERROR(UpdatePoses(graph, dx, &state->poses));
     } else if (options.compute_depth_variance && iter + 1 == options.iterations) {
       local.depth_variance = torch::full({n, h, w}, INFINITY, opts);
       local.depth_variance.index_copy_(0, sources, c_inv.view({num_sources, h, w}));
@@ -483,7 +502,7 @@ absl::Status RunPoseOnlyBa(const DenseBaProblem& problem, const std::vector<int6
       return absl::InternalError("PoseOnlyBundleAdjust: non-finite pose update");
     }
     local.last_step_norm = dx.norm().item<double>();
-    UpdatePoses(graph, dx, &state->poses);
+    RETURN_IF_ERROR(UpdatePoses(graph, dx, &state->poses));
     last_valid = lin.valid;
     local.iterations = iter + 1;
   }

@@ -454,36 +454,39 @@ TEST(CorrelationMatcherTest, MatchesOnCuda) {
   EXPECT_NEAR(s.epe_median, cpu.epe_median, 0.05);
 }
 
-TEST(CorrelationMatcherTest, KernelsNeverTakeCpuOrFloat64Tensors) {
+TEST(CorrelationMatcherTest, FusedPathTakesOnlyFloat32AndCpuOnlyWhenAsked) {
   const torch::Tensor cpu = torch::zeros({2, 2});
-  EXPECT_FALSE(MatcherKernelsApply(cpu, 3, 3, 8));
-  if (MatcherKernelsBuilt() && torch::cuda::is_available()) {
-    const torch::Tensor cuda = cpu.to(torch::kCUDA);
-    EXPECT_TRUE(MatcherKernelsApply(cuda, 3, 3, 8));
-    EXPECT_FALSE(MatcherKernelsApply(cuda.to(torch::kDouble), 3, 3, 8));
-    EXPECT_FALSE(MatcherKernelsApply(cuda, 9, 3, 8));  // radius beyond the kernel's fixed window
+  EXPECT_FALSE(FusedMatcherApplies(cpu, 3, 3, 8));
+  EXPECT_TRUE(FusedMatcherApplies(cpu, 3, 3, 8, /*on_cpu=*/true));
+  EXPECT_FALSE(FusedMatcherApplies(cpu.to(torch::kDouble), 3, 3, 8, true));
+  EXPECT_FALSE(FusedMatcherApplies(cpu, 9, 3, 8, true));   // radius beyond the kernel's fixed window
+  EXPECT_FALSE(FusedMatcherApplies(cpu, 3, 3, 17, true));  // patch beyond its fixed arrays
+  if (torch::cuda::is_available()) {
+    EXPECT_EQ(FusedMatcherApplies(cpu.to(torch::kCUDA), 3, 3, 8), MatcherKernelsBuilt());
   }
 }
 
-// The fused CUDA kernels (matcher_kernels.cu) against the tensor code they replace, on the same CUDA
-// features: the same targets and weights up to float rounding, which can move an argmax on a near tie, so
-// the comparison allows a small share of points to differ.
-TEST(CorrelationMatcherTest, CudaKernelsMatchTheTensorCode) {
-  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device";
-  if (!MatcherKernelsBuilt()) GTEST_SKIP() << "built without HISLAM_WITH_CUDA";
-  CorrelationMatcherOptions with_kernels;
-  CorrelationMatcherOptions tensor_code;
-  tensor_code.cuda_kernels = false;
-  auto fast = CorrelationMatcher::Create(with_kernels);
-  auto reference = CorrelationMatcher::Create(tensor_code);
-  ASSERT_TRUE(fast.ok() && reference.ok());
+// Compares the matcher with the fused per-point arithmetic against the tensor code on the same features:
+// the same targets and weights up to float rounding, which can move an argmax on a near tie, so a small
+// share of points may differ.
+void ExpectFusedMatchesTensorCode(torch::Device device, bool fused_on_cpu) {
+  CorrelationMatcherOptions fused_options;
+  fused_options.fused_arithmetic_on_cpu = fused_on_cpu;
+  CorrelationMatcherOptions tensor_options;
+  tensor_options.cuda_kernels = false;
+  auto fused = CorrelationMatcher::Create(fused_options);
+  auto reference = CorrelationMatcher::Create(tensor_options);
+  ASSERT_TRUE(fused.ok() && reference.ok());
   Fixture& fx = Fixture::Get();
   std::vector<FrameFeatures> features;
   for (int i = 0; i < 12; ++i) {
-    auto f = (*reference)->ComputeFeatures(fx.Image(i).to(torch::kCUDA));
+    auto f = (*reference)->ComputeFeatures(fx.Image(i).to(device));
     ASSERT_TRUE(f.ok()) << f.status();
     features.push_back(*f);
   }
+  // The fused path really runs: the test must not compare the tensor code with itself.
+  ASSERT_TRUE(FusedMatcherApplies(features[0].descriptor_pyramid[0], fused_options.search_radius,
+                                  fused_options.refine_stages, fused_options.patch_size, fused_on_cpu));
   std::vector<const FrameFeatures*> table;
   for (auto& f : features) table.push_back(&f);
   std::vector<int64_t> ii, jj;
@@ -493,11 +496,11 @@ TEST(CorrelationMatcherTest, CudaKernelsMatchTheTensorCode) {
   }
   const int64_t e = static_cast<int64_t>(kPairs.size());
   MatchRequest request;
-  request.ii = torch::tensor(ii, torch::kLong).to(torch::kCUDA);
-  request.jj = torch::tensor(jj, torch::kLong).to(torch::kCUDA);
+  request.ii = torch::tensor(ii, torch::kLong).to(device);
+  request.jj = torch::tensor(jj, torch::kLong).to(device);
   torch::manual_seed(3);
-  request.coords = (PixelGrid(e, torch::kCPU) + (torch::rand({e, kH8, kW8, 2}) * 2.0 - 1.0)).to(torch::kCUDA);
-  auto a = (*fast)->Match(request, table);
+  request.coords = (PixelGrid(e, torch::kCPU) + (torch::rand({e, kH8, kW8, 2}) * 2.0 - 1.0)).to(device);
+  auto a = (*fused)->Match(request, table);
   auto b = (*reference)->Match(request, table);
   ASSERT_TRUE(a.ok()) << a.status();
   ASSERT_TRUE(b.ok()) << b.status();
@@ -507,15 +510,22 @@ TEST(CorrelationMatcherTest, CudaKernelsMatchTheTensorCode) {
   const double close_targets = (target_diff < 1e-3).sum().item<double>() / points;
   const double close_weights = (weight_diff < 1e-3).sum().item<double>() / points;
   std::printf(
-      "[matcher] kernels vs tensor code: %.4f of targets within 1e-3, %.4f of weights; median target "
-      "difference %.2e\n",
-      close_targets, close_weights, target_diff.median().item<double>());
+      "[matcher] fused (%s) vs tensor code: %.4f of targets within 1e-3, %.4f of weights; median "
+      "target difference %.2e\n",
+      device.str().c_str(), close_targets, close_weights, target_diff.median().item<double>());
   EXPECT_GT(close_targets, 0.98);
   EXPECT_GT(close_weights, 0.98);
   EXPECT_LT(target_diff.median().item<double>(), 1e-4);
-  // And the kernels really ran: this test must not pass by comparing the tensor code with itself.
-  EXPECT_TRUE(MatcherKernelsApply(features[0].descriptor_pyramid[0], with_kernels.search_radius,
-                                  with_kernels.refine_stages, with_kernels.patch_size));
+}
+
+TEST(CorrelationMatcherTest, FusedArithmeticMatchesTheTensorCodeOnCpu) {
+  ExpectFusedMatchesTensorCode(torch::kCPU, /*fused_on_cpu=*/true);
+}
+
+TEST(CorrelationMatcherTest, CudaKernelsMatchTheTensorCode) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device";
+  if (!MatcherKernelsBuilt()) GTEST_SKIP() << "built without HISLAM_WITH_CUDA";
+  ExpectFusedMatchesTensorCode(torch::kCUDA, /*fused_on_cpu=*/false);
 }
 
 }  // namespace
