@@ -233,6 +233,16 @@ double MaxRelative(const torch::Tensor& x, const torch::Tensor& y) {
   return ((x - y).abs().max() / y.abs().max().clamp_min(1e-12)).item<double>();
 }
 
+// Every field within float rounding (relative to its largest value), the valid masks identical.
+void ExpectSameLinearization(const DenseBaLinearization& a, const DenseBaLinearization& b) {
+  EXPECT_TRUE(torch::equal(a.valid, b.valid));
+  EXPECT_LT(MaxRelative(a.residuals, b.residuals), 1e-4);
+  EXPECT_LT(MaxRelative(a.weights, b.weights), 1e-4);
+  EXPECT_LT(MaxRelative(a.jacobian_i, b.jacobian_i), 1e-4);
+  EXPECT_LT(MaxRelative(a.jacobian_j, b.jacobian_j), 1e-4);
+  EXPECT_LT(MaxRelative(a.jacobian_disp, b.jacobian_disp), 1e-4);
+}
+
 // The CUDA kernel's per-pixel arithmetic (dense_ba_kernels_math.h), run on the host, against the tensor
 // linearisation, for every robust loss: CI has no GPU, so this is where that arithmetic is checked.
 TEST(DenseBaTest, KernelArithmeticMatchesTheTensorCodeOnCpu) {
@@ -249,12 +259,7 @@ TEST(DenseBaTest, KernelArithmeticMatchesTheTensorCodeOnCpu) {
     const DenseBaLinearization kernel =
         LinearizeWithKernelArithmetic(problem, options, state.poses, state.disps);
     ASSERT_GT(reference.valid.sum().item<int64_t>(), reference.valid.numel() / 2);
-    EXPECT_TRUE(torch::equal(kernel.valid, reference.valid));
-    EXPECT_LT(MaxRelative(kernel.residuals, reference.residuals), 1e-4);
-    EXPECT_LT(MaxRelative(kernel.weights, reference.weights), 1e-4);
-    EXPECT_LT(MaxRelative(kernel.jacobian_i, reference.jacobian_i), 1e-4);
-    EXPECT_LT(MaxRelative(kernel.jacobian_j, reference.jacobian_j), 1e-4);
-    EXPECT_LT(MaxRelative(kernel.jacobian_disp, reference.jacobian_disp), 1e-4);
+    ExpectSameLinearization(kernel, reference);
   }
 }
 
@@ -280,12 +285,7 @@ TEST(DenseBaTest, CudaLinearizationKernelMatchesTheTensorCode) {
     ASSERT_TRUE(LinearizeDenseBa(problem, reference, state, &b).ok());
     ASSERT_TRUE(a.jacobian.defined());  // the kernel ran
     ASSERT_FALSE(b.jacobian.defined());
-    EXPECT_TRUE(torch::equal(a.valid, b.valid));
-    EXPECT_LT(MaxRelative(a.residuals, b.residuals), 1e-4);
-    EXPECT_LT(MaxRelative(a.weights, b.weights), 1e-4);
-    EXPECT_LT(MaxRelative(a.jacobian_i, b.jacobian_i), 1e-4);
-    EXPECT_LT(MaxRelative(a.jacobian_j, b.jacobian_j), 1e-4);
-    EXPECT_LT(MaxRelative(a.jacobian_disp, b.jacobian_disp), 1e-4);
+    ExpectSameLinearization(a, b);
   }
   DenseBaOptions fast, reference;
   reference.cuda_kernels = false;
