@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# The issue-8 measurements on the GPU machine, in one command (after scripts/gpu_build.sh's setup: the
+# Debian bundle unpacked, see README "Building on the NVIDIA GPU machine"):
+#     bash scripts/gpu_bench.sh [--build-dir build-gpu] [--frames 300]
+# Builds only what it runs, then prints the CUDA test summary and the `key value` lines of
+# hislam_bench_pipeline with all CUDA kernels, with the BA kernel off and with no kernels (one lap, same
+# machine, so the rows compare), the two-lap run with loop closure and mesh metrics, and the field and PGBA
+# benchmarks. Logs go to $OUT (the device tool's folder) or ./gpu-bench-logs.
+set -uo pipefail
+cd "$(dirname "$0")/.."
+build_dir=build-gpu
+frames=300
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --build-dir) build_dir=$2; shift 2 ;;
+    --frames) frames=$2; shift 2 ;;
+    *) echo "unknown argument $1" >&2; exit 2 ;;
+  esac
+done
+logs=${OUT:-gpu-bench-logs}
+mkdir -p "$logs"
+torch_prefix=$(python3 -c 'import torch; print(torch.utils.cmake_prefix_path)')
+cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH="$torch_prefix" \
+  -DCMAKE_CUDA_COMPILER="$(command -v nvcc || echo /usr/local/cuda/bin/nvcc)" \
+  -DHISLAM_WITH_CUDA=ON -DHISLAM_WITH_OPENCV=OFF > "$logs/build.log" 2>&1 || { tail -30 "$logs/build.log"; exit 1; }
+cmake --build "$build_dir" --parallel "$(nproc)" --target hislam_bench_pipeline hislam_bench_field \
+  hislam_bench_pgba tracking_test mapping_test geometry_test >> "$logs/build.log" 2>&1 ||
+  { grep -E "error" -A3 "$logs/build.log" | head -40; exit 1; }
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-4}
+for t in tracking/tracking_test mapping/mapping_test geometry/geometry_test; do
+  "$build_dir/tests/$t" --gtest_filter='*Cuda*:*CUDA*:*Kernel*:*Fused*' --gtest_brief=1 > "$logs/$(basename $t).txt" 2>&1
+  echo "$t rc=$? $(grep -E '^\[  (PASSED|FAILED)' "$logs/$(basename $t).txt" | tr '\n' ' ')"
+done
+bench="$build_dir/tools/bench/hislam_bench_pipeline"
+config=deploy/config/tracker_default.yaml
+printf 'ba_cuda_kernels: false\n' > "$logs/no_ba_kernel.yaml"
+printf 'matcher_cuda_kernels: false\nba_cuda_kernels: false\n' > "$logs/no_kernels.yaml"
+keys='fps|stage_ms|mapping_ms|ate|mesh|gpu_mem|keyframes|frame_ms|loops|pgba'
+run() {
+  local name=$1; shift
+  "$bench" --device cuda "$@" > "$logs/$name.txt" 2>&1
+  echo "--- $name (rc=$?): $*"
+  grep -E "$keys" "$logs/$name.txt"
+}
+run all_kernels --frames "$frames"
+run no_ba_kernel --frames "$frames" --config "$config" --config "$logs/no_ba_kernel.yaml"
+run no_kernels --frames "$frames" --config "$config" --config "$logs/no_kernels.yaml"
+run two_laps --mesh-metrics
+"$build_dir/tools/bench/hislam_bench_field" --device cuda | grep -E "_ms"
+"$build_dir/tools/bench/hislam_bench_pgba" --device cuda | grep -E "_ms "
