@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The issue-8 measurements on the GPU machine, in one command (after scripts/gpu_build.sh's setup: the
-# Debian bundle unpacked, see README "Building on the NVIDIA GPU machine"):
+# The issue-8 measurements on the GPU machine, in one command (with .gpu-bundle/ carried over as for
+# scripts/gpu_build.sh, see README "Building on the NVIDIA GPU machine"):
 #     bash scripts/gpu_bench.sh [--build-dir build-gpu] [--frames 300]
 # Builds only what it runs, then prints the CUDA test summary and the `key value` lines of
 # hislam_bench_pipeline with all CUDA kernels, with the BA kernel off and with no kernels (one lap, same
@@ -17,6 +17,12 @@ while [ $# -gt 0 ]; do
     *) echo "unknown argument $1" >&2; exit 2 ;;
   esac
 done
+if [ -f .gpu-bundle/debian-dev.tgz ]; then
+  tar xzf .gpu-bundle/debian-dev.tgz -C /
+elif [ ! -f /usr/lib/x86_64-linux-gnu/cmake/absl/abslConfig.cmake ]; then
+  echo "no .gpu-bundle/debian-dev.tgz and no Debian development files (see scripts/gpu_build.sh)" >&2
+  exit 1
+fi
 logs=${OUT:-gpu-bench-logs}
 mkdir -p "$logs"
 torch_prefix=$(python3 -c 'import torch; print(torch.utils.cmake_prefix_path)')
