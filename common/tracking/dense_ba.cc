@@ -308,13 +308,17 @@ void Assemble(const Graph& graph, const torch::Tensor& blocks, const torch::Tens
   }
 }
 
+// [J_i, J_j] per pixel [E, P, 2, 12]: the kernel's own tensor when it filled one, else the two joined.
+torch::Tensor EdgeJacobian(const DenseBaLinearization& lin) {
+  return lin.jacobian.defined() ? lin.jacobian : torch::cat({lin.jacobian_i, lin.jacobian_j}, -1);
+}
+
 // Applies T <- Exp(dx) T to the free poses; dx [F * 6] float64 on the host. The retraction runs on the host
 // (Se3d, double) next to the reduced solve: on a GPU the same few dozen poses as tensor ops (Exp, compose,
 // select) cost about fifty kernel launches per iteration, this costs one download and two uploads. Poses with
 // a zero step (e.g. no valid residual) are not written, so they stay bit-identical.
 absl::Status UpdatePoses(const Graph& graph, const torch::Tensor& dx, torch::Tensor* poses) {
-  const torch::Tensor free = IndexTensor(graph.free_poses, poses->device());
-  ASSIGN_OR_RETURN(const std::vector<Se3d> old, lie::Se3FromTensor(poses->index_select(0, free)));
+  ASSIGN_OR_RETURN(const std::vector<Se3d> old, lie::Se3FromTensor(*poses));  // the window's few poses
   const auto d = dx.accessor<double, 1>();
   std::vector<int64_t> moved_index;
   std::vector<Se3d> moved;
@@ -323,7 +327,7 @@ absl::Status UpdatePoses(const Graph& graph, const torch::Tensor& dx, torch::Ten
     for (int k = 0; k < kDof; ++k) delta[k] = d[static_cast<int64_t>(slot) * kDof + k];
     if ((delta.array() == 0.0).all()) continue;
     moved_index.push_back(graph.free_poses[slot]);
-    moved.push_back(Se3d::Exp(delta) * old[slot]);
+    moved.push_back(Se3d::Exp(delta) * old[graph.free_poses[slot]]);
   }
   if (moved.empty()) return absl::OkStatus();
   poses->index_copy_(0, IndexTensor(moved_index, poses->device()),
@@ -384,9 +388,7 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
   for (int iter = 0; iter < options.iterations; ++iter) {
     const DenseBaLinearization lin = Linearize(problem, options, state->poses, state->disps, true);
     if (iter == 0) local.initial_cost = Cost(lin);
-    const torch::Tensor jac = lin.jacobian.defined()
-                                  ? lin.jacobian
-                                  : torch::cat({lin.jacobian_i, lin.jacobian_j}, -1);  // [E, P, 2, 12]
+    const torch::Tensor jac = EdgeJacobian(lin);  // [E, P, 2, 12]
     const torch::Tensor wjac = jac * lin.weights.unsqueeze(-1);
     const torch::Tensor blocks =
         torch::matmul(wjac.reshape({e, 2 * p, kEdgeDof}).transpose(1, 2), jac.reshape({e, 2 * p, kEdgeDof}));
@@ -488,8 +490,7 @@ absl::Status RunPoseOnlyBa(const DenseBaProblem& problem, const std::vector<int6
   for (int iter = 0; iter < options.iterations; ++iter) {
     const DenseBaLinearization lin = Linearize(problem, options, state->poses, state->disps, true);
     if (iter == 0) local.initial_cost = Cost(lin);
-    const torch::Tensor jac =
-        lin.jacobian.defined() ? lin.jacobian : torch::cat({lin.jacobian_i, lin.jacobian_j}, -1);
+    const torch::Tensor jac = EdgeJacobian(lin);
     const torch::Tensor wjac = jac * lin.weights.unsqueeze(-1);
     const torch::Tensor blocks =
         torch::matmul(wjac.reshape({e, 2 * p, kEdgeDof}).transpose(1, 2), jac.reshape({e, 2 * p, kEdgeDof}));
