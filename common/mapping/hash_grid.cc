@@ -1,6 +1,7 @@
 #include "common/mapping/hash_grid.h"
 
 #include <ATen/ATen.h>
+#include <ATen/CPUGeneratorImpl.h>
 #include <c10/util/Exception.h>
 
 #include <algorithm>
@@ -260,6 +261,24 @@ absl::StatusOr<std::shared_ptr<HashGrid>> HashGrid::Create(const HashGridOptions
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("HashGrid::Create: ", e.what_without_backtrace()));
   }
+}
+
+std::shared_ptr<HashGrid> HashGrid::Clone() const {
+  // The constructor's random table is overwritten below, so any seed does; a generator of its own keeps
+  // torch's global one untouched.
+  std::shared_ptr<HashGrid> copy(new HashGrid(options_, box_, at::detail::createCPUGenerator(0)));
+  // A grown grid keeps the normalisation of its creation box, which the constructor derived from box_.
+  copy->origin_ = origin_;
+  copy->max_extent_m_ = max_extent_m_;
+  copy->levels_ = levels_;
+  copy->to(table_.device());
+  at::NoGradGuard no_grad;
+  copy->table_.copy_(table_);
+  copy->resolutions_.copy_(resolutions_);
+  copy->box_min_.copy_(box_min_);
+  copy->unit_min_.copy_(unit_min_);
+  copy->unit_max_.copy_(unit_max_);
+  return copy;
 }
 
 torch::Tensor HashGrid::Normalize(const torch::Tensor& points, torch::Tensor* inside) const {

@@ -133,6 +133,11 @@ class HashGrid : public torch::nn::Module {
   // "Growing" above). InvalidArgument for an invalid or smaller box.
   absl::Status GrowBox(const AxisAlignedBox& box);
 
+  // A deep copy on the same device: the same options, box and normalisation, the table's current values,
+  // no autograd history and no tensor shared with this grid (training one leaves the other as it was).
+  // Throws c10::Error when the device is out of memory.
+  std::shared_ptr<HashGrid> Clone() const;
+
   // World points -> isotropically normalised coordinates clamped to the box ([N, 3], see the file comment);
   // `inside` (if not null) gets the [N] bool mask of points in the box.
   torch::Tensor Normalize(const torch::Tensor& points, torch::Tensor* inside = nullptr) const;

@@ -63,6 +63,42 @@ absl::StatusOr<std::shared_ptr<NeuralField>> NeuralField::Create(const NeuralFie
   return field;
 }
 
+namespace {
+
+// Copies every parameter and buffer of `from` into the same-named one of `to` (same structure).
+void CopyModuleTensors(const torch::nn::Module& from, torch::nn::Module* to) {
+  at::NoGradGuard no_grad;
+  const auto parameters = from.named_parameters();
+  for (auto& item : to->named_parameters()) item.value().copy_(parameters[item.key()]);
+  const auto buffers = from.named_buffers();
+  for (auto& item : to->named_buffers()) item.value().copy_(buffers[item.key()]);
+}
+
+}  // namespace
+
+absl::StatusOr<std::shared_ptr<NeuralField>> NeuralField::Clone() const {
+  try {
+    std::shared_ptr<NeuralField> copy(new NeuralField(options_));
+    copy->hash_grid_ = hash_grid_->Clone();
+    // Fresh networks of the same shape (their initial weights are overwritten, so any seed does).
+    const at::Generator generator = at::detail::createCPUGenerator(0);
+    const int64_t pe_dim = options_.positional_encoding.OutputDim();
+    ASSIGN_OR_RETURN(copy->sdf_network_,
+                     SdfNetwork::Create(options_.sdf, pe_dim + hash_grid_->output_dim(), generator));
+    ASSIGN_OR_RETURN(copy->colour_network_,
+                     ColourNetwork::Create(options_.colour, pe_dim + options_.sdf.feature_dim, generator));
+    copy->register_module("hash_grid", copy->hash_grid_);
+    copy->register_module("sdf_network", copy->sdf_network_);
+    copy->register_module("colour_network", copy->colour_network_);
+    copy->to(device());
+    CopyModuleTensors(*sdf_network_, copy->sdf_network_.get());
+    CopyModuleTensors(*colour_network_, copy->colour_network_.get());
+    return copy;
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("NeuralField::Clone: ", e.what_without_backtrace()));
+  }
+}
+
 absl::Status NeuralField::CheckPoints(const torch::Tensor& points, bool same_device) const {
   if (!points.defined() || points.dim() != 2 || points.size(1) != 3) {
     return absl::InvalidArgumentError("NeuralField: points must be a defined [N, 3] tensor");

@@ -71,6 +71,11 @@ class NeuralField : public torch::nn::Module {
   absl::StatusOr<torch::Tensor> QuerySdf(const torch::Tensor& points) const;
   absl::StatusOr<torch::Tensor> QueryColour(const torch::Tensor& points) const;
 
+  // A deep copy on the same device (HashGrid::Clone, the networks' weights copied): a fixed field to read
+  // while this one trains on, e.g. for meshing outside a map's lock. Internal when the copy fails (out of
+  // device memory).
+  absl::StatusOr<std::shared_ptr<NeuralField>> Clone() const;
+
   const std::shared_ptr<HashGrid>& hash_grid() const { return hash_grid_; }
   const std::shared_ptr<SdfNetwork>& sdf_network() const { return sdf_network_; }
   const std::shared_ptr<ColourNetwork>& colour_network() const { return colour_network_; }

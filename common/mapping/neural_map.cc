@@ -530,18 +530,56 @@ absl::StatusOr<MapIterationSummary> NeuralMap::RunPendingIterations(int max_iter
   return summary;
 }
 
-absl::StatusOr<TriangleMesh> NeuralMap::ExtractMesh() const {
+absl::StatusOr<MeshSnapshot> NeuralMap::Snapshot(bool copy_field) const {
   if (keyframes_.empty() || field_ == nullptr)
-    return absl::FailedPreconditionError("NeuralMap::ExtractMesh: no keyframes");
-  const AxisAlignedBox box = field_->hash_grid()->box();
+    return absl::FailedPreconditionError("NeuralMap: no keyframes to mesh");
+  MeshSnapshot snapshot;
+  if (copy_field) {
+    ASSIGN_OR_RETURN(snapshot.field, field_->Clone());
+  } else {
+    snapshot.field = field_;
+  }
+  snapshot.observed = observed_;
+  snapshot.calibration = calibration_;
+  snapshot.meshing = options_.meshing;
+  snapshot.culling = options_.culling;
+  snapshot.cull_mesh = options_.cull_mesh;
+  if (options_.cull_mesh) {
+    try {
+      for (const auto& [id, entry] : keyframes_) {
+        const torch::Tensor d = entry.depth.to(torch::kCPU).contiguous();
+        DepthImage image(static_cast<int>(d.size(1)), static_cast<int>(d.size(0)));
+        std::copy(d.data_ptr<float>(), d.data_ptr<float>() + d.numel(), image.meters.begin());
+        snapshot.keyframe_poses.push_back(entry.world_from_camera);
+        snapshot.keyframe_depths.push_back(std::move(image));
+      }
+    } catch (const c10::Error& e) {
+      return absl::InternalError(absl::StrCat("NeuralMap: keyframe depths: ", e.what_without_backtrace()));
+    }
+  }
+  return snapshot;
+}
+
+absl::StatusOr<MeshSnapshot> NeuralMap::SnapshotForMeshing() const { return Snapshot(/*copy_field=*/true); }
+
+absl::StatusOr<TriangleMesh> NeuralMap::ExtractMesh() const {
+  ASSIGN_OR_RETURN(const MeshSnapshot snapshot, Snapshot(/*copy_field=*/false));
+  return hislam::ExtractMesh(snapshot);
+}
+
+absl::StatusOr<TriangleMesh> ExtractMesh(const MeshSnapshot& snapshot) {
+  if (snapshot.field == nullptr)
+    return absl::FailedPreconditionError("ExtractMesh: the snapshot has no field");
+  const NeuralField& field = *snapshot.field;
+  const AxisAlignedBox box = field.hash_grid()->box();
   // The observed bounds are depth quantiles: the floor and the walls lie on their faces. Marching cubes needs
   // grid vertices on both sides of a surface, so the grid reaches two voxels beyond them (inside the field's
   // box). (Meshing the bare bounds cut the floor open wherever its SDF at the bottom grid layer came out
   // slightly positive.) Not more: beyond the quantiles lie the outliers of noisy tracker depths.
-  const Eigen::Vector3d margin = Eigen::Vector3d::Constant(2.0 * options_.meshing.voxel_size);
-  Eigen::AlignedBox3d bounds((observed_.min() - margin).cwiseMax(box.min),
-                             (observed_.max() + margin).cwiseMin(box.max));
-  if (bounds.isEmpty()) return absl::FailedPreconditionError("NeuralMap::ExtractMesh: empty bounds");
+  const Eigen::Vector3d margin = Eigen::Vector3d::Constant(2.0 * snapshot.meshing.voxel_size);
+  Eigen::AlignedBox3d bounds((snapshot.observed.min() - margin).cwiseMax(box.min),
+                             (snapshot.observed.max() + margin).cwiseMin(box.max));
+  if (bounds.isEmpty()) return absl::FailedPreconditionError("ExtractMesh: empty bounds");
   const Eigen::AlignedBox3f bounds_f(bounds.min().cast<float>(), bounds.max().cast<float>());
   auto to_tensor = [](const std::vector<Eigen::Vector3f>& points) {
     torch::Tensor t = torch::empty({static_cast<int64_t>(points.size()), 3}, torch::kFloat32);
@@ -554,14 +592,14 @@ absl::StatusOr<TriangleMesh> NeuralMap::ExtractMesh() const {
     return t;
   };
   const SdfFunction sdf_fn = [&](const std::vector<Eigen::Vector3f>& points, std::vector<float>* sdf) {
-    ASSIGN_OR_RETURN(torch::Tensor values, field_->QuerySdf(to_tensor(points)));
+    ASSIGN_OR_RETURN(torch::Tensor values, field.QuerySdf(to_tensor(points)));
     values = values.to(torch::kCPU, torch::kFloat32).contiguous();
     sdf->assign(values.data_ptr<float>(), values.data_ptr<float>() + values.numel());
     return absl::OkStatus();
   };
   const ColorFunction colour_fn = [&](const std::vector<Eigen::Vector3f>& points,
                                       std::vector<Eigen::Vector3f>* rgb) {
-    ASSIGN_OR_RETURN(torch::Tensor values, field_->QueryColour(to_tensor(points)));
+    ASSIGN_OR_RETURN(torch::Tensor values, field.QueryColour(to_tensor(points)));
     values = values.to(torch::kCPU, torch::kFloat32).contiguous();
     const float* v = values.data_ptr<float>();
     rgb->resize(points.size());
@@ -569,20 +607,12 @@ absl::StatusOr<TriangleMesh> NeuralMap::ExtractMesh() const {
       (*rgb)[i] = Eigen::Vector3f(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
     return absl::OkStatus();
   };
-  ASSIGN_OR_RETURN(TriangleMesh mesh, ExtractMeshChunked(bounds_f, sdf_fn, options_.meshing, colour_fn));
-  if (options_.cull_mesh && !mesh.faces.empty()) {
-    std::vector<DepthImage> depths;
-    depths.reserve(keyframes_.size());
+  ASSIGN_OR_RETURN(TriangleMesh mesh, ExtractMeshChunked(bounds_f, sdf_fn, snapshot.meshing, colour_fn));
+  if (snapshot.cull_mesh && !mesh.faces.empty()) {
     std::vector<CullingKeyframe> culling;
-    for (const auto& [id, entry] : keyframes_) {
-      const torch::Tensor d = entry.depth.to(torch::kCPU).contiguous();
-      DepthImage image(static_cast<int>(d.size(1)), static_cast<int>(d.size(0)));
-      std::copy(d.data_ptr<float>(), d.data_ptr<float>() + d.numel(), image.meters.begin());
-      depths.push_back(std::move(image));
-    }
-    size_t index = 0;
-    for (const auto& [id, entry] : keyframes_) culling.push_back({entry.world_from_camera, &depths[index++]});
-    ASSIGN_OR_RETURN(mesh, CullMesh(mesh, culling, calibration_, options_.culling));
+    for (size_t k = 0; k < snapshot.keyframe_depths.size(); ++k)
+      culling.push_back({snapshot.keyframe_poses[k], &snapshot.keyframe_depths[k]});
+    ASSIGN_OR_RETURN(mesh, CullMesh(mesh, culling, snapshot.calibration, snapshot.culling));
   }
   ComputeVertexNormals(&mesh);
   return mesh;

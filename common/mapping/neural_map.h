@@ -149,6 +149,25 @@ struct NeuralMapStats {
   double optimize_ms = 0.0;
 };
 
+// What extracting a mesh reads of a map, copied out of it: the field (deep-copied by
+// NeuralMap::SnapshotForMeshing, so that the map may train on), the observed bounds and the keyframes' poses
+// and depths on the host for culling. Taking one costs a copy of the field (milliseconds); meshing it costs
+// seconds, which is why the mapper service meshes a snapshot outside its map's lock.
+struct MeshSnapshot {
+  std::shared_ptr<const NeuralField> field;
+  Eigen::AlignedBox3d observed;
+  std::vector<Se3d> keyframe_poses;  // world_from_camera, one per depth
+  std::vector<DepthImage> keyframe_depths;
+  CameraCalibration calibration;
+  ChunkedMeshingOptions meshing;
+  MeshCullingOptions culling;
+  bool cull_mesh = true;
+};
+
+// The culled mesh of a snapshot, as NeuralMap::ExtractMesh. FailedPrecondition for a snapshot without a
+// field or with empty bounds; errors of meshing and culling are passed on.
+absl::StatusOr<TriangleMesh> ExtractMesh(const MeshSnapshot& snapshot);
+
 class NeuralMap {
  public:
   // calibration: of the keyframe images (no distortion). InvalidArgument for bad options or calibration.
@@ -176,6 +195,9 @@ class NeuralMap {
   // The culled mesh (see the file comment) with vertex colours and normals. FailedPrecondition without
   // keyframes; errors of meshing and culling are passed on.
   absl::StatusOr<TriangleMesh> ExtractMesh() const;
+  // A snapshot for ExtractMesh(const MeshSnapshot&) with a copy of the field (NeuralField::Clone).
+  // FailedPrecondition without keyframes.
+  absl::StatusOr<MeshSnapshot> SnapshotForMeshing() const;
 
   // Depth rendered at a pose, metres of the map, on the calibration's grid subsampled by `stride` (pixel
   // centres x = stride * i + (stride - 1) / 2): the first zero crossing of the SDF along the ray, found with
@@ -226,6 +248,8 @@ class NeuralMap {
   void Restack();
   void RestackPoses();
   absl::StatusOr<MapIterationSummary> OptimizeImpl(int iterations);
+  // copy_field: clone the field (a snapshot to mesh later) or share it (to mesh now).
+  absl::StatusOr<MeshSnapshot> Snapshot(bool copy_field) const;
 
   NeuralMapOptions options_;
   CameraCalibration calibration_;

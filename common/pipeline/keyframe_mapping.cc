@@ -284,6 +284,11 @@ absl::StatusOr<TriangleMesh> KeyframeMapping::ExtractMesh() const {
   return map_->ExtractMesh();
 }
 
+absl::StatusOr<MeshSnapshot> KeyframeMapping::SnapshotForMeshing() const {
+  if (map_->num_keyframes() == 0) return absl::FailedPreconditionError("mapping: no keyframe was mapped");
+  return map_->SnapshotForMeshing();
+}
+
 absl::StatusOr<TriangleMesh> KeyframeMapping::FinishStates(const std::vector<KeyframeState>* states,
                                                            KeyframeMappingSummary* summary) {
   if (states != nullptr && needs_tracker()) {

@@ -105,6 +105,9 @@ class KeyframeMapping {
                                             KeyframeMappingSummary* summary);
   // The current map as a mesh (no final iterations), for a mesh pulled while the sequence goes on.
   absl::StatusOr<TriangleMesh> ExtractMesh() const;
+  // The same in two steps (NeuralMap::SnapshotForMeshing, then hislam::ExtractMesh(snapshot)), so that the
+  // mesh can be extracted while mapping goes on.
+  absl::StatusOr<MeshSnapshot> SnapshotForMeshing() const;
   // Ground-truth mode: the frame with its ground truth (required).
   absl::Status OnGroundTruthFrame(int64_t timestamp_ns, const RgbImage& image, const DepthImage& depth,
                                   const Se3d& world_from_camera);

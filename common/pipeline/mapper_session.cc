@@ -15,6 +15,18 @@
 
 namespace hislam {
 
+namespace {
+
+// Map units back to the tracker's world: the map scaled the tracker's world by `scale` about its origin.
+TriangleMesh ToTrackerFrame(TriangleMesh mesh, std::optional<double> scale) {
+  if (!scale.has_value() || *scale == 1.0) return mesh;
+  const float inverse = static_cast<float>(1.0 / *scale);
+  for (Eigen::Vector3f& v : mesh.vertices) v *= inverse;
+  return mesh;
+}
+
+}  // namespace
+
 struct MapperSession::State {
   CameraCalibration calibration;
   std::unique_ptr<KeyframeMapping> mapping;
@@ -42,13 +54,8 @@ struct MapperSession::State {
     return absl::OkStatus();
   }
 
-  // Map units back to the tracker's world: the map scaled the tracker's world by s about its origin.
   TriangleMesh ToTrackerFrame(TriangleMesh mesh) const {
-    const std::optional<double> scale = mapping->map_units_per_tracker_unit();
-    if (!scale.has_value() || *scale == 1.0) return mesh;
-    const float inverse = static_cast<float>(1.0 / *scale);
-    for (Eigen::Vector3f& v : mesh.vertices) v *= inverse;
-    return mesh;
+    return hislam::ToTrackerFrame(std::move(mesh), mapping->map_units_per_tracker_unit());
   }
 };
 
@@ -126,17 +133,54 @@ bool MapperSession::finished() const { return state_->finished; }
 int64_t MapperSession::version() const { return state_->version; }
 
 absl::StatusOr<TriangleMesh> MapperSession::Mesh() {
+  ASSIGN_OR_RETURN(MeshJob job, PrepareMesh());
+  if (job.mesh.has_value()) return *std::move(job.mesh);
+  ASSIGN_OR_RETURN(TriangleMesh mesh, job.extract());
+  CacheMesh(job.version, mesh);
+  return mesh;
+}
+
+absl::StatusOr<MapperSession::MeshJob> MapperSession::PrepareMesh() {
   State& s = *state_;
-  if (s.final_mesh.has_value()) return *s.final_mesh;
-  if (s.cached.has_value() && s.cached->first == s.version) return s.cached->second;
+  MeshJob job;
+  job.version = s.version;
+  if (s.final_mesh.has_value()) {
+    job.mesh = *s.final_mesh;
+    return job;
+  }
+  if (s.cached.has_value() && s.cached->first == s.version) {
+    job.mesh = s.cached->second;
+    return job;
+  }
+  std::shared_ptr<const MeshSnapshot> snapshot;
   try {
     const std::optional<c10::StreamGuard> guard = s.UseStream();
-    ASSIGN_OR_RETURN(TriangleMesh mesh, s.mapping->ExtractMesh());
-    s.cached = std::make_pair(s.version, s.ToTrackerFrame(std::move(mesh)));
+    ASSIGN_OR_RETURN(MeshSnapshot copied, s.mapping->SnapshotForMeshing());
+    snapshot = std::make_shared<const MeshSnapshot>(std::move(copied));
   } catch (const c10::Error& e) {
-    return absl::InternalError(absl::StrCat("MapperSession::Mesh: ", e.what_without_backtrace()));
+    return absl::InternalError(absl::StrCat("MapperSession::PrepareMesh: ", e.what_without_backtrace()));
   }
-  return s.cached->second;
+  // The scale is read now: a global update may change it before the job runs.
+  const std::optional<double> scale = s.mapping->map_units_per_tracker_unit();
+  const std::optional<c10::Stream> stream = s.stream;
+  job.extract = [snapshot, scale, stream]() -> absl::StatusOr<TriangleMesh> {
+    try {
+      // The copy was queued on the session's stream; meshing on the same stream reads it after it is done.
+      std::optional<c10::StreamGuard> guard;
+      if (stream.has_value()) guard.emplace(*stream);
+      ASSIGN_OR_RETURN(TriangleMesh mesh, ExtractMesh(*snapshot));
+      return ToTrackerFrame(std::move(mesh), scale);
+    } catch (const c10::Error& e) {
+      return absl::InternalError(absl::StrCat("MapperSession::Mesh: ", e.what_without_backtrace()));
+    }
+  };
+  return job;
+}
+
+void MapperSession::CacheMesh(int64_t version, const TriangleMesh& mesh) {
+  State& s = *state_;
+  if (s.cached.has_value() && s.cached->first >= version) return;
+  s.cached = std::make_pair(version, mesh);
 }
 
 MapperSessionStats MapperSession::stats() const {

@@ -8,7 +8,9 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -60,6 +62,19 @@ class MapperSession {
   // The mesh of the current map in the tracker's world frame, cached per version. FailedPrecondition
   // before the first keyframe was mapped.
   absl::StatusOr<TriangleMesh> Mesh();
+
+  // Mesh() in two steps, for a caller that serialises its calls with a lock (the mapper service) and should
+  // not hold it for the seconds that meshing takes. PrepareMesh() is quick (a copy of the field, or the
+  // cached or final mesh) and is called under the lock; the job's `extract` may then run without the lock,
+  // while the session maps on; CacheMesh() (under the lock again) keeps its result for later calls.
+  struct MeshJob {
+    int64_t version = 0;                                    // of the map the mesh shows
+    std::optional<TriangleMesh> mesh;                       // ready: cached, or the final mesh
+    std::function<absl::StatusOr<TriangleMesh>()> extract;  // otherwise: extracts the prepared copy
+  };
+  absl::StatusOr<MeshJob> PrepareMesh();
+  // Keeps `mesh` as the cached mesh of `version` unless a newer one is cached.
+  void CacheMesh(int64_t version, const TriangleMesh& mesh);
   MapperSessionStats stats() const;
 
  private:

@@ -225,19 +225,28 @@ grpc::Status MapperService::GetMesh(grpc::ServerContext* context, const v1::Mapp
   if (grpc::Status s = CheckToken(*context, options_.token); !s.ok()) return s;
   std::shared_ptr<Map> map = Find(request->session_id());
   if (map == nullptr) return grpc::Status(grpc::StatusCode::NOT_FOUND, "GetMesh: unknown session");
-  std::vector<v1::MeshChunk> chunks;
+  // Only the copy of the field is taken under the map's lock; the seconds of meshing run without it, so the
+  // tracker's map updates of this session go on meanwhile.
+  MapperSession::MeshJob job;
   {
     std::lock_guard<std::mutex> lock(map->mutex);
-    const int64_t version = map->session->version();
-    if (request->has_newer_than() && version <= request->newer_than()) return grpc::Status::OK;
-    absl::StatusOr<TriangleMesh> mesh = map->session->Mesh();
-    if (!mesh.ok()) return ToGrpcStatus(mesh.status());
-    absl::StatusOr<std::vector<v1::MeshChunk>> split =
-        wire::SplitMesh(*mesh, options_.mesh_chunk_bytes, version);
-    if (!split.ok()) return ToGrpcStatus(split.status());
-    chunks = *std::move(split);
+    if (request->has_newer_than() && map->session->version() <= request->newer_than())
+      return grpc::Status::OK;
+    absl::StatusOr<MapperSession::MeshJob> prepared = map->session->PrepareMesh();
+    if (!prepared.ok()) return ToGrpcStatus(prepared.status());
+    job = *std::move(prepared);
   }
-  for (const v1::MeshChunk& chunk : chunks) {
+  if (!job.mesh.has_value()) {
+    absl::StatusOr<TriangleMesh> extracted = job.extract();
+    if (!extracted.ok()) return ToGrpcStatus(extracted.status());
+    job.mesh = *std::move(extracted);
+    std::lock_guard<std::mutex> lock(map->mutex);
+    map->session->CacheMesh(job.version, *job.mesh);
+  }
+  absl::StatusOr<std::vector<v1::MeshChunk>> chunks =
+      wire::SplitMesh(*job.mesh, options_.mesh_chunk_bytes, job.version);
+  if (!chunks.ok()) return ToGrpcStatus(chunks.status());
+  for (const v1::MeshChunk& chunk : *chunks) {
     if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
   }
   return grpc::Status::OK;

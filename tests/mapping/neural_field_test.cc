@@ -119,6 +119,42 @@ TEST_P(NeuralFieldTest, ChunkedQueriesMatchTheFullQuery) {
   EXPECT_LT((*rgb - full->rgb.detach().cpu()).abs().max().item<float>(), 1e-5f);
 }
 
+TEST_P(NeuralFieldTest, CloneIsADeepCopyOfAGrownField) {
+  NeuralFieldOptions options = SmallFieldOptions();
+  options.hash_grid.min_extent_m = 2.0;  // the normalisation's origin is not the box's corner
+  auto field = NeuralField::Create(options, UnitBox(), device());
+  ASSERT_TRUE(field.ok()) << field.status();
+  AxisAlignedBox grown = UnitBox();
+  grown.max.x() = 1.5;
+  ASSERT_TRUE((*field)->hash_grid()->GrowBox(grown).ok());
+  {
+    torch::NoGradGuard no_grad;
+    for (auto& p : (*field)->parameters()) p.add_(torch::randn_like(p) * 0.1);
+  }
+  // Points in the first box and in the grown part.
+  const torch::Tensor points =
+      torch::rand({64, 3}, Floats()) * torch::tensor({2.0f, 1.0f, 1.0f}, Floats()) - 0.5;
+  auto copy = (*field)->Clone();
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  EXPECT_EQ((*copy)->device(), (*field)->device());
+  EXPECT_EQ((*copy)->hash_grid()->box().max.x(), 1.5);
+  EXPECT_DOUBLE_EQ((*copy)->hash_grid()->max_extent_m(), 2.0);
+  auto sdf = (*field)->QuerySdf(points), copied_sdf = (*copy)->QuerySdf(points);
+  auto rgb = (*field)->QueryColour(points), copied_rgb = (*copy)->QueryColour(points);
+  ASSERT_TRUE(sdf.ok() && copied_sdf.ok() && rgb.ok() && copied_rgb.ok());
+  EXPECT_TRUE(torch::equal(*sdf, *copied_sdf));
+  EXPECT_TRUE(torch::equal(*rgb, *copied_rgb));
+  // Training the original on leaves the copy as it was.
+  {
+    torch::NoGradGuard no_grad;
+    for (auto& p : (*field)->parameters()) p.add_(torch::randn_like(p) * 0.1);
+  }
+  auto copied_again = (*copy)->QuerySdf(points), changed = (*field)->QuerySdf(points);
+  ASSERT_TRUE(copied_again.ok() && changed.ok());
+  EXPECT_TRUE(torch::equal(*copied_sdf, *copied_again));
+  EXPECT_GT((*changed - *copied_again).abs().max().item<float>(), 1e-4f);
+}
+
 TEST_P(NeuralFieldTest, NormalLossBackpropagatesThroughTheSdfGradient) {
   auto field = NeuralField::Create(SmallFieldOptions(), UnitBox(), device());
   ASSERT_TRUE(field.ok()) << field.status();

@@ -188,6 +188,37 @@ TEST(NeuralMapTest, IsReproducibleForAGivenSeedOnTheCpu) {
   EXPECT_GT((a - other).abs().max().item<float>(), 1e-4);
 }
 
+TEST(NeuralMapTest, SnapshotMeshesTheMapAsItWasWhenTaken) {
+  torch::manual_seed(13);
+  const CameraCalibration c = SmallCamera();
+  NeuralMapOptions options = SmallOptions();
+  options.sampling.far_m = 3.0;
+  options.meshing.voxel_size = 0.05f;
+  auto map = NeuralMap::Create(options, c);
+  ASSERT_TRUE(map.ok()) << map.status();
+  EXPECT_EQ((*map)->SnapshotForMeshing().status().code(), absl::StatusCode::kFailedPrecondition);
+  ASSERT_TRUE((*map)->UpsertKeyframe(PlaneKeyframe(0, c, 1.5)).ok());
+  ASSERT_TRUE((*map)->Optimize(60).ok());
+  auto now = (*map)->ExtractMesh();
+  ASSERT_TRUE(now.ok()) << now.status();
+  ASSERT_GT(now->faces.size(), 100u);
+  auto snapshot = (*map)->SnapshotForMeshing();
+  ASSERT_TRUE(snapshot.ok()) << snapshot.status();
+  // The map trains on and gets a keyframe more; the snapshot still meshes the map of its time.
+  ASSERT_TRUE(
+      (*map)->UpsertKeyframe(PlaneKeyframe(1, c, 1.4, Se3d(So3d(), Eigen::Vector3d(0.2, 0.0, 0.0)))).ok());
+  ASSERT_TRUE((*map)->Optimize(20).ok());
+  auto from_snapshot = ExtractMesh(*snapshot);
+  ASSERT_TRUE(from_snapshot.ok()) << from_snapshot.status();
+  ASSERT_EQ(from_snapshot->vertices.size(), now->vertices.size());
+  ASSERT_EQ(from_snapshot->faces.size(), now->faces.size());
+  for (size_t v = 0; v < now->vertices.size(); ++v)
+    ASSERT_EQ(from_snapshot->vertices[v], now->vertices[v]) << v;
+  auto later = (*map)->ExtractMesh();
+  ASSERT_TRUE(later.ok()) << later.status();
+  EXPECT_FALSE(later->vertices == now->vertices);  // the check can fail: the map did change
+}
+
 // Ground-truth poses and depths of a generated room: the culled mesh lies on the true surfaces and covers
 // most of what the keyframes saw. (Looser than the 2 cm: a small CPU-sized field, 96 x 72 images.)
 TEST(NeuralMapTest, ReconstructsGeneratedRoomFromGroundTruth) {

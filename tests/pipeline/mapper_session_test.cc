@@ -1,0 +1,87 @@
+// MapperSession's two-step mesh (PrepareMesh / extract / CacheMesh), which the mapper service uses to mesh
+// outside its map's lock: versions and the cache.
+#include "common/pipeline/mapper_session.h"
+
+#include <gtest/gtest.h>
+
+#include "common/synth/sequence.h"
+
+namespace hislam {
+namespace {
+
+// A keyframe state from a generated frame: ground-truth pose, inverse depth sampled at the depth grid's
+// pixel centres.
+KeyframeState StateFromFrame(const SynthFrame& frame, const CameraCalibration& calibration, int64_t id) {
+  KeyframeState state;
+  state.id = id;
+  state.timestamp_ns = frame.timestamp_ns;
+  state.world_from_camera = frame.world_from_camera;
+  state.calibration = calibration;
+  state.depth_width = calibration.width / kKeyframeDepthDownsampling;
+  state.depth_height = calibration.height / kKeyframeDepthDownsampling;
+  for (int y = 0; y < state.depth_height; ++y) {
+    for (int x = 0; x < state.depth_width; ++x) {
+      const float depth = frame.depth.at(x * kKeyframeDepthDownsampling + kKeyframeDepthDownsampling / 2,
+                                         y * kKeyframeDepthDownsampling + kKeyframeDepthDownsampling / 2);
+      state.inverse_depth.push_back(depth > 0.0f ? 1.0f / depth : 0.0f);
+      state.depth_variance.push_back(1.0f);
+    }
+  }
+  state.image = frame.rgb;
+  return state;
+}
+
+TEST(MapperSessionTest, PreparedMeshShowsTheVersionItWasPreparedAtWhileTheMapGoesOn) {
+  SynthOptions synth;
+  synth.seed = 2;
+  synth.num_frames = 60;
+  synth.camera.width = 160;
+  synth.camera.height = 120;
+  auto sequence = SyntheticSequence::Create(synth);
+  ASSERT_TRUE(sequence.ok()) << sequence.status();
+  const CameraCalibration& calibration = (*sequence)->calibration();
+  MapperSessionOptions options;
+  options.config_paths = {std::string(HISLAM_SOURCE_DIR) + "/deploy/config/demo_cpu.yaml"};
+  auto session = MapperSession::Create(options, calibration);
+  ASSERT_TRUE(session.ok()) << session.status();
+  EXPECT_EQ((*session)->PrepareMesh().status().code(), absl::StatusCode::kFailedPrecondition);
+
+  std::vector<KeyframeState> states;
+  for (const int index : {0, 20}) {
+    auto frame = (*sequence)->RenderFrame(index);
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    states.push_back(StateFromFrame(*frame, calibration, static_cast<int64_t>(states.size())));
+  }
+  ASSERT_TRUE((*session)->OnKeyframes({states[0]}).ok());
+  ASSERT_EQ((*session)->version(), 1);
+  auto job = (*session)->PrepareMesh();
+  ASSERT_TRUE(job.ok()) << job.status();
+  EXPECT_EQ(job->version, 1);
+  ASSERT_FALSE(job->mesh.has_value());
+  ASSERT_TRUE(job->extract);
+
+  // The map goes on before the prepared mesh is extracted.
+  ASSERT_TRUE((*session)->OnKeyframes(states).ok());
+  ASSERT_EQ((*session)->version(), 2);
+  auto first = job->extract();
+  ASSERT_TRUE(first.ok()) << first.status();
+  ASSERT_GT(first->faces.size(), 0u);
+  (*session)->CacheMesh(job->version, *first);
+
+  // The cache holds version 1, the map is at 2: the next mesh is extracted anew and differs.
+  auto second = (*session)->Mesh();
+  ASSERT_TRUE(second.ok()) << second.status();
+  EXPECT_FALSE(second->vertices == first->vertices);
+  auto cached = (*session)->PrepareMesh();
+  ASSERT_TRUE(cached.ok() && cached->mesh.has_value());
+  EXPECT_EQ(cached->version, 2);
+  EXPECT_TRUE(cached->mesh->vertices == second->vertices);
+  // A late result of an older version does not replace the newer cache.
+  (*session)->CacheMesh(1, *first);
+  auto still = (*session)->PrepareMesh();
+  ASSERT_TRUE(still.ok() && still->mesh.has_value());
+  EXPECT_TRUE(still->mesh->vertices == second->vertices);
+}
+
+}  // namespace
+}  // namespace hislam
