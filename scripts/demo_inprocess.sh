@@ -8,8 +8,12 @@
 # minutes on two CPU cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/install_deps.sh
-bash scripts/build.sh
+# HISLAM_SKIP_SETUP=1 with HISLAM_BUILD_DIR: use a build made elsewhere (the GPU machine's
+# scripts/gpu_build.sh, which has no package manager to install from) instead of installing and building.
+if [ "${HISLAM_SKIP_SETUP:-0}" != 1 ]; then
+  bash scripts/install_deps.sh
+  bash scripts/build.sh
+fi
 build_dir=${HISLAM_BUILD_DIR:-build}
 out=${HISLAM_DEMO_OUT:-out/demo}
 mkdir -p "$out"
