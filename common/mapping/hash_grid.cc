@@ -10,6 +10,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "common/mapping/hash_grid_kernels.h"
 
 namespace hislam {
 namespace {
@@ -307,6 +308,11 @@ absl::Status HashGrid::GrowBox(const AxisAlignedBox& box) {
 }
 
 torch::Tensor HashGrid::EncodeNormalized(const torch::Tensor& unit_points) const {
+  if (FusedHashGridApplies(unit_points, table_, options_)) {
+    std::vector<int64_t> resolutions;
+    for (const HashGridLevel& level : levels_) resolutions.push_back(level.resolution);
+    return FusedHashGridEncode(unit_points, table_, resolutions);
+  }
   return HashGridEncode(unit_points, table_, resolutions_);
 }
 

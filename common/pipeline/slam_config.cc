@@ -75,6 +75,7 @@ absl::Status LoadMapperConfig(const std::string& path, const YAML::Node& node,
       {"base_resolution", [&](const YAML::Node& v) { m.field.hash_grid.base_resolution = v.as<int64_t>(); }},
       {"finest_cell_size_m",
        [&](const YAML::Node& v) { m.field.hash_grid.finest_cell_size_m = v.as<double>(); }},
+      {"hash_grid_cuda_kernels", [&](const YAML::Node& v) { m.field.hash_grid.cuda_kernels = v.as<bool>(); }},
       {"truncation_m",
        [&](const YAML::Node& v) {
          m.losses.truncation_m = v.as<double>();

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/mapping/hash_grid_kernels.h"
 #include "tests/mapping/mapping_test_util.h"
 
 namespace hislam {
@@ -233,6 +234,90 @@ TEST_P(HashGridTest, DoubleBackwardReachesTheTable) {
     }
   }
   EXPECT_EQ(checked, 16);
+}
+
+// |a - b| within a tolerance relative to b's scale (the point gradients scale with N_l, their derivatives
+// with N_l^2).
+void ExpectClose(const torch::Tensor& a, const torch::Tensor& b, const char* what) {
+  ASSERT_TRUE(a.defined() && b.defined()) << what;
+  ASSERT_EQ(a.sizes(), b.sizes()) << what;
+  const double scale = b.abs().max().item<double>();
+  const double difference = (a - b).abs().max().item<double>();
+  EXPECT_LE(difference, 2e-5 * scale + 1e-6)
+      << what << ": max difference " << difference << " at scale " << scale;
+  EXPECT_GT(scale, 0.0) << what << " is all zero: the comparison would prove nothing";
+}
+
+TEST_P(HashGridTest, FusedEncodingMatchesTheTensorCodeUpToTheDoubleBackward) {
+  // On the CPU the kernels' arithmetic runs through its host loops, on CUDA through the kernels. Levels: two
+  // dense ones (with spare rows for vertices off the lattice) and two hashed; points beyond the unit cube (a
+  // grown box) and on its faces.
+  if (GetParam() == torch::kCUDA && !HashGridKernelsBuilt()) GTEST_SKIP() << "no CUDA kernels in this build";
+  const std::vector<int64_t> levels = {4, 9, 23, 40};
+  const torch::Tensor res = Resolutions(levels);
+  const torch::Tensor table = (torch::rand({4, 1024, 2}, Floats()) * 2 - 1).requires_grad_(true);
+  torch::Tensor u = torch::rand({300, 3}, Floats()) * 1.6 - 0.3;
+  u = torch::cat(
+      {u, torch::tensor({{1.0f, 1.0f, 1.0f}, {0.0f, 0.5f, 1.0f}, {0.25f, 0.75f, 0.5f}}, Floats())});
+  const torch::Tensor probe = torch::randn({u.size(0), 8}, Floats()).requires_grad_(true);
+  const torch::Tensor v = torch::randn({u.size(0), 3}, Floats());
+
+  struct Result {
+    torch::Tensor features, point_gradient, table_gradient, second_table, second_points, second_probe;
+  };
+  auto evaluate = [&](bool fused) {
+    Result r;
+    const torch::Tensor x = u.clone().requires_grad_(true);
+    r.features = fused ? FusedHashGridEncode(x, table, levels) : HashGridEncode(x, table, res);
+    const torch::Tensor first = (r.features * probe).sum();
+    const std::vector<torch::Tensor> g =
+        torch::autograd::grad({first}, {x, table}, {}, /*retain_graph=*/true, /*create_graph=*/true);
+    r.point_gradient = g[0];
+    r.table_gradient = g[1];
+    // A loss on the point gradient, as the normal loss: reaches the table, the points and the incoming
+    // gradient (through the probe).
+    const torch::Tensor second = (g[0] * v).sum() + 0.01 * (g[0] * g[0]).sum();
+    const std::vector<torch::Tensor> h = torch::autograd::grad({second}, {table, x, probe});
+    r.second_table = h[0];
+    r.second_points = h[1];
+    r.second_probe = h[2];
+    return r;
+  };
+  const Result reference = evaluate(false), fused = evaluate(true);
+  ExpectClose(fused.features, reference.features, "features");
+  ExpectClose(fused.point_gradient, reference.point_gradient, "d features / d points");
+  ExpectClose(fused.table_gradient, reference.table_gradient, "d features / d table");
+  ExpectClose(fused.second_table, reference.second_table, "double backward to the table");
+  ExpectClose(fused.second_points, reference.second_points, "double backward to the points");
+  ExpectClose(fused.second_probe, reference.second_probe, "double backward to the incoming gradient");
+}
+
+TEST_P(HashGridTest, ModuleEncodesThroughTheFusedPathWhenAsked) {
+  if (GetParam() == torch::kCUDA && !HashGridKernelsBuilt()) GTEST_SKIP() << "no CUDA kernels in this build";
+  HashGridOptions options = SmallOptions();
+  options.fused_arithmetic_on_cpu = true;
+  AxisAlignedBox box;
+  box.min = Eigen::Vector3d(-1.0, 0.0, 2.0);
+  box.max = Eigen::Vector3d(0.0, 0.5, 2.5);
+  auto grid = HashGrid::Create(options, box, device());
+  ASSERT_TRUE(grid.ok()) << grid.status();
+  EXPECT_TRUE(FusedHashGridApplies(torch::zeros({1, 3}, Floats()), (*grid)->table(), options));
+  options.cuda_kernels = false;
+  options.fused_arithmetic_on_cpu = false;
+  EXPECT_FALSE(FusedHashGridApplies(torch::zeros({1, 3}, Floats()), (*grid)->table(), options));
+  {
+    torch::NoGradGuard no_grad;
+    (*grid)->table().uniform_(-1.0, 1.0);
+  }
+  const torch::Tensor points = torch::rand({50, 3}, Floats()) * torch::tensor({1.0f, 0.5f, 0.5f}, Floats()) +
+                               torch::tensor({-1.0f, 0.0f, 2.0f}, Floats());
+  const torch::Tensor u = (*grid)->Normalize(points);
+  const torch::Tensor resolutions = Resolutions([&] {
+    std::vector<int64_t> r;
+    for (const HashGridLevel& level : (*grid)->levels()) r.push_back(level.resolution);
+    return r;
+  }());
+  ExpectClose((*grid)->EncodeNormalized(u), HashGridEncode(u, (*grid)->table(), resolutions), "module");
 }
 
 TEST_P(HashGridTest, ModuleGradientIsTheUnitGradientOverTheExtentAndReachesTheParameter) {

@@ -14,6 +14,7 @@
 
 #include "common/core/allocator.h"
 #include "common/core/timer.h"
+#include "common/mapping/hash_grid_kernels.h"
 #include "common/mapping/mapping_losses.h"
 #include "common/mapping/neural_field.h"
 #include "common/mapping/volume_rendering.h"
@@ -53,6 +54,9 @@ int main(int argc, char** argv) {
   app.add_option("--rays", rays, "rays per iteration")->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--log2-table-size", log2_table_size, "hash table size per level (log2)")
       ->capture_default_str();
+  bool no_hash_kernels = false;
+  app.add_flag("--no-hash-kernels", no_hash_kernels,
+               "encode with the tensor code on CUDA too (HashGridOptions::cuda_kernels off)");
   CLI11_PARSE(app, argc, argv);
   if (device_name == "cuda" && !torch::cuda::is_available()) {
     std::fprintf(stderr, "hislam_bench_field: CUDA is not available\n");
@@ -69,6 +73,7 @@ int main(int argc, char** argv) {
   box.max = Eigen::Vector3d(8.0, 6.0, 3.0);
   NeuralFieldOptions field_options;
   field_options.hash_grid.log2_table_size = log2_table_size;
+  field_options.hash_grid.cuda_kernels = !no_hash_kernels;
   auto field = OrDie(NeuralField::Create(field_options, box, device));
   torch::optim::Adam adam(field->parameters(), torch::optim::AdamOptions(1e-2));
   const VolumeRenderingOptions render_options;
@@ -127,6 +132,11 @@ int main(int argc, char** argv) {
   int64_t parameters = 0;
   for (const auto& p : field->parameters()) parameters += p.numel();
   std::printf("device %s\n", device.str().c_str());
+  std::printf(
+      "hash_grid_kernels %d\n",
+      FusedHashGridApplies(torch::zeros({1, 3}, floats), field->hash_grid()->table(), field_options.hash_grid)
+          ? 1
+          : 0);
   std::printf("rays %lld\n", static_cast<long long>(rays));
   std::printf("samples_per_ray %lld\n", static_cast<long long>(samples));
   std::printf("points %lld\n", static_cast<long long>(rays * samples));

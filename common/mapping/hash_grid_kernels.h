@@ -1,0 +1,33 @@
+// Torch face of the hash-grid encoding's CUDA kernels (hash_grid_kernels.cu): a differentiable encoding with
+// the layout of HashGridEncode ([N, L * F], level-major), whose gradient w.r.t. the points is itself
+// differentiable (the normal loss of Eq. (5) differentiates the SDF gradient again). Builds without
+// HISLAM_WITH_CUDA have no kernels; there the same arithmetic still runs through host loops on CPU tensors
+// (HashGridOptions::fused_arithmetic_on_cpu, for the tests that check it against the tensor code).
+#pragma once
+
+#include <torch/types.h>
+
+#include <cstdint>
+#include <vector>
+
+#include "common/mapping/hash_grid.h"
+
+namespace hislam {
+
+// Whether this build has the CUDA kernels.
+bool HashGridKernelsBuilt();
+
+// Whether FusedHashGridEncode serves these inputs under these options: float32 points [N, 3] and table
+// [L, T, F] on one device, T a power of two, L <= 32, F <= 8; on a CUDA device with options.cuda_kernels
+// in a build with the kernels, or on the CPU with options.fused_arithmetic_on_cpu.
+bool FusedHashGridApplies(const torch::Tensor& unit_points, const torch::Tensor& table,
+                          const HashGridOptions& options);
+
+// HashGridEncode(unit_points, table, resolutions) through the kernels (CUDA tensors) or their host loops
+// (CPU tensors). resolutions: N_l per level, on the host. Differentiable w.r.t. both inputs, twice w.r.t. the
+// points' path (the point gradient's derivatives w.r.t. the incoming gradient, the table and the points).
+// Throws c10::Error for inputs FusedHashGridApplies refuses or a CUDA failure.
+torch::Tensor FusedHashGridEncode(const torch::Tensor& unit_points, const torch::Tensor& table,
+                                  const std::vector<int64_t>& resolutions);
+
+}  // namespace hislam
