@@ -58,51 +58,36 @@ kernels::Args MakeArgs(const std::vector<int64_t>& resolutions, const torch::Ten
   return args;
 }
 
-enum class Pass { kEncode, kTableGradient, kPointGradient, kPointGradientBackward };
+using kernels::Pass;
+
+template <Pass kPass>
+void HostLoop(const kernels::Args& args) {
+  const int64_t work = args.points * args.levels.count;
+  for (int64_t index = 0; index < work; ++index) kernels::RunOne<kPass>(args, index);
+}
 
 // Runs a pass over all (point, level) pairs: the CUDA launch on the inputs' device, or the host loop.
 void Run(Pass pass, const kernels::Args& args, const torch::Tensor& like) {
   if (like.is_cuda()) {
 #ifdef HISLAM_WITH_CUDA
     const c10::cuda::CUDAGuard guard(like.device());
-    void* stream = static_cast<void*>(c10::cuda::getCurrentCUDAStream(like.device().index()).stream());
-    std::string error;
-    switch (pass) {
-      case Pass::kEncode:
-        error = kernels::LaunchEncode(args, stream);
-        break;
-      case Pass::kTableGradient:
-        error = kernels::LaunchTableGradient(args, stream);
-        break;
-      case Pass::kPointGradient:
-        error = kernels::LaunchPointGradient(args, stream);
-        break;
-      case Pass::kPointGradientBackward:
-        error = kernels::LaunchPointGradientBackward(args, stream);
-        break;
-    }
+    const std::string error = kernels::LaunchPass(
+        pass, args, static_cast<void*>(c10::cuda::getCurrentCUDAStream(like.device().index()).stream()));
     TORCH_CHECK(error.empty(), "FusedHashGridEncode: ", error);
     return;
 #else
     TORCH_CHECK(false, "FusedHashGridEncode: this build has no CUDA kernels (HISLAM_WITH_CUDA off)");
 #endif
   }
-  const int64_t work = args.points * args.levels.count;
-  for (int64_t index = 0; index < work; ++index) {
-    switch (pass) {
-      case Pass::kEncode:
-        kernels::EncodeOne(args, index);
-        break;
-      case Pass::kTableGradient:
-        kernels::TableGradientOne(args, index);
-        break;
-      case Pass::kPointGradient:
-        kernels::PointGradientOne(args, index);
-        break;
-      case Pass::kPointGradientBackward:
-        kernels::PointGradientBackwardOne(args, index);
-        break;
-    }
+  switch (pass) {
+    case Pass::kEncode:
+      return HostLoop<Pass::kEncode>(args);
+    case Pass::kTableGradient:
+      return HostLoop<Pass::kTableGradient>(args);
+    case Pass::kPointGradient:
+      return HostLoop<Pass::kPointGradient>(args);
+    case Pass::kPointGradientBackward:
+      return HostLoop<Pass::kPointGradientBackward>(args);
   }
 }
 

@@ -13,47 +13,35 @@ namespace {
 
 constexpr int kThreads = 256;
 
-__global__ void EncodeKernel(Args a) {
+template <Pass kPass>
+__global__ void PassKernel(Args a) {
   const int64_t index = static_cast<int64_t>(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (index < a.points * a.levels.count) EncodeOne(a, index);
-}
-
-__global__ void TableGradientKernel(Args a) {
-  const int64_t index = static_cast<int64_t>(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (index < a.points * a.levels.count) TableGradientOne(a, index);
-}
-
-__global__ void PointGradientKernel(Args a) {
-  const int64_t index = static_cast<int64_t>(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (index < a.points * a.levels.count) PointGradientOne(a, index);
-}
-
-__global__ void PointGradientBackwardKernel(Args a) {
-  const int64_t index = static_cast<int64_t>(blockIdx.x) * blockDim.x + threadIdx.x;
-  if (index < a.points * a.levels.count) PointGradientBackwardOne(a, index);
-}
-
-template <typename Kernel>
-std::string Launch(Kernel kernel, const Args& args, void* stream) {
-  const int64_t work = args.points * args.levels.count;
-  if (work == 0) return {};
-  const int blocks = static_cast<int>((work + kThreads - 1) / kThreads);
-  kernel<<<blocks, kThreads, 0, static_cast<cudaStream_t>(stream)>>>(args);
-  const cudaError_t error = cudaGetLastError();
-  return error == cudaSuccess ? std::string() : std::string(cudaGetErrorString(error));
+  if (index < a.points * a.levels.count) RunOne<kPass>(a, index);
 }
 
 }  // namespace
 
-std::string LaunchEncode(const Args& args, void* stream) { return Launch(EncodeKernel, args, stream); }
-std::string LaunchTableGradient(const Args& args, void* stream) {
-  return Launch(TableGradientKernel, args, stream);
-}
-std::string LaunchPointGradient(const Args& args, void* stream) {
-  return Launch(PointGradientKernel, args, stream);
-}
-std::string LaunchPointGradientBackward(const Args& args, void* stream) {
-  return Launch(PointGradientBackwardKernel, args, stream);
+std::string LaunchPass(Pass pass, const Args& args, void* stream) {
+  const int64_t work = args.points * args.levels.count;
+  if (work == 0) return {};
+  const int blocks = static_cast<int>((work + kThreads - 1) / kThreads);
+  const cudaStream_t cuda_stream = static_cast<cudaStream_t>(stream);
+  switch (pass) {
+    case Pass::kEncode:
+      PassKernel<Pass::kEncode><<<blocks, kThreads, 0, cuda_stream>>>(args);
+      break;
+    case Pass::kTableGradient:
+      PassKernel<Pass::kTableGradient><<<blocks, kThreads, 0, cuda_stream>>>(args);
+      break;
+    case Pass::kPointGradient:
+      PassKernel<Pass::kPointGradient><<<blocks, kThreads, 0, cuda_stream>>>(args);
+      break;
+    case Pass::kPointGradientBackward:
+      PassKernel<Pass::kPointGradientBackward><<<blocks, kThreads, 0, cuda_stream>>>(args);
+      break;
+  }
+  const cudaError_t error = cudaGetLastError();
+  return error == cudaSuccess ? std::string() : std::string(cudaGetErrorString(error));
 }
 
 }  // namespace hash_grid_kernels

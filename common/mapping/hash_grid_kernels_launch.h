@@ -43,13 +43,15 @@ struct Args {
   float* out_grad_features = nullptr;
 };
 
-// Launches on the stream; an empty string on success, else CUDA's error message. The gradients are
-// accumulated with atomics: grad_table, grad_points (in PointGradientBackward) and out_grad_features must be
-// zeroed by the caller.
-std::string LaunchEncode(const Args& args, void* stream);
-std::string LaunchTableGradient(const Args& args, void* stream);
-std::string LaunchPointGradient(const Args& args, void* stream);
-std::string LaunchPointGradientBackward(const Args& args, void* stream);
+// The passes over all (point, level) pairs. Encode: features_out [N, L * F]. TableGradient: grad_features
+// in, grad_table accumulated. PointGradient: grad_features in, grad_points accumulated.
+// PointGradientBackward: see Args.
+enum class Pass : int { kEncode, kTableGradient, kPointGradient, kPointGradientBackward };
+
+// Launches a pass on the stream; an empty string on success, else CUDA's error message. The gradients are
+// accumulated with atomics: grad_table and grad_points must be zeroed by the caller (out_grad_features is
+// written, not accumulated).
+std::string LaunchPass(Pass pass, const Args& args, void* stream);
 
 }  // namespace hash_grid_kernels
 }  // namespace hislam

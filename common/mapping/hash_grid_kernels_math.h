@@ -101,31 +101,47 @@ HISLAM_GRID_HOST_DEVICE inline const float* TableRow(const Args& a, int l, int64
   return a.table + (static_cast<int64_t>(l) * a.rows + row) * a.features;
 }
 
-// index = n * L + l.
-HISLAM_GRID_HOST_DEVICE inline void EncodeOne(const Args& a, int64_t index) {
-  const int levels = a.levels.count;
-  const int64_t n = index / levels;
-  const int l = static_cast<int>(index % levels);
+// The work item index = n * L + l: point n on level l, its cell, and its slot (n * L + l) * F of the
+// [N, L * F] feature-shaped arrays.
+struct WorkItem {
+  int64_t n;
+  int l;
+  int64_t slot;
   Cell cell;
-  LocateCell(a, n, l, &cell);
+};
+
+HISLAM_GRID_HOST_DEVICE inline void Locate(const Args& a, int64_t index, WorkItem* item) {
+  item->n = index / a.levels.count;
+  item->l = static_cast<int>(index % a.levels.count);
+  item->slot = index * a.features;
+  LocateCell(a, item->n, item->l, &item->cell);
+}
+
+HISLAM_GRID_HOST_DEVICE inline void EncodeOne(const Args& a, int64_t index) {
+  WorkItem item;
+  Locate(a, index, &item);
+  const int l = item.l;
+  const Cell& cell = item.cell;
   float sum[kMaxFeatures] = {};
   for (int c = 0; c < 8; ++c) {
     const float* entry = TableRow(a, l, cell.row[c]);
     for (int f = 0; f < a.features; ++f) sum[f] += cell.weight[c] * entry[f];
   }
-  float* out = a.features_out + (n * levels + l) * a.features;
+  float* out = a.features_out + item.slot;
   for (int f = 0; f < a.features; ++f) out[f] = sum[f];
 }
 
+HISLAM_GRID_HOST_DEVICE inline float* GradientRow(const Args& a, int l, int64_t row) {
+  return a.grad_table + (static_cast<int64_t>(l) * a.rows + row) * a.features;
+}
+
 HISLAM_GRID_HOST_DEVICE inline void TableGradientOne(const Args& a, int64_t index) {
-  const int levels = a.levels.count;
-  const int64_t n = index / levels;
-  const int l = static_cast<int>(index % levels);
-  Cell cell;
-  LocateCell(a, n, l, &cell);
-  const float* g = a.grad_features + (n * levels + l) * a.features;
+  WorkItem item;
+  Locate(a, index, &item);
+  const Cell& cell = item.cell;
+  const float* g = a.grad_features + item.slot;
   for (int c = 0; c < 8; ++c) {
-    float* target = a.grad_table + (static_cast<int64_t>(l) * a.rows + cell.row[c]) * a.features;
+    float* target = GradientRow(a, item.l, cell.row[c]);
     for (int f = 0; f < a.features; ++f) AddTo(target + f, cell.weight[c] * g[f]);
   }
 }
@@ -140,30 +156,27 @@ HISLAM_GRID_HOST_DEVICE inline float CornerProjection(const Args& a, int l, cons
 }
 
 HISLAM_GRID_HOST_DEVICE inline void PointGradientOne(const Args& a, int64_t index) {
-  const int levels = a.levels.count;
-  const int64_t n = index / levels;
-  const int l = static_cast<int>(index % levels);
-  Cell cell;
-  LocateCell(a, n, l, &cell);
-  const float* g = a.grad_features + (n * levels + l) * a.features;
+  WorkItem item;
+  Locate(a, index, &item);
+  const Cell& cell = item.cell;
+  const float* g = a.grad_features + item.slot;
   float grad[3] = {0.0f, 0.0f, 0.0f};
   for (int c = 0; c < 8; ++c) {
-    const float s = CornerProjection(a, l, cell, c, g);
+    const float s = CornerProjection(a, item.l, cell, c, g);
     float dw[3];
     WeightGradient(cell, c, dw);
     for (int axis = 0; axis < 3; ++axis) grad[axis] += s * dw[axis];
   }
-  for (int axis = 0; axis < 3; ++axis) AddTo(a.grad_points + 3 * n + axis, grad[axis]);
+  for (int axis = 0; axis < 3; ++axis) AddTo(a.grad_points + 3 * item.n + axis, grad[axis]);
 }
 
 HISLAM_GRID_HOST_DEVICE inline void PointGradientBackwardOne(const Args& a, int64_t index) {
-  const int levels = a.levels.count;
-  const int64_t n = index / levels;
-  const int l = static_cast<int>(index % levels);
-  Cell cell;
-  LocateCell(a, n, l, &cell);
-  const float* g = a.grad_features + (n * levels + l) * a.features;
-  const float* v = a.grad_of_grad_points + 3 * n;
+  WorkItem item;
+  Locate(a, index, &item);
+  const int l = item.l;
+  const Cell& cell = item.cell;
+  const float* g = a.grad_features + item.slot;
+  const float* v = a.grad_of_grad_points + 3 * item.n;
   float out_features[kMaxFeatures] = {};
   float grad_points[3] = {0.0f, 0.0f, 0.0f};
   for (int c = 0; c < 8; ++c) {
@@ -175,7 +188,7 @@ HISLAM_GRID_HOST_DEVICE inline void PointGradientBackwardOne(const Args& a, int6
       for (int f = 0; f < a.features; ++f) out_features[f] += directional * entry[f];
     }
     if (a.grad_table != nullptr) {
-      float* target = a.grad_table + (static_cast<int64_t>(l) * a.rows + cell.row[c]) * a.features;
+      float* target = GradientRow(a, l, cell.row[c]);
       for (int f = 0; f < a.features; ++f) AddTo(target + f, directional * g[f]);
     }
     if (a.grad_points != nullptr) {
@@ -188,11 +201,25 @@ HISLAM_GRID_HOST_DEVICE inline void PointGradientBackwardOne(const Args& a, int6
     }
   }
   if (a.out_grad_features != nullptr) {
-    float* out = a.out_grad_features + (n * levels + l) * a.features;
+    float* out = a.out_grad_features + item.slot;
     for (int f = 0; f < a.features; ++f) out[f] = out_features[f];
   }
   if (a.grad_points != nullptr) {
-    for (int j = 0; j < 3; ++j) AddTo(a.grad_points + 3 * n + j, grad_points[j]);
+    for (int j = 0; j < 3; ++j) AddTo(a.grad_points + 3 * item.n + j, grad_points[j]);
+  }
+}
+
+// One work item of a pass (the kernel's thread body, the host loop's step).
+template <Pass kPass>
+HISLAM_GRID_HOST_DEVICE inline void RunOne(const Args& a, int64_t index) {
+  if constexpr (kPass == Pass::kEncode) {
+    EncodeOne(a, index);
+  } else if constexpr (kPass == Pass::kTableGradient) {
+    TableGradientOne(a, index);
+  } else if constexpr (kPass == Pass::kPointGradient) {
+    PointGradientOne(a, index);
+  } else {
+    PointGradientBackwardOne(a, index);
   }
 }
 
