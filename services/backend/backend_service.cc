@@ -1,7 +1,5 @@
 #include "services/backend/backend_service.h"
 
-#include <chrono>
-
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "proto/wire/convert.h"
@@ -16,34 +14,8 @@ constexpr char kService[] = "hislam_backend";
 }  // namespace
 
 BackendService::BackendService(BackendServiceOptions options)
-    : options_(std::move(options)), reaper_([this] { ReapIdle(); }) {}
-
-BackendService::~BackendService() {
-  stop_.store(true);
-  reaper_.join();
-}
-
-void BackendService::ReapIdle() {
-  while (!stop_.load()) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(500));
-    std::vector<std::string> idle;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      const int64_t now = SteadyNowNs();
-      for (auto it = sessions_.begin(); it != sessions_.end();) {
-        if (now - it->second->last_used_ns.load() >
-            static_cast<int64_t>(options_.idle_timeout_seconds * 1e9)) {
-          idle.push_back(it->first);
-          it = sessions_.erase(it);
-        } else {
-          ++it;
-        }
-      }
-    }
-    for (const std::string& id : idle)
-      LogEvent(kService, "backend_closed", {{"session", id}, {"reason", "idle timeout"}});
-  }
-}
+    : options_(std::move(options)),
+      sessions_(kService, "backend", options_.max_sessions, options_.idle_timeout_seconds) {}
 
 grpc::Status BackendService::OpenBackend(grpc::ServerContext* context, const v1::OpenBackendRequest* request,
                                          v1::OpenBackendResponse* response) {
@@ -53,17 +25,7 @@ grpc::Status BackendService::OpenBackend(grpc::ServerContext* context, const v1:
   }
   absl::StatusOr<CameraCalibration> calibration = wire::FromProto(request->calibration());
   if (!calibration.ok()) return ToGrpcStatus(calibration.status());
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (sessions_.count(request->session_id()) > 0) {
-      return grpc::Status(grpc::StatusCode::ALREADY_EXISTS, "OpenBackend: session exists");
-    }
-    if (static_cast<int64_t>(sessions_.size()) >= options_.max_sessions) {
-      return grpc::Status(
-          grpc::StatusCode::RESOURCE_EXHAUSTED,
-          absl::StrCat("the backend holds its limit of ", options_.max_sessions, " sessions"));
-    }
-  }
+  if (grpc::Status s = sessions_.CheckRoom(request->session_id(), "OpenBackend"); !s.ok()) return s;
   BackendSessionOptions session_options;
   session_options.config_paths = options_.config_paths;
   session_options.config_overrides = request->config_overrides();
@@ -73,41 +35,24 @@ grpc::Status BackendService::OpenBackend(grpc::ServerContext* context, const v1:
   if (!session.ok()) return ToGrpcStatus(session.status());
   auto entry = std::make_shared<Entry>();
   entry->session = *std::move(session);
-  entry->last_used_ns.store(SteadyNowNs());
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (static_cast<int64_t>(sessions_.size()) >= options_.max_sessions) {
-    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "the backend is full");
-  }
-  if (!sessions_.emplace(request->session_id(), entry).second) {
-    return grpc::Status(grpc::StatusCode::ALREADY_EXISTS, "OpenBackend: session exists");
-  }
-  LogEvent(kService, "backend_opened", {{"session", request->session_id()}});
-  return grpc::Status::OK;
+  return sessions_.Insert(request->session_id(), std::move(entry), "OpenBackend");
 }
 
 grpc::Status BackendService::CloseBackend(grpc::ServerContext* context,
                                           const v1::CloseBackendRequest* request,
                                           v1::CloseBackendResponse* response) {
   if (grpc::Status s = CheckToken(*context, options_.token); !s.ok()) return s;
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (sessions_.erase(request->session_id()) == 0) {
-    return grpc::Status(grpc::StatusCode::NOT_FOUND, "CloseBackend: unknown session");
-  }
-  LogEvent(kService, "backend_closed", {{"session", request->session_id()}});
+  std::shared_ptr<Entry> entry = sessions_.Remove(request->session_id());
+  if (entry == nullptr) return grpc::Status(grpc::StatusCode::NOT_FOUND, "CloseBackend: unknown session");
+  std::lock_guard<std::mutex> lock(entry->mutex);  // a snapshot in progress finishes first
   return grpc::Status::OK;
 }
 
 grpc::Status BackendService::Process(grpc::ServerContext* context, const v1::ProcessRequest* request,
                                      v1::ProcessResponse* response) {
   if (grpc::Status s = CheckToken(*context, options_.token); !s.ok()) return s;
-  std::shared_ptr<Entry> entry;
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    auto it = sessions_.find(request->session_id());
-    if (it == sessions_.end()) return grpc::Status(grpc::StatusCode::NOT_FOUND, "Process: unknown session");
-    entry = it->second;
-  }
-  entry->last_used_ns.store(SteadyNowNs());
+  std::shared_ptr<Entry> entry = sessions_.Find(request->session_id());
+  if (entry == nullptr) return grpc::Status(grpc::StatusCode::NOT_FOUND, "Process: unknown session");
   absl::StatusOr<BackendSnapshot> snapshot = FromProto(*request);
   if (!snapshot.ok()) return ToGrpcStatus(snapshot.status());
   std::lock_guard<std::mutex> lock(entry->mutex);

@@ -9,10 +9,10 @@
 #include <memory>
 #include <mutex>
 #include <string>
-#include <thread>
 
 #include "common/pipeline/backend_session.h"
 #include "hislam/v1/backend_service.grpc.pb.h"
+#include "services/common/session_registry.h"
 
 namespace hislam::services {
 
@@ -27,7 +27,6 @@ struct BackendServiceOptions {
 class BackendService final : public v1::Backend::Service {
  public:
   explicit BackendService(BackendServiceOptions options);
-  ~BackendService() override;
 
   grpc::Status OpenBackend(grpc::ServerContext* context, const v1::OpenBackendRequest* request,
                            v1::OpenBackendResponse* response) override;
@@ -42,13 +41,9 @@ class BackendService final : public v1::Backend::Service {
     std::unique_ptr<BackendSession> session;
     std::atomic<int64_t> last_used_ns{0};
   };
-  void ReapIdle();
 
   BackendServiceOptions options_;
-  std::mutex mutex_;
-  std::map<std::string, std::shared_ptr<Entry>> sessions_;
-  std::atomic<bool> stop_{false};
-  std::thread reaper_;
+  SessionRegistry<Entry> sessions_;
 };
 
 }  // namespace hislam::services

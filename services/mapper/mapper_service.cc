@@ -53,42 +53,8 @@ absl::Status ApplyGeometry(const v1::KeyframeGeometry& geometry, KeyframeState* 
 }  // namespace
 
 MapperService::MapperService(MapperServiceOptions options)
-    : options_(std::move(options)), reaper_([this] { ReapIdleMaps(); }) {}
-
-MapperService::~MapperService() {
-  stop_.store(true);
-  reaper_.join();
-}
-
-std::shared_ptr<MapperService::Map> MapperService::Find(const std::string& session_id) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto it = maps_.find(session_id);
-  if (it == maps_.end()) return nullptr;
-  it->second->last_used_ns.store(SteadyNowNs());
-  return it->second;
-}
-
-void MapperService::ReapIdleMaps() {
-  while (!stop_.load()) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(500));
-    std::vector<std::string> idle;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      const int64_t now = SteadyNowNs();
-      for (auto it = maps_.begin(); it != maps_.end();) {
-        if (now - it->second->last_used_ns.load() >
-            static_cast<int64_t>(options_.idle_timeout_seconds * 1e9)) {
-          idle.push_back(it->first);
-          it = maps_.erase(it);  // an update in progress keeps its Map alive until it returns
-        } else {
-          ++it;
-        }
-      }
-    }
-    for (const std::string& id : idle)
-      LogEvent(kService, "map_closed", {{"session", id}, {"reason", "idle timeout"}});
-  }
-}
+    : options_(std::move(options)),
+      maps_(kService, "map", options_.max_sessions, options_.idle_timeout_seconds) {}
 
 grpc::Status MapperService::OpenMap(grpc::ServerContext* context, const v1::OpenMapRequest* request,
                                     v1::OpenMapResponse* response) {
@@ -96,16 +62,7 @@ grpc::Status MapperService::OpenMap(grpc::ServerContext* context, const v1::Open
   if (request->session_id().empty()) return Invalid("OpenMap: session_id is required");
   absl::StatusOr<CameraCalibration> calibration = wire::FromProto(request->calibration());
   if (!calibration.ok()) return ToGrpcStatus(calibration.status());
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (maps_.count(request->session_id()) > 0) {
-      return grpc::Status(grpc::StatusCode::ALREADY_EXISTS, "OpenMap: session exists");
-    }
-    if (static_cast<int64_t>(maps_.size()) >= options_.max_sessions) {
-      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                          absl::StrCat("the mapper holds its limit of ", options_.max_sessions, " maps"));
-    }
-  }
+  if (grpc::Status s = maps_.CheckRoom(request->session_id(), "OpenMap"); !s.ok()) return s;
   MapperSessionOptions session_options;
   session_options.config_paths = options_.config_paths;
   session_options.config_overrides = request->config_overrides();
@@ -115,31 +72,15 @@ grpc::Status MapperService::OpenMap(grpc::ServerContext* context, const v1::Open
   if (!session.ok()) return ToGrpcStatus(session.status());
   auto map = std::make_shared<Map>();
   map->session = *std::move(session);
-  map->last_used_ns.store(SteadyNowNs());
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (static_cast<int64_t>(maps_.size()) >= options_.max_sessions) {
-    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "the mapper is full");
-  }
-  if (!maps_.emplace(request->session_id(), map).second) {
-    return grpc::Status(grpc::StatusCode::ALREADY_EXISTS, "OpenMap: session exists");
-  }
-  LogEvent(kService, "map_opened", {{"session", request->session_id()}});
-  return grpc::Status::OK;
+  return maps_.Insert(request->session_id(), std::move(map), "OpenMap");
 }
 
 grpc::Status MapperService::CloseMap(grpc::ServerContext* context, const v1::CloseMapRequest* request,
                                      v1::CloseMapResponse* response) {
   if (grpc::Status s = CheckToken(*context, options_.token); !s.ok()) return s;
-  std::shared_ptr<Map> map;
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    auto it = maps_.find(request->session_id());
-    if (it == maps_.end()) return grpc::Status(grpc::StatusCode::NOT_FOUND, "CloseMap: unknown session");
-    map = std::move(it->second);
-    maps_.erase(it);
-  }
+  std::shared_ptr<Map> map = maps_.Remove(request->session_id());
+  if (map == nullptr) return grpc::Status(grpc::StatusCode::NOT_FOUND, "CloseMap: unknown session");
   std::lock_guard<std::mutex> lock(map->mutex);  // an update in progress finishes first
-  LogEvent(kService, "map_closed", {{"session", request->session_id()}});
   return grpc::Status::OK;
 }
 
@@ -147,7 +88,7 @@ grpc::Status MapperService::UpdateKeyframes(grpc::ServerContext* context,
                                             const v1::UpdateKeyframesRequest* request,
                                             v1::UpdateKeyframesResponse* response) {
   if (grpc::Status s = CheckToken(*context, options_.token); !s.ok()) return s;
-  std::shared_ptr<Map> map = Find(request->session_id());
+  std::shared_ptr<Map> map = maps_.Find(request->session_id());
   if (map == nullptr) return grpc::Status(grpc::StatusCode::NOT_FOUND, "UpdateKeyframes: unknown session");
   std::lock_guard<std::mutex> lock(map->mutex);
   response->set_next_update_index(map->next_update_index);
@@ -223,7 +164,7 @@ grpc::Status MapperService::UpdateKeyframes(grpc::ServerContext* context,
 grpc::Status MapperService::GetMesh(grpc::ServerContext* context, const v1::MapperMeshRequest* request,
                                     grpc::ServerWriter<v1::MeshChunk>* writer) {
   if (grpc::Status s = CheckToken(*context, options_.token); !s.ok()) return s;
-  std::shared_ptr<Map> map = Find(request->session_id());
+  std::shared_ptr<Map> map = maps_.Find(request->session_id());
   if (map == nullptr) return grpc::Status(grpc::StatusCode::NOT_FOUND, "GetMesh: unknown session");
   // Only the copy of the field is taken under the map's lock; the seconds of meshing run without it, so the
   // tracker's map updates of this session go on meanwhile.
@@ -255,7 +196,7 @@ grpc::Status MapperService::GetMesh(grpc::ServerContext* context, const v1::Mapp
 grpc::Status MapperService::GetMapVersion(grpc::ServerContext* context, const v1::MapVersionRequest* request,
                                           v1::MapVersionResponse* response) {
   if (grpc::Status s = CheckToken(*context, options_.token); !s.ok()) return s;
-  std::shared_ptr<Map> map = Find(request->session_id());
+  std::shared_ptr<Map> map = maps_.Find(request->session_id());
   if (map == nullptr) return grpc::Status(grpc::StatusCode::NOT_FOUND, "GetMapVersion: unknown session");
   response->set_version(map->version.load());
   response->set_keyframes(map->num_keyframes.load());

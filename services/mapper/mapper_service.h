@@ -8,10 +8,10 @@
 #include <memory>
 #include <mutex>
 #include <string>
-#include <thread>
 
 #include "common/pipeline/mapper_session.h"
 #include "hislam/v1/mapper_service.grpc.pb.h"
+#include "services/common/session_registry.h"
 
 namespace hislam::services {
 
@@ -29,7 +29,6 @@ struct MapperServiceOptions {
 class MapperService final : public v1::Mapper::Service {
  public:
   explicit MapperService(MapperServiceOptions options);
-  ~MapperService() override;
 
   grpc::Status OpenMap(grpc::ServerContext* context, const v1::OpenMapRequest* request,
                        v1::OpenMapResponse* response) override;
@@ -52,14 +51,9 @@ class MapperService final : public v1::Mapper::Service {
     std::atomic<int64_t> version{0}, num_keyframes{0}, last_used_ns{0};
     std::atomic<bool> final{false};
   };
-  std::shared_ptr<Map> Find(const std::string& session_id);
-  void ReapIdleMaps();
 
   MapperServiceOptions options_;
-  std::mutex mutex_;
-  std::map<std::string, std::shared_ptr<Map>> maps_;
-  std::atomic<bool> stop_{false};
-  std::thread reaper_;
+  SessionRegistry<Map> maps_;
 };
 
 }  // namespace hislam::services
