@@ -424,10 +424,24 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
   sampling.far_m = std::max(sampling.far_m, far_m_);
   const int64_t samples = sampling.SamplesPerRay();
 
+  // Random numbers of all iterations on the CPU generator (same rays on CPU and CUDA), in the order the
+  // iterations use them, then to the device in one copy: a host-to-device copy waits for the device, so one
+  // per call instead of four per iteration.
+  std::vector<torch::Tensor> draws;
+  for (int it = 0; it < iterations; ++it) {
+    draws.push_back(torch::rand({rays, 4}, generator_, torch::kFloat32));
+    const torch::Tensor jitter = DrawDepthSampleJitter(sampling, rays, torch::kFloat32, generator_);
+    if (jitter.defined()) draws.push_back(jitter);
+  }
+  // [rays, iterations * columns]: iteration it's columns are 4 for the ray choice, then the jitter.
+  const torch::Tensor random_all = iterations > 0 ? torch::cat(draws, 1).to(device_) : torch::Tensor();
+  const int64_t columns = iterations > 0 ? random_all.size(1) / iterations : 0;
+
   MapIterationSummary summary;
   for (int it = 0; it < iterations; ++it) {
-    // Random numbers on the CPU generator, then to the device (same rays on CPU and CUDA).
-    const torch::Tensor random = torch::rand({rays, 4}, generator_, torch::kFloat32).to(device_);
+    const torch::Tensor drawn = random_all.narrow(1, it * columns, columns);
+    const torch::Tensor random = drawn.narrow(1, 0, 4);
+    const torch::Tensor jitter = columns > 4 ? drawn.narrow(1, 4, columns - 4) : torch::Tensor();
     const int64_t uniform = rays - certain;
     // Uniform half: keyframe, then pixel centre.
     torch::Tensor kf = (random.narrow(0, 0, uniform).select(1, 0) * k_count).floor().clamp_max(k_count - 1);
@@ -469,7 +483,7 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
     const torch::Tensor direction = (rotation * camera_dir.unsqueeze(1)).sum(-1);         // [R, 3]
     const torch::Tensor origin = stacked_.translations.index_select(0, kl);
 
-    ASSIGN_OR_RETURN(torch::Tensor z, SampleDepthsAlongRays(sampling, depth, generator_));
+    ASSIGN_OR_RETURN(torch::Tensor z, SampleDepthsAlongRaysWithJitter(sampling, depth, jitter));
     const torch::Tensor points =
         (origin.unsqueeze(1) + direction.unsqueeze(1) * z.unsqueeze(-1)).reshape({-1, 3});
     // Eq. (13) needs the SDF gradient (rendered normals) only when some keyframe has a normal prior.

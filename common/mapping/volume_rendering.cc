@@ -15,19 +15,12 @@ namespace {
 
 bool FinitePositive(double v) { return std::isfinite(v) && v > 0.0; }
 
-// [rows, count] positions in (0, 1): stratum i is [i, i + 1) / count, at its centre or jittered inside it.
-torch::Tensor Strata(int64_t rows, int64_t count, bool stratified, const torch::TensorOptions& options,
-                     const at::Generator& generator) {
+// [rows, count] positions in (0, 1): stratum i is [i, i + 1) / count, at its centre (offset undefined) or
+// at offset [rows, count] in (0, 1) inside it.
+torch::Tensor Strata(int64_t rows, int64_t count, const torch::Tensor& offset,
+                     const torch::TensorOptions& options) {
   const torch::Tensor index = at::arange(count, options).view({1, count});
-  torch::Tensor offset;
-  if (!stratified) {
-    offset = at::full({rows, count}, 0.5, options);
-  } else if (generator.defined()) {
-    // A seeded generator lives on one device (the map's is a CPU one): draw there, then move.
-    offset = at::rand({rows, count}, generator, options.device(generator.device())).to(options.device());
-  } else {
-    offset = at::rand({rows, count}, options);
-  }
+  if (!offset.defined()) return (index + 0.5) / static_cast<double>(count) + at::zeros({rows, 1}, options);
   return (index + offset) / static_cast<double>(count);
 }
 
@@ -131,6 +124,23 @@ absl::Status DepthSampleOptions::Validate() const {
   return absl::OkStatus();
 }
 
+torch::Tensor DrawDepthSampleJitter(const DepthSampleOptions& options, int64_t rays,
+                                    const torch::TensorOptions& tensor_options,
+                                    const at::Generator& generator) {
+  if (!options.stratified) return torch::Tensor();
+  // Three draws (band, uniform, rays without depth), in this order, so that a generator gives the same
+  // numbers whether one call or many draw them.
+  std::vector<torch::Tensor> parts;
+  for (const int64_t count :
+       {options.num_band_samples, options.num_uniform_samples, options.SamplesPerRay()}) {
+    if (count == 0) continue;
+    parts.push_back(generator.defined()
+                        ? at::rand({rays, count}, generator, tensor_options.device(generator.device()))
+                        : at::rand({rays, count}, tensor_options));
+  }
+  return at::cat(parts, 1);
+}
+
 absl::StatusOr<torch::Tensor> SampleDepthsAlongRays(const DepthSampleOptions& options,
                                                     const torch::Tensor& depth,
                                                     const at::Generator& generator) {
@@ -139,27 +149,49 @@ absl::StatusOr<torch::Tensor> SampleDepthsAlongRays(const DepthSampleOptions& op
     return absl::InvalidArgumentError("SampleDepthsAlongRays: depth must be a floating point [R] tensor");
   }
   try {
-    const int64_t rays = depth.size(0);
+    // A seeded generator lives on one device (the map's is a CPU one): draw there, then move.
+    torch::Tensor jitter = DrawDepthSampleJitter(options, depth.size(0), depth.options(), generator);
+    if (jitter.defined()) jitter = jitter.to(depth.device());
+    return SampleDepthsAlongRaysWithJitter(options, depth, jitter);
+  } catch (const c10::Error& e) {
+    return absl::InvalidArgumentError(absl::StrCat("SampleDepthsAlongRays: ", e.what_without_backtrace()));
+  }
+}
+
+absl::StatusOr<torch::Tensor> SampleDepthsAlongRaysWithJitter(const DepthSampleOptions& options,
+                                                              const torch::Tensor& depth,
+                                                              const torch::Tensor& jitter) {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  if (!depth.defined() || depth.dim() != 1 || !depth.is_floating_point()) {
+    return absl::InvalidArgumentError("SampleDepthsAlongRays: depth must be a floating point [R] tensor");
+  }
+  const int64_t rays = depth.size(0);
+  const int64_t band = options.num_band_samples, uniform = options.num_uniform_samples;
+  const int64_t all = options.SamplesPerRay();
+  if (options.stratified && (!jitter.defined() || jitter.dim() != 2 || jitter.size(0) != rays ||
+                             jitter.size(1) != 2 * all || jitter.device() != depth.device())) {
+    return absl::InvalidArgumentError(absl::StrCat("SampleDepthsAlongRays: jitter must be [", rays, ", ",
+                                                   2 * all, "] on the depths' device"));
+  }
+  try {
     const torch::TensorOptions opts = depth.options();
+    auto offsets = [&](int64_t start, int64_t count) {
+      return options.stratified ? jitter.narrow(1, start, count).to(opts.dtype()) : torch::Tensor();
+    };
     const double near = options.near_m, range = options.far_m - options.near_m;
     const torch::Tensor has_depth = (at::isfinite(depth) & (depth > 0)).unsqueeze(1);
     // Rays with a depth estimate: band around it plus uniform samples.
     std::vector<torch::Tensor> parts;
-    if (options.num_band_samples > 0) {
+    if (band > 0) {
       const torch::Tensor d = depth.masked_fill(has_depth.squeeze(1).logical_not(), 0.0).unsqueeze(1);
-      const torch::Tensor offsets =
-          (Strata(rays, options.num_band_samples, options.stratified, opts, generator) * 2.0 - 1.0) *
-          options.band_half_width_m;
-      parts.push_back((d + offsets).clamp_min(near));
+      const torch::Tensor band_offsets =
+          (Strata(rays, band, offsets(0, band), opts) * 2.0 - 1.0) * options.band_half_width_m;
+      parts.push_back((d + band_offsets).clamp_min(near));
     }
-    if (options.num_uniform_samples > 0) {
-      parts.push_back(near +
-                      range * Strata(rays, options.num_uniform_samples, options.stratified, opts, generator));
-    }
+    if (uniform > 0) parts.push_back(near + range * Strata(rays, uniform, offsets(band, uniform), opts));
     const torch::Tensor with_depth = parts.size() == 1 ? parts[0] : at::cat(parts, 1);
     // Rays without one: all samples uniform, so that every ray has the same count.
-    const torch::Tensor without_depth =
-        near + range * Strata(rays, options.SamplesPerRay(), options.stratified, opts, generator);
+    const torch::Tensor without_depth = near + range * Strata(rays, all, offsets(all, all), opts);
     return std::get<0>(at::where(has_depth, with_depth, without_depth).sort(1));
   } catch (const c10::Error& e) {
     return absl::InvalidArgumentError(absl::StrCat("SampleDepthsAlongRays: ", e.what_without_backtrace()));

@@ -85,4 +85,18 @@ absl::StatusOr<torch::Tensor> SampleDepthsAlongRays(const DepthSampleOptions& op
                                                     const torch::Tensor& depth,
                                                     const at::Generator& generator = at::Generator());
 
+// The jitter SampleDepthsAlongRays draws, drawn ahead: [R, 2 * SamplesPerRay()] uniform in (0, 1) (band,
+// uniform, and the all-uniform samples of rays without depth), on the generator's device (or
+// tensor_options' device with torch's default generator); undefined when not stratified. A caller that runs
+// many iterations draws theirs at once and uploads them together (one host-to-device copy, which waits for
+// the device, instead of three per iteration).
+torch::Tensor DrawDepthSampleJitter(const DepthSampleOptions& options, int64_t rays,
+                                    const torch::TensorOptions& tensor_options,
+                                    const at::Generator& generator = at::Generator());
+// SampleDepthsAlongRays with that jitter (on the depths' device; ignored when not stratified).
+// InvalidArgument for a bad shape.
+absl::StatusOr<torch::Tensor> SampleDepthsAlongRaysWithJitter(const DepthSampleOptions& options,
+                                                              const torch::Tensor& depth,
+                                                              const torch::Tensor& jitter);
+
 }  // namespace hislam

@@ -1,6 +1,7 @@
 // Bell-shaped SDF rendering (Eq. (4)-(5)) and the per-ray sample depths.
 #include "common/mapping/volume_rendering.h"
 
+#include <ATen/CPUGeneratorImpl.h>
 #include <gtest/gtest.h>
 #include <torch/types.h>
 
@@ -154,6 +155,27 @@ TEST_P(VolumeRenderingTest, SamplesBandAroundTheDepthAndUniformlyBetweenNearAndF
   EXPECT_FALSE(SampleDepthsAlongRays(options, torch::rand({3, 2}, Floats())).ok());
   options.far_m = 0.05;
   EXPECT_NE(options.Validate().message().find("far_m"), std::string::npos);
+}
+
+TEST_P(VolumeRenderingTest, JitterDrawnAheadGivesTheSamplesOfTheGenerator) {
+  // The map draws the jitter of all its iterations at once; with the same seed that must give the samples
+  // SampleDepthsAlongRays draws from the generator itself.
+  DepthSampleOptions options;
+  const torch::Tensor depth = torch::tensor({2.0f, 0.0f, 0.12f, 4.5f}, Floats());
+  const at::Generator drawing = at::detail::createCPUGenerator(17),
+                      sampling = at::detail::createCPUGenerator(17);
+  const torch::Tensor jitter = DrawDepthSampleJitter(options, 4, torch::kFloat32, drawing);
+  ASSERT_EQ(jitter.sizes(), (std::vector<int64_t>{4, 86}));
+  auto ahead = SampleDepthsAlongRaysWithJitter(options, depth, jitter.to(device()));
+  auto direct = SampleDepthsAlongRays(options, depth, sampling);
+  ASSERT_TRUE(ahead.ok() && direct.ok()) << ahead.status() << direct.status();
+  EXPECT_TRUE(torch::equal(*ahead, *direct));
+  EXPECT_EQ(
+      SampleDepthsAlongRaysWithJitter(options, depth, jitter.narrow(1, 0, 43).to(device())).status().code(),
+      absl::StatusCode::kInvalidArgument);
+  options.stratified = false;
+  EXPECT_FALSE(DrawDepthSampleJitter(options, 4, torch::kFloat32, drawing).defined());
+  EXPECT_TRUE(SampleDepthsAlongRaysWithJitter(options, depth, torch::Tensor()).ok());
 }
 
 HISLAM_INSTANTIATE_DEVICE_TESTS(VolumeRenderingTest);
