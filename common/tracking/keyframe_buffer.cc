@@ -338,52 +338,73 @@ absl::StatusOr<RgbImage> KeyframeBuffer::HostImage(int64_t index) const {
 
 absl::StatusOr<KeyframeState> KeyframeBuffer::ToKeyframeState(int64_t index) const {
   RETURN_IF_ERROR(CheckIndex(index));
-  KeyframeState state;
-  state.id = ids_[index];
-  state.timestamp_ns = timestamps_ns_[index];
-  ASSIGN_OR_RETURN(state.world_from_camera, WorldFromCamera(index));
-  try {
-    const torch::Tensor k = intrinsics_[index].to(torch::kCPU, torch::kFloat64).contiguous();
-    const double* kp = k.data_ptr<double>();
-    state.calibration.width = static_cast<int>(options_.image_width);
-    state.calibration.height = static_cast<int>(options_.image_height);
-    state.calibration.intrinsics = PinholeIntrinsics{kp[0], kp[1], kp[2], kp[3]};  // undistorted images
-
-    state.depth_width = static_cast<int>(options_.depth_width());
-    state.depth_height = static_cast<int>(options_.depth_height());
-    const torch::Tensor d = inverse_depths_[index].to(torch::kCPU, torch::kFloat32).contiguous();
-    const torch::Tensor v = depth_variances_[index].to(torch::kCPU, torch::kFloat32).contiguous();
-    state.inverse_depth.assign(d.data_ptr<float>(), d.data_ptr<float>() + d.numel());
-    state.depth_variance.assign(v.data_ptr<float>(), v.data_ptr<float>() + v.numel());
-
-    ASSIGN_OR_RETURN(state.image, HostImage(index));
-
-    const torch::Tensor prior = prior_inverse_depths_[index].to(torch::kCPU, torch::kFloat32).contiguous();
-    if ((prior > 0).any().item<bool>()) {
-      state.inverse_depth_prior.emplace(prior.data_ptr<float>(), prior.data_ptr<float>() + prior.numel());
-      const torch::Tensor alignment = prior_parameters_[index].to(torch::kCPU, torch::kFloat32).contiguous();
-      if (torch::isfinite(alignment).all().item<bool>()) {
-        state.prior_alignment.assign(alignment.data_ptr<float>(),
-                                     alignment.data_ptr<float>() + alignment.numel());
-      }
-    }
-    const torch::Tensor normals = normal_prior(index);
-    if (normals.defined()) {
-      const torch::Tensor c = normals.contiguous();
-      state.normal_prior.emplace(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
-    }
-  } catch (const c10::Error& e) {
-    return absl::InternalError(absl::StrCat("KeyframeBuffer::ToKeyframeState: ", e.what_without_backtrace()));
-  }
-  return state;
+  ASSIGN_OR_RETURN(std::vector<KeyframeState> states, StatesOf(index, 1));
+  return std::move(states.front());
 }
 
 absl::StatusOr<std::vector<KeyframeState>> KeyframeBuffer::ToKeyframeStates() const {
+  return StatesOf(0, size_);
+}
+
+absl::StatusOr<std::vector<KeyframeState>> KeyframeBuffer::StatesOf(int64_t begin, int64_t count) const {
   std::vector<KeyframeState> states;
-  states.reserve(size_);
-  for (int64_t i = 0; i < size_; ++i) {
-    ASSIGN_OR_RETURN(KeyframeState state, ToKeyframeState(i));
-    states.push_back(std::move(state));
+  if (count == 0) return states;
+  try {
+    auto host = [&](const torch::Tensor& t, torch::ScalarType type) {
+      return t.narrow(0, begin, count).to(torch::kCPU, type).contiguous();
+    };
+    ASSIGN_OR_RETURN(const std::vector<Se3d> camera_from_world,
+                     lie::Se3FromTensor(poses_.narrow(0, begin, count)));
+    const torch::Tensor intrinsics = host(intrinsics_, torch::kFloat64);
+    const torch::Tensor inverse_depths = host(inverse_depths_, torch::kFloat32);
+    const torch::Tensor variances = host(depth_variances_, torch::kFloat32);
+    const torch::Tensor priors = host(prior_inverse_depths_, torch::kFloat32);
+    const torch::Tensor alignments = host(prior_parameters_, torch::kFloat32);
+    // [3, H, W] planar -> interleaved row-major RGB.
+    const torch::Tensor images =
+        images_.narrow(0, begin, count).permute({0, 2, 3, 1}).to(torch::kCPU).contiguous();
+    const int64_t cells = options_.depth_width() * options_.depth_height();
+    const int64_t pixels = 3 * options_.image_width * options_.image_height;
+    const int64_t parameters = alignments.size(1);
+    states.reserve(count);
+    for (int64_t k = 0; k < count; ++k) {
+      const int64_t index = begin + k;
+      KeyframeState state;
+      state.id = ids_[index];
+      state.timestamp_ns = timestamps_ns_[index];
+      state.world_from_camera = camera_from_world[k].Inverse();
+      const double* kp = intrinsics.data_ptr<double>() + 4 * k;
+      state.calibration.width = static_cast<int>(options_.image_width);
+      state.calibration.height = static_cast<int>(options_.image_height);
+      state.calibration.intrinsics = PinholeIntrinsics{kp[0], kp[1], kp[2], kp[3]};  // undistorted images
+      state.depth_width = static_cast<int>(options_.depth_width());
+      state.depth_height = static_cast<int>(options_.depth_height());
+      const float* d = inverse_depths.data_ptr<float>() + k * cells;
+      const float* v = variances.data_ptr<float>() + k * cells;
+      state.inverse_depth.assign(d, d + cells);
+      state.depth_variance.assign(v, v + cells);
+      state.image.width = static_cast<int>(options_.image_width);
+      state.image.height = static_cast<int>(options_.image_height);
+      const uint8_t* rgb = images.data_ptr<uint8_t>() + k * pixels;
+      state.image.pixels.assign(rgb, rgb + pixels);
+      const float* prior = priors.data_ptr<float>() + k * cells;
+      if (std::any_of(prior, prior + cells, [](float value) { return value > 0.0f; })) {
+        state.inverse_depth_prior.emplace(prior, prior + cells);
+        const float* alignment = alignments.data_ptr<float>() + k * parameters;
+        if (std::all_of(alignment, alignment + parameters,
+                        [](float value) { return std::isfinite(value); })) {
+          state.prior_alignment.assign(alignment, alignment + parameters);
+        }
+      }
+      const torch::Tensor normals = normal_prior(index);
+      if (normals.defined()) {
+        const torch::Tensor c = normals.to(torch::kCPU).contiguous();
+        state.normal_prior.emplace(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+      }
+      states.push_back(std::move(state));
+    }
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("KeyframeBuffer::ToKeyframeState: ", e.what_without_backtrace()));
   }
   return states;
 }

@@ -145,10 +145,14 @@ class KeyframeBuffer {
   absl::StatusOr<RgbImage> HostImage(int64_t index) const;
   // Host copy of one keyframe as the plain exchange type (for the backend, the mapper and export).
   absl::StatusOr<KeyframeState> ToKeyframeState(int64_t index) const;
+  // All keyframes; each quantity comes down in one copy for all of them (on a GPU a copy waits for the
+  // device, and this runs at every keyframe for the mapper).
   absl::StatusOr<std::vector<KeyframeState>> ToKeyframeStates() const;
 
  private:
   KeyframeBuffer() = default;
+  // Keyframes [begin, begin + count) as exchange types, one download per quantity.
+  absl::StatusOr<std::vector<KeyframeState>> StatesOf(int64_t begin, int64_t count) const;
   absl::Status Reserve(int64_t new_capacity);
   absl::Status CheckIndex(int64_t index) const;
 
