@@ -438,6 +438,8 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
   const int64_t columns = iterations > 0 ? random_all.size(1) / iterations : 0;
 
   MapIterationSummary summary;
+  std::vector<torch::Tensor> totals;
+  torch::Tensor last_terms;
   for (int it = 0; it < iterations; ++it) {
     const torch::Tensor drawn = random_all.narrow(1, it * columns, columns);
     const torch::Tensor random = drawn.narrow(1, 0, 4);
@@ -511,24 +513,42 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
     in.sample_depths = z;
     in.sample_sdf = sdf;
     ASSIGN_OR_RETURN(MappingLosses losses, ComputeMappingLosses(options_.losses, in));
-    const double total = losses.total.item<double>();
-    if (!std::isfinite(total)) {
-      optimizer_->zero_grad();
-      return absl::InternalError(absl::StrCat("NeuralMap::Optimize: non-finite loss at iteration ", it));
-    }
     optimizer_->zero_grad();
     losses.total.backward();
+    // A non-finite loss must not reach the field. Reading the loss here would wait for the device every
+    // iteration, so the step's gradients are dropped on the device instead (the step then only decays
+    // Adam's moments) and the losses are read once after the loop.
+    const torch::Tensor not_finite = torch::isfinite(losses.total.detach()).logical_not();
+    for (torch::Tensor& parameter : field_->parameters()) {
+      if (parameter.grad().defined()) parameter.grad().masked_fill_(not_finite, 0.0);
+    }
     optimizer_->step();
     ++stats_.iterations;
-    summary.iterations = it + 1;
-    summary.total = total;
+    totals.push_back(losses.total.detach());
     if (it + 1 == iterations) {
-      summary.colour = losses.colour.item<double>();
-      summary.depth = losses.depth.item<double>();
-      summary.normal = losses.normal.item<double>();
-      summary.sdf = losses.sdf.item<double>();
-      summary.free_space = losses.free_space.item<double>();
+      last_terms = torch::stack({losses.colour.detach(), losses.depth.detach(), losses.normal.detach(),
+                                 losses.sdf.detach(), losses.free_space.detach()});
     }
+  }
+  if (iterations > 0) {
+    // One download for all iterations' losses.
+    const torch::Tensor host_totals = torch::stack(totals).to(torch::kCPU, torch::kFloat64).contiguous();
+    const torch::Tensor host_terms = last_terms.to(torch::kCPU, torch::kFloat64).contiguous();
+    const double* total = host_totals.data_ptr<double>();
+    for (int it = 0; it < iterations; ++it) {
+      if (!std::isfinite(total[it])) {
+        return absl::InternalError(absl::StrCat("NeuralMap::Optimize: non-finite loss at iteration ", it,
+                                                " (its step's gradients were dropped)"));
+      }
+    }
+    const double* terms = host_terms.data_ptr<double>();
+    summary.iterations = iterations;
+    summary.total = total[iterations - 1];
+    summary.colour = terms[0];
+    summary.depth = terms[1];
+    summary.normal = terms[2];
+    summary.sdf = terms[3];
+    summary.free_space = terms[4];
   }
   summary.milliseconds = timer.ElapsedMilliseconds();
   stats_.optimize_ms += summary.milliseconds;

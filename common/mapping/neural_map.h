@@ -186,7 +186,8 @@ class NeuralMap {
   absl::Status SetPoses(const std::vector<std::pair<int64_t, Se3d>>& world_from_camera);
 
   // `iterations` optimisation steps over the current keyframes. FailedPrecondition without keyframes;
-  // Internal for a non-finite loss (the step is skipped, the field keeps its last finite state).
+  // Internal for a non-finite loss (reported after the iterations ran; that step's gradients were dropped,
+  // so the field stays finite).
   absl::StatusOr<MapIterationSummary> Optimize(int iterations);
   // Runs the iterations the schedule owes (at most max_iterations when >= 0) and clears them.
   absl::StatusOr<MapIterationSummary> RunPendingIterations(int max_iterations = -1);
