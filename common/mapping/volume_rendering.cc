@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "common/core/status_macros.h"
 
 namespace hislam {
 namespace {
@@ -124,6 +125,18 @@ absl::Status DepthSampleOptions::Validate() const {
   return absl::OkStatus();
 }
 
+namespace {
+
+absl::Status CheckSampleInputs(const DepthSampleOptions& options, const torch::Tensor& depth) {
+  RETURN_IF_ERROR(options.Validate());
+  if (!depth.defined() || depth.dim() != 1 || !depth.is_floating_point()) {
+    return absl::InvalidArgumentError("SampleDepthsAlongRays: depth must be a floating point [R] tensor");
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 torch::Tensor DrawDepthSampleJitter(const DepthSampleOptions& options, int64_t rays,
                                     const torch::TensorOptions& tensor_options,
                                     const at::Generator& generator) {
@@ -144,10 +157,7 @@ torch::Tensor DrawDepthSampleJitter(const DepthSampleOptions& options, int64_t r
 absl::StatusOr<torch::Tensor> SampleDepthsAlongRays(const DepthSampleOptions& options,
                                                     const torch::Tensor& depth,
                                                     const at::Generator& generator) {
-  if (absl::Status s = options.Validate(); !s.ok()) return s;
-  if (!depth.defined() || depth.dim() != 1 || !depth.is_floating_point()) {
-    return absl::InvalidArgumentError("SampleDepthsAlongRays: depth must be a floating point [R] tensor");
-  }
+  RETURN_IF_ERROR(CheckSampleInputs(options, depth));
   try {
     // A seeded generator lives on one device (the map's is a CPU one): draw there, then move.
     torch::Tensor jitter = DrawDepthSampleJitter(options, depth.size(0), depth.options(), generator);
@@ -161,10 +171,7 @@ absl::StatusOr<torch::Tensor> SampleDepthsAlongRays(const DepthSampleOptions& op
 absl::StatusOr<torch::Tensor> SampleDepthsAlongRaysWithJitter(const DepthSampleOptions& options,
                                                               const torch::Tensor& depth,
                                                               const torch::Tensor& jitter) {
-  if (absl::Status s = options.Validate(); !s.ok()) return s;
-  if (!depth.defined() || depth.dim() != 1 || !depth.is_floating_point()) {
-    return absl::InvalidArgumentError("SampleDepthsAlongRays: depth must be a floating point [R] tensor");
-  }
+  RETURN_IF_ERROR(CheckSampleInputs(options, depth));
   const int64_t rays = depth.size(0);
   const int64_t band = options.num_band_samples, uniform = options.num_uniform_samples;
   const int64_t all = options.SamplesPerRay();
