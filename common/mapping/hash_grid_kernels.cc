@@ -136,6 +136,31 @@ class PointGradientFunction : public torch::autograd::Function<PointGradientFunc
   }
 };
 
+class EncodeFunction;
+
+// grad_table = d <grad_features, encode(u)> / d table, a scatter of the weighted incoming gradient.
+// Differentiable in turn (a loss on the table gradient, with create_graph): for the incoming W,
+// <W, grad_table> = <grad_features, encode_W(u)>, so its derivatives are the encoding with W as the table
+// (w.r.t. grad_features) and the point gradient with W as the table (w.r.t. the points); it does not depend
+// on the table's values.
+class TableGradientFunction : public torch::autograd::Function<TableGradientFunction> {
+ public:
+  static torch::Tensor forward(AutogradContext* ctx, torch::Tensor grad_features, torch::Tensor unit_points,
+                               torch::Tensor table, std::vector<int64_t> resolutions) {
+    grad_features = grad_features.contiguous();
+    ctx->save_for_backward({grad_features, unit_points});
+    ctx->saved_data["resolutions"] = resolutions;
+    torch::Tensor grad_table = torch::zeros_like(table);
+    kernels::Args args = MakeArgs(resolutions, unit_points, table);
+    args.grad_features = grad_features.data_ptr<float>();
+    args.grad_table = grad_table.data_ptr<float>();
+    Run(Pass::kTableGradient, args, unit_points);
+    return grad_table;
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grads);
+};
+
 class EncodeFunction : public torch::autograd::Function<EncodeFunction> {
  public:
   static torch::Tensor forward(AutogradContext* ctx, torch::Tensor unit_points, torch::Tensor table,
@@ -162,16 +187,25 @@ class EncodeFunction : public torch::autograd::Function<EncodeFunction> {
       grad_points = PointGradientFunction::apply(grad_features, unit_points, table, resolutions);
     }
     if (ctx->needs_input_grad(1)) {
-      grad_table = torch::zeros_like(table);
-      kernels::Args args = MakeArgs(resolutions, unit_points, table);
-      const torch::Tensor g = grad_features.detach();
-      args.grad_features = g.data_ptr<float>();
-      args.grad_table = grad_table.data_ptr<float>();
-      Run(Pass::kTableGradient, args, unit_points);
+      grad_table = TableGradientFunction::apply(grad_features, unit_points, table, resolutions);
     }
     return {grad_points, grad_table, torch::Tensor()};
   }
 };
+
+variable_list TableGradientFunction::backward(AutogradContext* ctx, variable_list grads) {
+  const variable_list saved = ctx->get_saved_variables();
+  const torch::Tensor& grad_features = saved[0];
+  const torch::Tensor& unit_points = saved[1];
+  const std::vector<int64_t> resolutions = ctx->saved_data["resolutions"].toIntVector();
+  const torch::Tensor w = grads[0].to(torch::kFloat32).contiguous();
+  torch::Tensor out_grad_features, grad_points;
+  if (ctx->needs_input_grad(0)) out_grad_features = EncodeFunction::apply(unit_points, w, resolutions);
+  if (ctx->needs_input_grad(1)) {
+    grad_points = PointGradientFunction::apply(grad_features, unit_points, w, resolutions);
+  }
+  return {out_grad_features, grad_points, torch::Tensor(), torch::Tensor()};
+}
 
 }  // namespace
 
@@ -201,6 +235,13 @@ torch::Tensor FusedHashGridEncode(const torch::Tensor& unit_points, const torch:
   TORCH_CHECK(table.dim() == 3 && static_cast<size_t>(table.size(0)) == resolutions.size(),
               "FusedHashGridEncode: table must be [L, T, F] with one resolution per level");
   TORCH_CHECK(unit_points.device() == table.device(), "FusedHashGridEncode: points and table on one device");
+  TORCH_CHECK(unit_points.scalar_type() == torch::kFloat32 && table.scalar_type() == torch::kFloat32,
+              "FusedHashGridEncode: float32 points and table");
+  const int64_t rows = table.size(1);
+  TORCH_CHECK(rows >= 1 && (rows & (rows - 1)) == 0,
+              "FusedHashGridEncode: the table size must be a power of two");
+  TORCH_CHECK(table.size(2) >= 1 && table.size(2) <= kernels::kMaxFeatures, "FusedHashGridEncode: 1 to ",
+              kernels::kMaxFeatures, " features per level");
   return EncodeFunction::apply(unit_points.contiguous(), table, resolutions);
 }
 

@@ -24,9 +24,10 @@ bool FusedHashGridApplies(const torch::Tensor& unit_points, const torch::Tensor&
                           const HashGridOptions& options);
 
 // HashGridEncode(unit_points, table, resolutions) through the kernels (CUDA tensors) or their host loops
-// (CPU tensors). resolutions: N_l per level, on the host. Differentiable w.r.t. both inputs, twice w.r.t. the
-// points' path (the point gradient's derivatives w.r.t. the incoming gradient, the table and the points).
-// Throws c10::Error for inputs FusedHashGridApplies refuses or a CUDA failure.
+// (CPU tensors). resolutions: N_l per level, on the host. Differentiable w.r.t. both inputs, and both
+// gradients are differentiable again (second order, as the normal loss needs; not third order).
+// Throws c10::Error for inputs FusedHashGridApplies refuses (levels are checked by count, not by device) or
+// a CUDA failure.
 torch::Tensor FusedHashGridEncode(const torch::Tensor& unit_points, const torch::Tensor& table,
                                   const std::vector<int64_t>& resolutions);
 

@@ -261,6 +261,7 @@ TEST_P(HashGridTest, FusedEncodingMatchesTheTensorCodeUpToTheDoubleBackward) {
       {u, torch::tensor({{1.0f, 1.0f, 1.0f}, {0.0f, 0.5f, 1.0f}, {0.25f, 0.75f, 0.5f}}, Floats())});
   const torch::Tensor probe = torch::randn({u.size(0), 8}, Floats()).requires_grad_(true);
   const torch::Tensor v = torch::randn({u.size(0), 3}, Floats());
+  const torch::Tensor w = torch::randn({4, 1024, 2}, Floats());
 
   struct Result {
     torch::Tensor features, point_gradient, table_gradient, second_table, second_points, second_probe;
@@ -274,9 +275,9 @@ TEST_P(HashGridTest, FusedEncodingMatchesTheTensorCodeUpToTheDoubleBackward) {
         torch::autograd::grad({first}, {x, table}, {}, /*retain_graph=*/true, /*create_graph=*/true);
     r.point_gradient = g[0];
     r.table_gradient = g[1];
-    // A loss on the point gradient, as the normal loss: reaches the table, the points and the incoming
-    // gradient (through the probe).
-    const torch::Tensor second = (g[0] * v).sum() + 0.01 * (g[0] * g[0]).sum();
+    // A loss on the point gradient, as the normal loss, and on the table gradient: reaches the table, the
+    // points and the incoming gradient (through the probe).
+    const torch::Tensor second = (g[0] * v).sum() + 0.01 * (g[0] * g[0]).sum() + (g[1] * w).sum();
     const std::vector<torch::Tensor> h = torch::autograd::grad({second}, {table, x, probe});
     r.second_table = h[0];
     r.second_points = h[1];
