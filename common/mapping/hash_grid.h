@@ -77,10 +77,13 @@ struct HashGridOptions {
   double min_extent_m = 0.0;
   // Table entries start uniform in [-init_scale, init_scale]. Default 1e-4 (Instant-NGP).
   double init_scale = 1e-4;
-  // On a CUDA device, encode with the fused kernels of hash_grid_kernels.h (forward, both gradients and the
-  // point gradient's double backward, one launch each) instead of the tensor code, which stays the CPU path
-  // and the reference. Default true; no effect in builds without HISLAM_WITH_CUDA.
-  bool cuda_kernels = true;
+  // On a CUDA device, encode with the fused kernels of hash_grid_kernels.h (forward, both gradients and
+  // their derivatives for the normal loss, one launch each) instead of the tensor code, which stays the CPU
+  // path and the reference. Default false until their CUDA test
+  // (HashGridTest.FusedEncodingMatchesTheTensorCodeUpToTheDoubleBackward/Cuda) has passed on a GPU: the
+  // kernels' arithmetic is checked on the CPU, the launches have not run yet. No effect in builds without
+  // HISLAM_WITH_CUDA.
+  bool cuda_kernels = false;
   // Tests only: run the kernels' arithmetic through host loops on CPU tensors. Default false.
   bool fused_arithmetic_on_cpu = false;
 

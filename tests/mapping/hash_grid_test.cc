@@ -296,6 +296,7 @@ TEST_P(HashGridTest, FusedEncodingMatchesTheTensorCodeUpToTheDoubleBackward) {
 TEST_P(HashGridTest, ModuleEncodesThroughTheFusedPathWhenAsked) {
   if (GetParam() == torch::kCUDA && !HashGridKernelsBuilt()) GTEST_SKIP() << "no CUDA kernels in this build";
   HashGridOptions options = SmallOptions();
+  options.cuda_kernels = true;
   options.fused_arithmetic_on_cpu = true;
   AxisAlignedBox box;
   box.min = Eigen::Vector3d(-1.0, 0.0, 2.0);

@@ -54,9 +54,11 @@ int main(int argc, char** argv) {
   app.add_option("--rays", rays, "rays per iteration")->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--log2-table-size", log2_table_size, "hash table size per level (log2)")
       ->capture_default_str();
-  bool no_hash_kernels = false;
-  app.add_flag("--no-hash-kernels", no_hash_kernels,
-               "encode with the tensor code on CUDA too (HashGridOptions::cuda_kernels off)");
+  bool hash_kernels = false;
+  app.add_flag(
+      "--hash-kernels", hash_kernels,
+      "on CUDA, encode with the hash-grid kernels (HashGridOptions::cuda_kernels) instead of the tensor "
+      "code");
   CLI11_PARSE(app, argc, argv);
   if (device_name == "cuda" && !torch::cuda::is_available()) {
     std::fprintf(stderr, "hislam_bench_field: CUDA is not available\n");
@@ -73,7 +75,7 @@ int main(int argc, char** argv) {
   box.max = Eigen::Vector3d(8.0, 6.0, 3.0);
   NeuralFieldOptions field_options;
   field_options.hash_grid.log2_table_size = log2_table_size;
-  field_options.hash_grid.cuda_kernels = !no_hash_kernels;
+  field_options.hash_grid.cuda_kernels = hash_kernels;
   auto field = OrDie(NeuralField::Create(field_options, box, device));
   torch::optim::Adam adam(field->parameters(), torch::optim::AdamOptions(1e-2));
   const VolumeRenderingOptions render_options;
