@@ -437,6 +437,7 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
   const torch::Tensor random_all = iterations > 0 ? torch::cat(draws, 1).to(device_) : torch::Tensor();
   const int64_t columns = iterations > 0 ? random_all.size(1) / iterations : 0;
 
+  const std::vector<torch::Tensor> parameters = field_->parameters();
   MapIterationSummary summary;
   std::vector<torch::Tensor> totals;
   torch::Tensor last_terms;
@@ -519,7 +520,7 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
     // iteration, so the step's gradients are dropped on the device instead (the step then only decays
     // Adam's moments) and the losses are read once after the loop.
     const torch::Tensor not_finite = torch::isfinite(losses.total.detach()).logical_not();
-    for (torch::Tensor& parameter : field_->parameters()) {
+    for (const torch::Tensor& parameter : parameters) {
       if (parameter.grad().defined()) parameter.grad().masked_fill_(not_finite, 0.0);
     }
     optimizer_->step();

@@ -54,6 +54,13 @@ struct MapperSession::State {
     return absl::OkStatus();
   }
 
+  // The final mesh, or the cached one when it is of the current version.
+  std::optional<TriangleMesh> ReadyMesh() const {
+    if (final_mesh.has_value()) return final_mesh;
+    if (cached.has_value() && cached->first == version) return cached->second;
+    return std::nullopt;
+  }
+
   TriangleMesh ToTrackerFrame(TriangleMesh mesh) const {
     return hislam::ToTrackerFrame(std::move(mesh), mapping->map_units_per_tracker_unit());
   }
@@ -133,25 +140,26 @@ bool MapperSession::finished() const { return state_->finished; }
 int64_t MapperSession::version() const { return state_->version; }
 
 absl::StatusOr<TriangleMesh> MapperSession::Mesh() {
-  ASSIGN_OR_RETURN(MeshJob job, PrepareMesh());
-  if (job.mesh.has_value()) return *std::move(job.mesh);
-  ASSIGN_OR_RETURN(TriangleMesh mesh, job.extract());
-  CacheMesh(job.version, mesh);
-  return mesh;
+  State& s = *state_;
+  if (std::optional<TriangleMesh> ready = s.ReadyMesh(); ready.has_value()) return *std::move(ready);
+  // The caller holds the session: mesh the live field, no copy needed.
+  try {
+    const std::optional<c10::StreamGuard> guard = s.UseStream();
+    ASSIGN_OR_RETURN(TriangleMesh mesh, s.mapping->ExtractMesh());
+    mesh = s.ToTrackerFrame(std::move(mesh));
+    CacheMesh(s.version, mesh);
+    return mesh;
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("MapperSession::Mesh: ", e.what_without_backtrace()));
+  }
 }
 
 absl::StatusOr<MapperSession::MeshJob> MapperSession::PrepareMesh() {
   State& s = *state_;
   MeshJob job;
   job.version = s.version;
-  if (s.final_mesh.has_value()) {
-    job.mesh = *s.final_mesh;
-    return job;
-  }
-  if (s.cached.has_value() && s.cached->first == s.version) {
-    job.mesh = s.cached->second;
-    return job;
-  }
+  job.mesh = s.ReadyMesh();
+  if (job.mesh.has_value()) return job;
   std::shared_ptr<const MeshSnapshot> snapshot;
   try {
     const std::optional<c10::StreamGuard> guard = s.UseStream();
