@@ -45,7 +45,7 @@ printf 'ba_cuda_kernels: false\n' > "$logs/no_ba_kernel.yaml"
 printf 'matcher_cuda_kernels: false\nba_cuda_kernels: false\nmapper:\n  hash_grid_cuda_kernels: false\n' \
   > "$logs/no_kernels.yaml"
 printf 'mapper:\n  hash_grid_cuda_kernels: true\n' > "$logs/hash_kernels.yaml"
-keys='fps|stage_ms|mapping_ms|ate|mesh|gpu_mem|keyframes|frame_ms|loops|pgba'
+keys='fps|stage_ms|mapping_ms|mapping_sync|ate|mesh|gpu_mem|keyframes|frame_ms|loops|pgba'
 run() {
   local name=$1; shift
   "$bench" --device cuda "$@" > "$logs/$name.txt" 2>&1

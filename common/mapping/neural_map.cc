@@ -167,20 +167,24 @@ absl::Status NeuralMap::CheckKeyframe(const MapKeyframe& keyframe) const {
     return absl::InvalidArgumentError(where + "pose is not finite");
   }
   const torch::Tensor& image = keyframe.image;
-  if (!image.defined() || image.dim() != 3 || image.size(0) != 3 || image.size(1) != calibration_.height ||
-      image.size(2) != calibration_.width || image.scalar_type() != torch::kUInt8) {
+  if (!image.defined()) {
+    if (keyframes_.count(keyframe.id) == 0)
+      return absl::InvalidArgumentError(where + "a new keyframe needs its image");
+  } else if (image.dim() != 3 || image.size(0) != 3 || image.size(1) != calibration_.height ||
+             image.size(2) != calibration_.width || image.scalar_type() != torch::kUInt8) {
     return absl::InvalidArgumentError(
         absl::StrCat(where, "image must be [3, ", calibration_.height, ", ", calibration_.width, "] uint8"));
   }
   const torch::Tensor& depth = keyframe.depth;
   if (!depth.defined() || depth.dim() != 2 || depth.size(0) < 1 || depth.size(1) < 1 ||
-      depth.size(0) > image.size(1) || depth.size(1) > image.size(2) || !depth.is_floating_point()) {
+      depth.size(0) > calibration_.height || depth.size(1) > calibration_.width ||
+      !depth.is_floating_point()) {
     return absl::InvalidArgumentError(where + "depth must be a float [h, w] grid no larger than the image");
   }
   if (keyframe.depth_variance.defined() && keyframe.depth_variance.sizes() != depth.sizes()) {
     return absl::InvalidArgumentError(where + "depth_variance must have the depth's shape");
   }
-  if (keyframe.normal_prior.defined() &&
+  if (image.defined() && keyframe.normal_prior.defined() &&
       (keyframe.normal_prior.dim() != 3 || keyframe.normal_prior.size(0) != calibration_.height ||
        keyframe.normal_prior.size(1) != calibration_.width || keyframe.normal_prior.size(2) != 3 ||
        !keyframe.normal_prior.is_floating_point() ||
@@ -281,25 +285,35 @@ absl::Status NeuralMap::EnsureFieldCoversBounds() {
 absl::Status NeuralMap::UpsertKeyframe(const MapKeyframe& keyframe) {
   RETURN_IF_ERROR(CheckKeyframe(keyframe));
   try {
+    const auto existing = keyframes_.find(keyframe.id);
+    const bool is_new = existing == keyframes_.end();
     Entry entry;
     entry.world_from_camera = keyframe.world_from_camera;
-    entry.image = keyframe.image.to(device_).contiguous();
-    torch::Tensor depth = keyframe.depth.to(device_, torch::kFloat32);
+    if (keyframe.image.defined()) {
+      entry.image = keyframe.image.to(device_).contiguous();
+      if (keyframe.normal_prior.defined()) {
+        // int8 keeps the direction within half a degree at a quarter of float's memory.
+        entry.normals = (keyframe.normal_prior.to(device_, torch::kFloat32) * 127.0f)
+                            .round()
+                            .clamp(-127, 127)
+                            .to(torch::kInt8)
+                            .contiguous();
+      }
+    } else {
+      entry.image = existing->second.image;  // CheckKeyframe: the map holds the keyframe
+      entry.normals = existing->second.normals;
+    }
+    // The depth is cleaned on the CPU (it is small) and kept there too, so that its bounds and maximum
+    // need no download from the device.
+    torch::Tensor depth = keyframe.depth.to(torch::kCPU, torch::kFloat32);
     depth = torch::where(torch::isfinite(depth) & (depth > 0) & (depth <= options_.max_depth_m), depth,
-                         torch::zeros_like(depth));
-    entry.depth = depth.contiguous();
+                         torch::zeros_like(depth))
+                .contiguous();
+    entry.depth_host = depth;
+    entry.depth = depth.to(device_);
     if (keyframe.depth_variance.defined())
       entry.variance = keyframe.depth_variance.to(device_, torch::kFloat32).contiguous();
-    if (keyframe.normal_prior.defined()) {
-      // int8 keeps the direction within half a degree at a quarter of float's memory.
-      entry.normals = (keyframe.normal_prior.to(device_, torch::kFloat32) * 127.0f)
-                          .round()
-                          .clamp(-127, 127)
-                          .to(torch::kInt8)
-                          .contiguous();
-    }
-    entry.bounds = KeyframeBounds(entry.world_from_camera, entry.depth);
-    const bool is_new = keyframes_.count(keyframe.id) == 0;
+    entry.bounds = KeyframeBounds(entry.world_from_camera, entry.depth_host);
     keyframes_[keyframe.id] = std::move(entry);
     observed_.extend(keyframes_[keyframe.id].bounds);
     const double max_depth = depth.max().item<double>();
@@ -332,7 +346,7 @@ absl::Status NeuralMap::SetPoses(const std::vector<std::pair<int64_t, Se3d>>& wo
   for (const auto& [id, pose] : world_from_camera) {
     Entry& entry = keyframes_[id];
     entry.world_from_camera = pose;
-    entry.bounds = KeyframeBounds(pose, entry.depth);
+    entry.bounds = KeyframeBounds(pose, entry.depth_host);
     observed_.extend(entry.bounds);
   }
   ++stats_.global_updates;
@@ -582,7 +596,7 @@ absl::StatusOr<MeshSnapshot> NeuralMap::Snapshot(bool copy_field) const {
   if (options_.cull_mesh) {
     try {
       for (const auto& [id, entry] : keyframes_) {
-        const torch::Tensor d = entry.depth.to(torch::kCPU).contiguous();
+        const torch::Tensor& d = entry.depth_host;
         DepthImage image(static_cast<int>(d.size(1)), static_cast<int>(d.size(0)));
         std::copy(d.data_ptr<float>(), d.data_ptr<float>() + d.numel(), image.meters.begin());
         snapshot.keyframe_poses.push_back(entry.world_from_camera);

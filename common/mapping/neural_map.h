@@ -113,13 +113,17 @@ struct NeuralMapOptions {
 struct MapKeyframe {
   int64_t id = 0;
   Se3d world_from_camera;
-  torch::Tensor image;           // [3, H, W] uint8 RGB at the map's calibration
+  // [3, H, W] uint8 RGB at the map's calibration. May be undefined for a keyframe the map holds already:
+  // its stored image and normals stay. Why: a keyframe's image and prior never change while its pose and
+  // depth do, and the map is re-fed every keyframe after each new one; without the image (and prior) a
+  // re-fed keyframe costs its small depth grid instead of its image on the way to the device.
+  torch::Tensor image;
   torch::Tensor depth;           // [h, w] float metres (0 or non-finite: invalid); h <= H, w <= W
   torch::Tensor depth_variance;  // [h, w] relative variance of the depth, optional (undefined: uniform)
   // [H, W, 3] float monocular normal prior in the camera frame (unit vectors, zero = none), optional. The
   // map rotates it into the world with the keyframe's current pose at every iteration (Eq. 13: "N is
   // transformed from the local coordinate frame to the global one using the currently estimated poses"),
-  // so a global update turns the normals with the poses.
+  // so a global update turns the normals with the poses. Ignored when image is undefined.
   torch::Tensor normal_prior;
 };
 
@@ -210,6 +214,7 @@ class NeuralMap {
   AxisAlignedBox field_box() const;
   Eigen::AlignedBox3d observed_bounds() const { return observed_; }
   int64_t num_keyframes() const { return static_cast<int64_t>(keyframes_.size()); }
+  bool has_keyframe(int64_t id) const { return keyframes_.count(id) > 0; }
   std::vector<int64_t> keyframe_ids() const;
   // The current world_from_camera of a keyframe; NotFound for an unknown id.
   absl::StatusOr<Se3d> KeyframePose(int64_t id) const;
@@ -223,6 +228,7 @@ class NeuralMap {
     Se3d world_from_camera;
     torch::Tensor image;         // [3, H, W] uint8 on the device
     torch::Tensor depth;         // [h, w] float on the device, 0 = invalid
+    torch::Tensor depth_host;    // the same on the CPU: bounds and mesh culling read it without a download
     torch::Tensor variance;      // [h, w] float on the device, raw (undefined: none)
     torch::Tensor normals;       // [H, W, 3] int8 (n * 127) camera frame on the device (undefined: none)
     Eigen::AlignedBox3d bounds;  // of the back-projected depths (robust)

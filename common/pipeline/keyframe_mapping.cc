@@ -97,6 +97,14 @@ absl::Status KeyframeMapping::OnGlobalUpdateStates(const std::vector<KeyframeSta
 absl::Status KeyframeMapping::Sync(const std::vector<KeyframeState>& states,
                                    std::vector<std::pair<int64_t, Se3d>>* poses) {
   if (states.empty()) return absl::OkStatus();
+  Timer timer;
+  ++syncs_;
+  // Counted on every return: the filters' and the upserts' time is what the sync costs.
+  struct AddElapsed {
+    Timer& timer;
+    double& seconds;
+    ~AddElapsed() { seconds += timer.ElapsedSeconds(); }
+  } add_elapsed{timer, sync_seconds_};
   const bool mixed = options_.ground_truth_poses || options_.ground_truth_depth;
   if (mixed) {
     // Similarity from the tracker's world to the ground truth over the keyframes (needs three).
@@ -134,8 +142,11 @@ absl::Status KeyframeMapping::Sync(const std::vector<KeyframeState>& states,
     keyframe.world_from_camera = options_.ground_truth_poses && truth != nullptr && truth->world_from_camera
                                      ? *truth->world_from_camera
                                      : Transform(to_map, s.world_from_camera);
-    keyframe.image = RgbImageToTensor(s.image);
-    if (s.normal_prior.has_value()) {
+    // A keyframe the map holds keeps its image and prior there (they never change); only its pose and
+    // depth are re-fed.
+    const bool in_map = map_->has_keyframe(s.id);
+    if (!in_map) keyframe.image = RgbImageToTensor(s.image);
+    if (!in_map && s.normal_prior.has_value()) {
       keyframe.normal_prior =
           torch::from_blob(const_cast<float*>(s.normal_prior->data()),
                            {s.calibration.height, s.calibration.width, 3}, torch::kFloat32)

@@ -119,6 +119,10 @@ class KeyframeMapping {
   // the first keyframes; 1 for ground-truth input.
   std::optional<double> map_units_per_tracker_unit() const;
   double mapping_seconds() const { return mapping_seconds_; }
+  // Updates from keyframe states (Sync: depth filters, map upserts) and the time they took, apart from the
+  // iterations that mapping_seconds counts.
+  int64_t syncs() const { return syncs_; }
+  double sync_seconds() const { return sync_seconds_; }
 
  private:
   struct GroundTruth {
@@ -149,6 +153,8 @@ class KeyframeMapping {
   int64_t gt_keyframes_ = 0;
   std::optional<std::pair<DepthImage, Se3d>> last_gt_keyframe_;
   double mapping_seconds_ = 0.0;
+  int64_t syncs_ = 0;
+  double sync_seconds_ = 0.0;
 };
 
 }  // namespace hislam

@@ -198,6 +198,8 @@ MapperSessionStats MapperSession::stats() const {
   stats.iterations = map.stats().iterations;
   stats.global_updates = map.stats().global_updates;
   stats.mapping_seconds = state_->mapping->mapping_seconds();
+  stats.syncs = state_->mapping->syncs();
+  stats.sync_seconds = state_->mapping->sync_seconds();
   return stats;
 }
 

@@ -40,6 +40,9 @@ struct MapperSessionStats {
   int64_t iterations = 0;
   int64_t global_updates = 0;
   double mapping_seconds = 0.0;
+  // Feeding the map the tracker's keyframe states (depth filters, uploads), per update.
+  int64_t syncs = 0;
+  double sync_seconds = 0.0;
 };
 
 class MapperSession {

@@ -188,6 +188,50 @@ TEST(NeuralMapTest, IsReproducibleForAGivenSeedOnTheCpu) {
   EXPECT_GT((a - other).abs().max().item<float>(), 1e-4);
 }
 
+TEST(NeuralMapTest, KeyframeReFedWithoutItsImageKeepsItsImageAndNormals) {
+  // The tracker re-feeds every keyframe's pose and depth after each new keyframe; without the image and
+  // prior, a known keyframe keeps those it has. Trained after the same re-feed, with and without the image,
+  // the two maps must be the same field (bit for bit on the CPU, same seed); a map whose keyframe had lost
+  // its normals (a prior-less keyframe image) must not be.
+  torch::manual_seed(17);
+  const CameraCalibration c = SmallCamera();
+  MapKeyframe first = PlaneKeyframe(0, c, 1.5);
+  first.normal_prior = torch::zeros({c.height, c.width, 3});
+  first.normal_prior.select(2, 2).fill_(-1.0f);
+  const MapKeyframe second = PlaneKeyframe(1, c, 1.6, Se3d(So3d(), Eigen::Vector3d(0.1, 0.0, 0.0)));
+  MapKeyframe refed = first;
+  refed.depth = torch::full_like(first.depth, 1.45f);
+  refed.world_from_camera = Se3d(So3d(), Eigen::Vector3d(0.0, 0.02, 0.0));
+  auto train = [&](const MapKeyframe& update) -> torch::Tensor {
+    auto map = NeuralMap::Create(SmallOptions(), c);
+    EXPECT_TRUE(map.ok()) << map.status();
+    EXPECT_TRUE((*map)->UpsertKeyframe(first).ok());
+    EXPECT_TRUE((*map)->UpsertKeyframe(second).ok());
+    const absl::Status status = (*map)->UpsertKeyframe(update);
+    EXPECT_TRUE(status.ok()) << status;
+    EXPECT_TRUE((*map)->Optimize(10).ok());
+    auto sdf = (*map)->field()->QuerySdf(torch::linspace(-0.5, 1.8, 1500).view({500, 3}));
+    EXPECT_TRUE(sdf.ok()) << sdf.status();
+    return *sdf;
+  };
+  MapKeyframe without_image = refed;
+  without_image.image = torch::Tensor();
+  without_image.normal_prior = torch::Tensor();
+  MapKeyframe without_normals = refed;
+  without_normals.normal_prior = torch::Tensor();
+  const torch::Tensor full = train(refed), kept = train(without_image), lost = train(without_normals);
+  EXPECT_TRUE(torch::equal(full, kept)) << "max difference " << (full - kept).abs().max().item<float>();
+  EXPECT_GT((full - lost).abs().max().item<float>(), 1e-5);
+
+  // A keyframe the map does not hold needs its image.
+  auto map = NeuralMap::Create(SmallOptions(), c);
+  ASSERT_TRUE(map.ok());
+  MapKeyframe new_without_image = second;
+  new_without_image.image = torch::Tensor();
+  EXPECT_EQ((*map)->UpsertKeyframe(new_without_image).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ((*map)->num_keyframes(), 0);
+}
+
 TEST(NeuralMapTest, SnapshotMeshesTheMapAsItWasWhenTaken) {
   torch::manual_seed(13);
   const CameraCalibration c = SmallCamera();

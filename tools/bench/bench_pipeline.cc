@@ -19,7 +19,9 @@
 //                             streaming
 //   keyframes, keyframes_per_second
 //   mapping_ms_per_10_iterations, mapping_iterations, mapping_updates, mapping_updates_coalesced (updates
-//                             the mapper took together because it was still busy with an earlier one)
+//                             the mapper took together because it was still busy with an earlier one),
+//                             mapping_sync_ms_mean (feeding one update's keyframe states to the map, apart
+//                             from its iterations)
 //   pgba_runs, pgba_ms_mean   Sim(3) PGBA per loop closure
 //   finish_seconds            end of sequence: final BA, trajectory filler, final mapping and the mesh
 //   ate_rmse_m, ate_keyframes_rmse_m (Sim(3)-aligned against the generator's poses); with --mesh-metrics
@@ -303,6 +305,8 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
   std::printf("mapping_iterations %lld\nmapping_ms_per_10_iterations %.1f\n",
               static_cast<long long>(map_stats.iterations),
               map_stats.iterations > 0 ? 1e4 * map_stats.mapping_seconds / map_stats.iterations : 0.0);
+  std::printf("mapping_sync_ms_mean %.1f\n",
+              map_stats.syncs > 0 ? 1e3 * map_stats.sync_seconds / map_stats.syncs : 0.0);
   std::printf("mapping_updates %lld\nmapping_updates_coalesced %lld\n",
               static_cast<long long>(mapping.applied()), static_cast<long long>(mapping.coalesced()));
   std::printf("loops_accepted %lld\npgba_runs %lld\npgba_ms_mean %.1f\n",
