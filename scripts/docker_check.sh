@@ -18,7 +18,11 @@ out=$(realpath -m "${HISLAM_CHECK_OUT:-out/docker_check}")
 frames=${HISLAM_CHECK_FRAMES:-90}
 project=hislam_check
 compose=(docker-compose -p "$project" -f deploy/docker-compose.cpu.yml)
-rm -rf "$out" && mkdir -p "$out"
+# Only a folder this script made (marked) or an empty one is cleared.
+if [ -d "$out" ] && [ -n "$(ls -A "$out")" ] && [ ! -f "$out/.docker_check" ]; then
+  echo "$out exists and was not made by docker_check.sh; choose another HISLAM_CHECK_OUT" >&2; exit 1
+fi
+rm -rf "$out" && mkdir -p "$out" && touch "$out/.docker_check"
 
 if [ "${HISLAM_SKIP_IMAGE_BUILD:-0}" != 1 ]; then
   echo "--- docker build -f docker/Dockerfile.cpu -t hislam:cpu ."
@@ -37,21 +41,28 @@ trap cleanup EXIT
 "${compose[@]}" up -d --no-build > "$out/compose_up.log" 2>&1 || { cat "$out/compose_up.log"; exit 1; }
 
 services=(mapper backend tracker)
-container() { "${compose[@]}" ps -q "$1"; }
+declare -A container
+for name in "${services[@]}"; do
+  container[$name]=$("${compose[@]}" ps -q "$name")
+  [ -n "${container[$name]}" ] || { echo "no container for $name" >&2; cat "$out/compose_up.log"; exit 1; }
+done
+health() { docker inspect -f '{{.State.Health.Status}}' "${container[$1]}"; }
 for name in "${services[@]}"; do
   for _ in $(seq 120); do
-    [ "$(docker inspect -f '{{.State.Health.Status}}' "$(container "$name")")" = healthy ] && break
+    [ "$(health "$name")" = healthy ] && break
     sleep 1
   done
-  status=$(docker inspect -f '{{.State.Health.Status}}' "$(container "$name")")
-  echo "    $name container $(container "$name" | cut -c1-12): $status"
+  status=$(health "$name")
+  echo "    $name container ${container[$name]:0:12}: $status"
   [ "$status" = healthy ] || { "${compose[@]}" logs --no-color "$name" | tail -20; exit 1; }
 done
 
 # The client in a container of its own on the deployment's network, as a device on that network would be.
 network="${project}_default"
 run_client() {
-  docker run --rm --network "$network" -e HISLAM_TOKEN -v "$out:/out" hislam:cpu bash -c "$1"
+  # As the caller's user, so that the outputs stay theirs to delete.
+  docker run --rm --network "$network" --user "$(id -u):$(id -g)" -e HOME=/tmp -e HISLAM_TOKEN \
+    -v "$out:/out" hislam:cpu bash -c "set -o pipefail; $1"
 }
 echo "--- hislam_client (its own container) streams $frames frames of the synthetic room to tracker:50051"
 run_client "hislam_synth --config /etc/hislam/synth_default.yaml --out /out/sequence > /dev/null &&
@@ -60,7 +71,8 @@ run_client "hislam_synth --config /etc/hislam/synth_default.yaml --out /out/sequ
   hislam_eval ate --gt /out/sequence/groundtruth.txt --est /out/client/traj_full.txt \
     --write-alignment /out/client/gt_from_trajectory.txt | grep -E '^ate_(rmse|mean)_m' &&
   hislam_eval mesh --est /out/client/mesh.ply --gt /out/sequence/mesh.ply \
-    --transform /out/client/gt_from_trajectory.txt | grep -E '^acc_cm'"
+    --transform /out/client/gt_from_trajectory.txt | grep -E '^acc_cm'" ||
+  { echo "the client run or its scoring failed" >&2; tail -20 "$out/client.log" 2>/dev/null; exit 1; }
 
 echo "--- a request without the token"
 if run_client "HISLAM_TOKEN= hislam_client --server tracker:50051 trajectory --session none --out /tmp/t.txt" \
@@ -71,11 +83,12 @@ grep -q UNAUTHENTICATED "$out/no_token.log" || { cat "$out/no_token.log"; exit 1
 echo "    refused: $(grep -o 'UNAUTHENTICATED.*' "$out/no_token.log")"
 
 echo "--- docker-compose stop (SIGTERM, graceful drain)"
-"${compose[@]}" stop > "$out/compose_stop.log" 2>&1
+"${compose[@]}" stop > "$out/compose_stop.log" 2>&1 || { cat "$out/compose_stop.log"; exit 1; }
 "${compose[@]}" logs --no-color > "$out/services.log" 2>&1
 for name in "${services[@]}"; do
-  code=$(docker inspect -f '{{.State.ExitCode}}' "$(container "$name")")
-  drained=$(grep -c "^${name}_1 .*\"event\": \"draining\"" "$out/services.log" || true)
+  code=$(docker inspect -f '{{.State.ExitCode}}' "${container[$name]}")
+  # The service's own log line (Compose v1 and v2 prefix it differently).
+  drained=$(grep -c "\"service\": \"hislam_${name}\", \"event\": \"draining\"" "$out/services.log" || true)
   echo "    $name exit status $code, draining events $drained"
   [ "$code" = 0 ] && [ "$drained" -ge 1 ] || exit 1
 done

@@ -120,7 +120,8 @@ class KeyframeMapping {
   std::optional<double> map_units_per_tracker_unit() const;
   double mapping_seconds() const { return mapping_seconds_; }
   // Updates from keyframe states (Sync: depth filters, map upserts) and the time they took, apart from the
-  // iterations that mapping_seconds counts.
+  // iterations that mapping_seconds counts. Every update counts, also the first ones that return before the
+  // map's scale (or ground-truth alignment) is known.
   int64_t syncs() const { return syncs_; }
   double sync_seconds() const { return sync_seconds_; }
 

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # usage: deploy_config_test.sh REPO_ROOT
 # The deployment files are valid: both Compose files pass `docker-compose config` (Debian's docker-compose),
-# and the Kubernetes manifests are YAML with the expected kinds, GPU limits and gRPC probes.
+# the Kubernetes manifests are YAML with the expected kinds, GPU limits and gRPC probes, and
+# scripts/docker_check.sh parses.
 set -euo pipefail
 root=$1
 export HISLAM_TOKEN=ci-check
@@ -17,6 +18,8 @@ grep -q 'driver: nvidia' <<< "$gpu_config"
 if grep -q 'nvidia' <<< "$cpu_config"; then
   echo "the CPU variant reserves GPUs" >&2; exit 1
 fi
+# The image check (scripts/docker_check.sh needs a Docker engine, which CI lacks) at least parses.
+bash -n "$root/scripts/docker_check.sh"
 python3 - "$root/deploy/k8s" <<'PY'
 import glob, os, sys
 import yaml
