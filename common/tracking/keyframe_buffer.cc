@@ -16,6 +16,14 @@ namespace {
 
 bool IsFloating(torch::ScalarType t) { return t == torch::kFloat32 || t == torch::kFloat64; }
 
+// Stored int8 normals [..., 3] (n * 127) as float unit vectors, renormalised after the int8 round trip;
+// zero stays zero (no prior).
+torch::Tensor DecodedNormals(const torch::Tensor& stored) {
+  const torch::Tensor n = stored.to(torch::kFloat32);
+  const torch::Tensor norm = n.norm(2, -1, /*keepdim=*/true);
+  return torch::where(norm > 0.5f, n / norm.clamp_min(1e-6f), torch::zeros_like(n));
+}
+
 std::string ShapeString(const torch::Tensor& t) {
   if (!t.defined()) return "undefined";
   std::string s = "[";
@@ -254,10 +262,7 @@ torch::Tensor KeyframeBuffer::normal_prior(int64_t index) const {
   HISLAM_CHECK(index >= 0 && index < size_);
   const torch::Tensor& stored = normal_priors_[index];
   if (!stored.defined()) return {};
-  // Renormalised after the int8 round trip.
-  const torch::Tensor n = stored.to(torch::kFloat32);
-  const torch::Tensor norm = n.norm(2, -1, /*keepdim=*/true);
-  return torch::where(norm > 0.5f, n / norm.clamp_min(1e-6f), torch::zeros_like(n));
+  return DecodedNormals(stored);
 }
 
 torch::Tensor KeyframeBuffer::DepthIntrinsics() const {
@@ -363,6 +368,18 @@ absl::StatusOr<std::vector<KeyframeState>> KeyframeBuffer::StatesOf(int64_t begi
     // [3, H, W] planar -> interleaved row-major RGB.
     const torch::Tensor images =
         images_.narrow(0, begin, count).permute({0, 2, 3, 1}).to(torch::kCPU).contiguous();
+    // The normal priors of the keyframes that have one, decoded and downloaded together too.
+    std::vector<torch::Tensor> stored_normals;
+    std::vector<int64_t> normals_row(count, -1);
+    for (int64_t k = 0; k < count; ++k) {
+      const torch::Tensor& stored = normal_priors_[begin + k];
+      if (!stored.defined()) continue;
+      normals_row[k] = static_cast<int64_t>(stored_normals.size());
+      stored_normals.push_back(stored);
+    }
+    const torch::Tensor normals =
+        stored_normals.empty() ? torch::Tensor()
+                               : DecodedNormals(torch::stack(stored_normals)).to(torch::kCPU).contiguous();
     const int64_t cells = options_.depth_width() * options_.depth_height();
     const int64_t pixels = 3 * options_.image_width * options_.image_height;
     const int64_t parameters = alignments.size(1);
@@ -396,10 +413,9 @@ absl::StatusOr<std::vector<KeyframeState>> KeyframeBuffer::StatesOf(int64_t begi
           state.prior_alignment.assign(alignment, alignment + parameters);
         }
       }
-      const torch::Tensor normals = normal_prior(index);
-      if (normals.defined()) {
-        const torch::Tensor c = normals.to(torch::kCPU).contiguous();
-        state.normal_prior.emplace(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+      if (normals_row[k] >= 0) {
+        const float* n = normals.data_ptr<float>() + normals_row[k] * pixels;
+        state.normal_prior.emplace(n, n + pixels);
       }
       states.push_back(std::move(state));
     }

@@ -226,6 +226,10 @@ TEST_P(KeyframeBufferTest, StoresPriorsShiftsThemOnRemovalAndExportsThem) {
   EXPECT_NEAR((*states)[1].inverse_depth_prior->at(0), 0.3, 1e-6);
   ASSERT_TRUE((*states)[1].normal_prior.has_value());
   EXPECT_EQ((*states)[1].normal_prior->size(), static_cast<size_t>(kH * kW * 3));
+  // The exported prior is the decoded one.
+  const torch::Tensor exported =
+      torch::from_blob((*states)[1].normal_prior->data(), {kH, kW, 3}, torch::kFloat32);
+  EXPECT_TRUE(torch::equal(exported, normals.to(torch::kCPU)));
 
   KeyframeInput negative = Input(5);
   negative.inverse_depth_prior = torch::full({kH / 8, kW / 8}, -1.0, torch::kFloat32);
