@@ -1,5 +1,6 @@
 #include "common/pipeline/tracker_session.h"
 
+#include <ATen/record_function.h>
 #include <c10/util/Exception.h>
 
 #include <utility>
@@ -54,6 +55,7 @@ struct TrackerSession::State {
 
   absl::Status QueueMapUpdate(MapUpdate::Kind kind) {
     if (frontend->state() != TrackingState::kTracking) return absl::OkStatus();
+    RECORD_USER_SCOPE("hislam.tracker.map_update");
     MapUpdate update;
     update.kind = kind;
     ASSIGN_OR_RETURN(update.states, frontend->buffer().ToKeyframeStates());

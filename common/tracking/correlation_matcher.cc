@@ -1,6 +1,7 @@
 #include "common/tracking/correlation_matcher.h"
 
 #include <ATen/ATen.h>
+#include <ATen/record_function.h>
 
 #include <algorithm>
 #include <cmath>
@@ -374,6 +375,7 @@ absl::StatusOr<FrameFeatures> CorrelationMatcher::ComputeFeatures(const torch::T
 
 absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& request,
                                                       const std::vector<const FrameFeatures*>& features) {
+  RECORD_USER_SCOPE("hislam.matcher.match");
   const torch::Tensor& coords = request.coords;
   if (!request.ii.defined() || !request.jj.defined() || request.ii.dim() != 1 ||
       request.jj.sizes() != request.ii.sizes() || request.ii.scalar_type() != torch::kLong ||

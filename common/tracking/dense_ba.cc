@@ -1,5 +1,7 @@
 #include "common/tracking/dense_ba.h"
 
+#include <ATen/record_function.h>
+
 #include <algorithm>
 #include <cmath>
 #include <map>
@@ -386,7 +388,10 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
   local.num_optimised_depth_maps = static_cast<int>(num_sources);
   torch::Tensor last_valid;
   for (int iter = 0; iter < options.iterations; ++iter) {
-    const DenseBaLinearization lin = Linearize(problem, options, state->poses, state->disps, true);
+    const DenseBaLinearization lin = [&] {
+      RECORD_USER_SCOPE("hislam.dense_ba.linearize");
+      return Linearize(problem, options, state->poses, state->disps, true);
+    }();
     if (iter == 0) local.initial_cost = Cost(lin);
     const torch::Tensor jac = EdgeJacobian(lin);  // [E, P, 2, 12]
     const torch::Tensor wjac = jac * lin.weights.unsqueeze(-1);
@@ -410,7 +415,11 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
     torch::Tensor dz = c_inv * wz;
     if (!free_poses.empty()) {
       torch::Tensor system, rhs, factor;
-      Assemble(graph, blocks, grad - grad_corr, schur, &system, &rhs);
+      {
+        // The download of the blocks waits for the reductions above: on a GPU this scope is mostly that.
+        RECORD_USER_SCOPE("hislam.dense_ba.reduced_system");
+        Assemble(graph, blocks, grad - grad_corr, schur, &system, &rhs);
+      }
       RETURN_IF_ERROR(Factorize(system, options, &factor, &local.damping_retries));
       const torch::Tensor dx = torch::cholesky_solve(rhs.view({-1, 1}), factor).view({-1});
       if (!torch::isfinite(dx).all().item<bool>()) {
@@ -543,6 +552,7 @@ absl::Status DenseBaOptions::Validate() const {
 
 absl::Status DenseBundleAdjust(const DenseBaProblem& problem, const DenseBaOptions& options,
                                DenseBaState* state, DenseBaSummary* summary) {
+  RECORD_USER_SCOPE("hislam.dense_ba");
   try {
     return RunDenseBa(problem, options, state, summary);
   } catch (const c10::Error& error) {
@@ -554,6 +564,7 @@ absl::Status DenseBundleAdjust(const DenseBaProblem& problem, const DenseBaOptio
 absl::Status PoseOnlyBundleAdjust(const DenseBaProblem& problem, const std::vector<int64_t>& free_poses,
                                   const DenseBaOptions& options, DenseBaState* state,
                                   DenseBaSummary* summary) {
+  RECORD_USER_SCOPE("hislam.dense_ba.pose_only");
   try {
     return RunPoseOnlyBa(problem, free_poses, options, state, summary);
   } catch (const c10::Error& error) {

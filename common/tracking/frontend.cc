@@ -1,5 +1,7 @@
 #include "common/tracking/frontend.h"
 
+#include <ATen/record_function.h>
+
 #include <algorithm>
 #include <cmath>
 #include <map>
@@ -187,6 +189,7 @@ absl::StatusOr<TrackResult> Frontend::Track(int64_t timestamp_ns, const RgbImage
 }
 
 absl::StatusOr<TrackResult> Frontend::TrackImpl(int64_t timestamp_ns, const torch::Tensor& image) {
+  RECORD_USER_SCOPE("hislam.frontend.track");
   const FrameFeatures* last = keyframe_features_.empty() ? nullptr : &keyframe_features_.back();
   Timer timer;
   const MatchResult* previous = previous_match_.targets.defined() ? &previous_match_ : nullptr;
@@ -263,6 +266,7 @@ absl::StatusOr<TrackResult> Frontend::TrackImpl(int64_t timestamp_ns, const torc
 
 absl::StatusOr<int64_t> Frontend::InsertKeyframe(int64_t timestamp_ns, const torch::Tensor& image,
                                                  MotionCheck check, const torch::Tensor& camera_from_world) {
+  RECORD_USER_SCOPE("hislam.frontend.insert_keyframe");
   RETURN_IF_ERROR(AddKeyframe(timestamp_ns, image, std::move(check), camera_from_world));
   const int64_t id = buffer_.ids().back();
   RETURN_IF_ERROR(AddEdgesForNewKeyframe());
@@ -314,6 +318,7 @@ absl::Status Frontend::PoseOnlyPasses(const std::vector<const FrameFeatures*>& f
 }
 
 absl::Status Frontend::TrackPose(const MotionCheck& check, torch::Tensor* camera_from_world) {
+  RECORD_USER_SCOPE("hislam.frontend.track_pose");
   const int64_t last = buffer_.size() - 1;
   const int64_t h = buffer_.options().depth_height(), w = buffer_.options().depth_width();
   DenseBaState state;
@@ -337,6 +342,7 @@ absl::Status Frontend::TrackPose(const MotionCheck& check, torch::Tensor* camera
 }
 
 absl::Status Frontend::RetrackPendingFrames() {
+  RECORD_USER_SCOPE("hislam.frontend.retrack");
   std::vector<PendingFrame> pending = std::move(pending_);
   pending_.clear();
   const int64_t n = buffer_.size();
@@ -816,6 +822,7 @@ absl::Status Frontend::RunJdsa(const DenseBaProblem& problem, int64_t begin, Den
 }
 
 absl::Status Frontend::MaybeRemoveKeyframe() {
+  RECORD_USER_SCOPE("hislam.frontend.remove_keyframe");
   const int64_t n = buffer_.size();
   // The candidate n - 2 needs two neighbours; n >= 4 also keeps keyframes 0 and 1 (the initial gauge).
   if (options_.keyframe_removal_threshold <= 0.0 || n < 4) return absl::OkStatus();
@@ -855,6 +862,7 @@ absl::StatusOr<Se3d> Frontend::KeyframeCameraFromWorld(int64_t id) const {
 }
 
 absl::StatusOr<FrontendSnapshot> Frontend::Snapshot(bool with_edges) const {
+  RECORD_USER_SCOPE("hislam.frontend.snapshot");
   try {
     const at::NoGradGuard no_grad;
     FrontendSnapshot snapshot;

@@ -1,5 +1,7 @@
 #include "common/tracking/jdsa.h"
 
+#include <ATen/record_function.h>
+
 #include <cmath>
 #include <string>
 #include <utility>
@@ -83,6 +85,7 @@ torch::Tensor AlignedPriorInverseDepths(const torch::Tensor& prior_inverse_depth
 absl::Status JointDepthScaleAdjust(const DenseBaProblem& problem, const JdsaPriors& priors,
                                    const DenseBaOptions& ba_options, const JdsaOptions& options,
                                    JdsaState* state, JdsaSummary* summary) {
+  RECORD_USER_SCOPE("hislam.jdsa");
   RETURN_IF_ERROR(options.Validate());
   if (state == nullptr) return Invalid("state is null");
   if (!state->disps.defined() || state->disps.dim() != 3) return Invalid("disps must be [N, h, w]");

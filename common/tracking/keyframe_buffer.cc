@@ -1,5 +1,7 @@
 #include "common/tracking/keyframe_buffer.h"
 
+#include <ATen/record_function.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -352,6 +354,7 @@ absl::StatusOr<std::vector<KeyframeState>> KeyframeBuffer::ToKeyframeStates() co
 }
 
 absl::StatusOr<std::vector<KeyframeState>> KeyframeBuffer::StatesOf(int64_t begin, int64_t count) const {
+  RECORD_USER_SCOPE("hislam.keyframe_buffer.export");
   std::vector<KeyframeState> states;
   if (count == 0) return states;
   try {

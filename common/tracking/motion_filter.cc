@@ -1,5 +1,7 @@
 #include "common/tracking/motion_filter.h"
 
+#include <ATen/record_function.h>
+
 #include <cmath>
 #include <vector>
 
@@ -30,6 +32,7 @@ absl::StatusOr<MotionFilter> MotionFilter::Create(const MotionFilterOptions& opt
 absl::StatusOr<MotionCheck> MotionFilter::Check(const torch::Tensor& image,
                                                 const FrameFeatures* last_keyframe,
                                                 const MatchResult* previous) const {
+  RECORD_USER_SCOPE("hislam.motion_filter");
   MotionCheck check;
   ASSIGN_OR_RETURN(check.features, matcher_->ComputeFeatures(image));
   if (last_keyframe == nullptr) {

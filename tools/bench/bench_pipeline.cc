@@ -8,6 +8,7 @@
 //                         [--loops 2]
 //                         [--loop-closure on|off] [--no-refine] [--mesh-metrics] [--native-rate]
 //                         [--mapper-stream current|own]
+//                         [--profile-frames N [--profile-start F] [--profile-trace trace.json]]
 //
 // A generated room (the two-lap path of the loop-closure tests, so that a loop is closed: --loops laps in
 // --sequence-frames frames), of which the first --frames frames (default all) are rendered before anything is
@@ -34,6 +35,17 @@
 // --native-rate feeds the frames at the sequence's frame rate instead of as fast as the tracker takes them.
 // --mapper-stream own puts the mapper's CUDA work on a stream of its own (MapperSessionOptions::
 // own_cuda_stream); current (the default) leaves it on the thread's current stream.
+// --profile-frames N records libtorch's operator profile (common/pipeline/operator_profile.h) of the tracker
+// thread over frames [F, F + N) (F: --profile-start) and, on a CUDA device, every kernel of the process in
+// that time (the mapper's too), and prints, after the lines above:
+//   profile_frames, profile_window_ms, profile_device_busy_ms (union of the kernels' and copies' intervals),
+//   profile_device_busy_pct, profile_device_events, profile_host_events
+//   profile_scope <ms> <calls> <name>      the code's marked scopes (hislam.*), inclusive
+//   profile_device <ms> <count> <name>     device time per kernel name (top --profile-top)
+//   profile_host_self <ms> <count> <name>  the tracker thread's self time per operator, scope or CUDA
+//                                          runtime call (a synchronisation shows as its waiting time)
+// Profiling slows the run (every operator is recorded), so the timings above are not benchmark figures in
+// such a run. --profile-trace also writes the events as a Chrome trace (chrome://tracing, Perfetto).
 #include <sys/resource.h>
 
 #include <CLI/CLI.hpp>
@@ -57,6 +69,7 @@
 #include "common/eval/mesh_metrics.h"
 #include "common/eval/trajectory_metrics.h"
 #include "common/pipeline/mapper_session.h"
+#include "common/pipeline/operator_profile.h"
 #include "common/pipeline/tracker_session.h"
 #include "common/synth/sequence.h"
 
@@ -200,9 +213,41 @@ double Percentile(std::vector<double> values, double q) {
   return values[i];
 }
 
+struct ProfileRequest {
+  int start = 100;  // first profiled frame (clipped to the run)
+  int frames = 0;   // 0: no profile
+  int top = 25;     // lines per table
+  std::string trace_path;
+};
+
+// Long kernel names (templates) are cut so that a line stays readable.
+std::string Shortened(const std::string& name) {
+  constexpr size_t kMaxLength = 160;
+  return name.size() <= kMaxLength ? name : name.substr(0, kMaxLength) + "...";
+}
+
+void PrintProfile(const std::vector<ProfiledEvent>& events, int frames, int top) {
+  const ProfileSummary summary = SummarizeProfile(events);
+  std::printf("profile_frames %d\nprofile_window_ms %.1f\nprofile_device_busy_ms %.1f\n", frames,
+              summary.window_ms, summary.device_busy_ms);
+  std::printf("profile_device_busy_pct %.1f\nprofile_device_events %lld\nprofile_host_events %lld\n",
+              summary.window_ms > 0 ? 100.0 * summary.device_busy_ms / summary.window_ms : 0.0,
+              static_cast<long long>(summary.device_events), static_cast<long long>(summary.host_events));
+  auto table = [&](const char* key, const std::vector<ProfileTotal>& totals, size_t lines) {
+    for (size_t k = 0; k < std::min(lines, totals.size()); ++k) {
+      std::printf("%s %.2f %lld %s\n", key, totals[k].milliseconds, static_cast<long long>(totals[k].count),
+                  Shortened(totals[k].name).c_str());
+    }
+  };
+  table("profile_scope", summary.scopes, summary.scopes.size());
+  table("profile_device", summary.device, static_cast<size_t>(top));
+  table("profile_host_self", summary.host, static_cast<size_t>(top));
+}
+
 int Run(const std::vector<std::string>& config_paths, const std::string& device, int width, int height,
         int sequence_frames, int frames, uint64_t seed, int loops, const std::string& loop_closure,
-        bool refine, bool mesh_metrics, bool native_rate, bool own_mapper_stream) {
+        bool refine, bool mesh_metrics, bool native_rate, bool own_mapper_stream,
+        const ProfileRequest& profile) {
   SynthOptions synth;
   synth.seed = seed;
   synth.num_frames = sequence_frames;
@@ -258,8 +303,27 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
 
   std::vector<double> frame_ms;
   frame_ms.reserve(frames);
+  const int profile_start = std::min(profile.start, frames - 1);
+  const int profile_end = std::min(frames, profile_start + profile.frames);
+  std::vector<ProfiledEvent> profile_events;
+  auto stop_profile = [&]() -> bool {
+    absl::StatusOr<std::vector<ProfiledEvent>> events = StopOperatorProfile();
+    if (!events.ok()) {
+      std::fprintf(stderr, "hislam_bench_pipeline: %s\n", events.status().ToString().c_str());
+      return false;
+    }
+    profile_events = *std::move(events);
+    return true;
+  };
   const Timer wall;
   for (int i = 0; i < frames; ++i) {
+    if (profile.frames > 0 && i == profile_start) {
+      if (absl::Status s = StartOperatorProfile(CudaIndex(device) >= 0); !s.ok()) {
+        std::fprintf(stderr, "hislam_bench_pipeline: %s\n", s.ToString().c_str());
+        return 1;
+      }
+    }
+    if (profile.frames > 0 && i == profile_end && !stop_profile()) return 1;
     if (native_rate) {
       const double due = (rendered[i].timestamp_ns - rendered[0].timestamp_ns) * 1e-9;
       const double wait = due - wall.ElapsedSeconds();
@@ -275,6 +339,7 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
     mapping.Push((*tracker)->TakeMapUpdates());
   }
   const double streaming_seconds = wall.ElapsedSeconds();
+  if (profile.frames > 0 && profile_end == frames && !stop_profile()) return 1;
   const TrackerSessionStats streaming = (*tracker)->stats();  // the stages while streaming (not Finish's)
   const Timer finish_timer;
   if (absl::Status s = (*tracker)->Finish(); !s.ok()) {
@@ -336,6 +401,19 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
   std::printf("peak_rss_mb %.1f\n", usage.ru_maxrss / 1024.0);
   const double gpu_mib = gpu_memory.PeakMib();
   if (gpu_mib >= 0) std::printf("gpu_memory_peak_mib %.0f\n", gpu_mib);
+  if (profile.frames > 0) {
+    PrintProfile(profile_events, profile_end - profile_start, profile.top);
+    if (!profile.trace_path.empty()) {
+      std::FILE* file = std::fopen(profile.trace_path.c_str(), "w");
+      const std::string json = ProfileToChromeTrace(profile_events);
+      if (file == nullptr || std::fwrite(json.data(), 1, json.size(), file) != json.size()) {
+        std::fprintf(stderr, "hislam_bench_pipeline: cannot write %s\n", profile.trace_path.c_str());
+        if (file != nullptr) std::fclose(file);
+        return 1;
+      }
+      std::fclose(file);
+    }
+  }
   return 0;
 }
 
@@ -372,11 +450,22 @@ int main(int argc, char** argv) {
   app.add_option("--mapper-stream", mapper_stream, "current|own: the mapper's CUDA stream")
       ->check(CLI::IsMember({"current", "own"}))
       ->capture_default_str();
+  hislam::ProfileRequest profile;
+  app.add_option("--profile-frames", profile.frames, "frames to profile (0: none)")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
+  app.add_option("--profile-start", profile.start, "first profiled frame")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
+  app.add_option("--profile-top", profile.top, "lines per profile table")
+      ->check(CLI::Range(1, 1000))
+      ->capture_default_str();
+  app.add_option("--profile-trace", profile.trace_path, "write the profile as a Chrome trace (JSON)");
   CLI11_PARSE(app, argc, argv);
   if (!std::regex_match(device, std::regex("cpu|cuda(:[0-9]+)?"))) {
     std::fprintf(stderr, "hislam_bench_pipeline: --device must be cpu, cuda or cuda:N\n");
     return 2;
   }
   return hislam::Run(config_paths, device, width, height, sequence_frames, frames, seed, loops, loop_closure,
-                     !no_refine, mesh_metrics, native_rate, mapper_stream == "own");
+                     !no_refine, mesh_metrics, native_rate, mapper_stream == "own", profile);
 }

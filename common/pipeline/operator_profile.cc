@@ -1,0 +1,208 @@
+#include "common/pipeline/operator_profile.h"
+
+#include <torch/csrc/autograd/profiler_kineto.h>
+
+#include <algorithm>
+#include <atomic>
+#include <limits>
+#include <map>
+#include <set>
+#include <thread>
+#include <utility>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+
+namespace hislam {
+namespace {
+
+namespace autograd_profiler = torch::autograd::profiler;
+namespace profiler_impl = torch::profiler::impl;
+
+// libtorch 1.13 reports microseconds (startUs, durationUs), 2.x nanoseconds (startNs, durationNs); the
+// overload for the newer names wins where they exist.
+template <typename Event>
+auto StartNs(const Event& event, int) -> decltype(static_cast<int64_t>(event.startNs())) {
+  return static_cast<int64_t>(event.startNs());
+}
+template <typename Event>
+int64_t StartNs(const Event& event, long) {
+  return static_cast<int64_t>(event.startUs()) * 1000;
+}
+template <typename Event>
+auto DurationNs(const Event& event, int) -> decltype(static_cast<int64_t>(event.durationNs())) {
+  return static_cast<int64_t>(event.durationNs());
+}
+template <typename Event>
+int64_t DurationNs(const Event& event, long) {
+  return static_cast<int64_t>(event.durationUs()) * 1000;
+}
+
+std::atomic<bool> profile_running{false};
+std::thread::id profile_thread;
+
+std::vector<ProfileTotal> Sorted(const std::map<std::string, ProfileTotal>& totals) {
+  std::vector<ProfileTotal> sorted;
+  sorted.reserve(totals.size());
+  for (const auto& [name, total] : totals) sorted.push_back(total);
+  std::sort(sorted.begin(), sorted.end(), [](const ProfileTotal& a, const ProfileTotal& b) {
+    return a.milliseconds != b.milliseconds ? a.milliseconds > b.milliseconds : a.name < b.name;
+  });
+  return sorted;
+}
+
+void Add(std::map<std::string, ProfileTotal>* totals, const std::string& name, int64_t duration_us) {
+  ProfileTotal& total = (*totals)[name];
+  total.name = name;
+  total.milliseconds += duration_us * 1e-3;
+  ++total.count;
+}
+
+std::string JsonEscaped(const std::string& text) {
+  std::string out;
+  out.reserve(text.size());
+  for (const char c : text) {
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      absl::StrAppendFormat(&out, "\\u%04x", static_cast<int>(c));
+    } else {
+      out += c;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+absl::Status StartOperatorProfile(bool with_cuda) {
+  if (profile_running.exchange(true)) {
+    return absl::FailedPreconditionError("StartOperatorProfile: a profile is already running");
+  }
+  try {
+    const profiler_impl::ProfilerConfig config(profiler_impl::ProfilerState::KINETO,
+                                               /*report_input_shapes=*/false, /*profile_memory=*/false);
+    std::set<profiler_impl::ActivityType> activities = {profiler_impl::ActivityType::CPU};
+    if (with_cuda) activities.insert(profiler_impl::ActivityType::CUDA);
+    autograd_profiler::prepareProfiler(config, activities);
+    autograd_profiler::enableProfiler(config, activities);
+  } catch (const c10::Error& e) {
+    profile_running.store(false);
+    return absl::UnavailableError(absl::StrCat("StartOperatorProfile: ", e.what_without_backtrace()));
+  }
+  profile_thread = std::this_thread::get_id();
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<ProfiledEvent>> StopOperatorProfile() {
+  if (!profile_running.load() || profile_thread != std::this_thread::get_id()) {
+    return absl::FailedPreconditionError("StopOperatorProfile: no profile was started on this thread");
+  }
+  std::unique_ptr<autograd_profiler::ProfilerResult> result;
+  try {
+    result = autograd_profiler::disableProfiler();
+  } catch (const c10::Error& e) {
+    profile_running.store(false);
+    return absl::InternalError(absl::StrCat("StopOperatorProfile: ", e.what_without_backtrace()));
+  }
+  profile_running.store(false);
+  std::vector<ProfiledEvent> events;
+  if (result == nullptr) return events;
+  events.reserve(result->events().size());
+  int64_t first_ns = std::numeric_limits<int64_t>::max();
+  for (const autograd_profiler::KinetoEvent& kineto : result->events()) {
+    ProfiledEvent event;
+    event.name = kineto.name();
+    event.on_device = kineto.deviceType() != c10::DeviceType::CPU;
+    event.start_us = StartNs(kineto, 0);  // ns until rebased below
+    event.duration_us = DurationNs(kineto, 0) / 1000;
+    event.thread = event.on_device ? 0 : kineto.startThreadId();
+    first_ns = std::min(first_ns, event.start_us);
+    events.push_back(std::move(event));
+  }
+  for (ProfiledEvent& event : events) event.start_us = (event.start_us - first_ns) / 1000;
+  return events;
+}
+
+ProfileSummary SummarizeProfile(const std::vector<ProfiledEvent>& events) {
+  ProfileSummary summary;
+  if (events.empty()) return summary;
+  int64_t first = std::numeric_limits<int64_t>::max(), last = std::numeric_limits<int64_t>::min();
+  std::vector<std::pair<int64_t, int64_t>> device_intervals;
+  std::map<uint64_t, std::vector<const ProfiledEvent*>> host_by_thread;
+  std::map<std::string, ProfileTotal> device, host, scopes;
+  for (const ProfiledEvent& event : events) {
+    const int64_t duration = std::max<int64_t>(event.duration_us, 0);
+    first = std::min(first, event.start_us);
+    last = std::max(last, event.start_us + duration);
+    if (event.on_device) {
+      ++summary.device_events;
+      device_intervals.emplace_back(event.start_us, event.start_us + duration);
+      Add(&device, event.name, duration);
+    } else {
+      ++summary.host_events;
+      host_by_thread[event.thread].push_back(&event);
+      if (absl::StartsWith(event.name, kProfileScopePrefix)) Add(&scopes, event.name, duration);
+    }
+  }
+  summary.window_ms = (last - first) * 1e-3;
+
+  std::sort(device_intervals.begin(), device_intervals.end());
+  int64_t busy = 0, open_begin = 0, open_end = std::numeric_limits<int64_t>::min();
+  for (const auto& [begin, end] : device_intervals) {
+    if (begin > open_end) {
+      if (open_end > open_begin) busy += open_end - open_begin;
+      open_begin = begin;
+      open_end = end;
+    } else {
+      open_end = std::max(open_end, end);
+    }
+  }
+  if (open_end > open_begin) busy += open_end - open_begin;
+  summary.device_busy_ms = busy * 1e-3;
+
+  // Self time per thread: events sorted by start (the enclosing one first when two start together) nest as a
+  // stack; each event's time is taken off its innermost enclosing event. An event that outlasts its parent
+  // (clock rounding) counts only its overlap.
+  for (auto& [thread, list] : host_by_thread) {
+    std::sort(list.begin(), list.end(), [](const ProfiledEvent* a, const ProfiledEvent* b) {
+      return a->start_us != b->start_us ? a->start_us < b->start_us : a->duration_us > b->duration_us;
+    });
+    std::vector<int64_t> self(list.size());
+    std::vector<size_t> stack;
+    for (size_t k = 0; k < list.size(); ++k) {
+      const int64_t begin = list[k]->start_us, end = begin + std::max<int64_t>(list[k]->duration_us, 0);
+      self[k] = end - begin;
+      while (!stack.empty() && list[stack.back()]->start_us + list[stack.back()]->duration_us <= begin)
+        stack.pop_back();
+      if (!stack.empty()) {
+        const ProfiledEvent* parent = list[stack.back()];
+        self[stack.back()] -= std::min(end, parent->start_us + parent->duration_us) - begin;
+      }
+      stack.push_back(k);
+    }
+    for (size_t k = 0; k < list.size(); ++k) Add(&host, list[k]->name, std::max<int64_t>(self[k], 0));
+  }
+  summary.device = Sorted(device);
+  summary.host = Sorted(host);
+  summary.scopes = Sorted(scopes);
+  return summary;
+}
+
+std::string ProfileToChromeTrace(const std::vector<ProfiledEvent>& events) {
+  std::string json = "{\"traceEvents\":[";
+  bool first = true;
+  for (const ProfiledEvent& event : events) {
+    absl::StrAppendFormat(&json,
+                          "%s\n{\"name\":\"%s\",\"ph\":\"X\",\"ts\":%d,\"dur\":%d,\"pid\":%d,\"tid\":%d}",
+                          first ? "" : ",", JsonEscaped(event.name), event.start_us, event.duration_us,
+                          event.on_device ? 1 : 0, event.thread);
+    first = false;
+  }
+  json += "\n]}\n";
+  return json;
+}
+
+}  // namespace hislam
