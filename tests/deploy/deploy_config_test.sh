@@ -20,6 +20,8 @@ if grep -q 'nvidia' <<< "$cpu_config"; then
 fi
 # The image check (scripts/docker_check.sh needs a Docker engine, which CI lacks) at least parses.
 bash -n "$root/scripts/docker_check.sh"
+bash -n "$root/scripts/k8s_check.sh"
+if command -v node > /dev/null; then node --check "$root/scripts/k8s_schema_check.mjs"; fi
 python3 - "$root/deploy/k8s" <<'PY'
 import glob, os, sys
 import yaml
