@@ -7,7 +7,7 @@
 //                         [--width 512 --height 384] [--sequence-frames 600] [--frames F] [--seed 7]
 //                         [--loops 2]
 //                         [--loop-closure on|off] [--no-refine] [--mesh-metrics] [--native-rate]
-//                         [--mapper-stream current|own]
+//                         [--mapper-stream current|own] [--mapper-device cuda:1]
 //                         [--profile-frames N [--profile-start F] [--profile-trace trace.json]]
 //
 // A generated room (the two-lap path of the loop-closure tests, so that a loop is closed: --loops laps in
@@ -34,7 +34,9 @@
 //                             context's few hundred MiB; nvidia-smi shows both)
 // --native-rate feeds the frames at the sequence's frame rate instead of as fast as the tracker takes them.
 // --mapper-stream own puts the mapper's CUDA work on a stream of its own (MapperSessionOptions::
-// own_cuda_stream); current (the default) leaves it on the thread's current stream.
+// own_cuda_stream); current (the default) leaves it on the thread's current stream. --mapper-device puts
+// the mapper on another device (e.g. a second GPU; default: --device); the map updates are host data, so
+// nothing else changes. gpu_memory_peak_mib is then the tracker's device only.
 // --profile-frames N records libtorch's operator profile (common/pipeline/operator_profile.h) of the tracker
 // thread over frames [F, F + N) (F: --profile-start) and, on a CUDA device, every kernel of the process in
 // that time (the mapper's too), and prints, after the lines above:
@@ -247,7 +249,7 @@ void PrintProfile(const std::vector<ProfiledEvent>& events, int frames, int top)
 int Run(const std::vector<std::string>& config_paths, const std::string& device, int width, int height,
         int sequence_frames, int frames, uint64_t seed, int loops, const std::string& loop_closure,
         bool refine, bool mesh_metrics, bool native_rate, bool own_mapper_stream,
-        const ProfileRequest& profile) {
+        const std::string& mapper_device, const ProfileRequest& profile) {
   SynthOptions synth;
   synth.seed = seed;
   synth.num_frames = sequence_frames;
@@ -274,8 +276,9 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
     ground_truth.push_back({frame->timestamp_ns, frame->world_from_camera});
     rendered.push_back(*std::move(frame));
   }
-  std::printf("device %s\nwidth %d\nheight %d\nframes %d\nmapper_stream %s\n", device.c_str(), width, height,
-              frames, own_mapper_stream ? "own" : "current");
+  std::printf("device %s\nmapper_device %s\nwidth %d\nheight %d\nframes %d\nmapper_stream %s\n",
+              device.c_str(), mapper_device.c_str(), width, height, frames,
+              own_mapper_stream ? "own" : "current");
 
   GpuMemorySampler gpu_memory(CudaIndex(device));
   TrackerSessionOptions tracker_options;
@@ -290,7 +293,7 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
   }
   MapperSessionOptions mapper_options;
   mapper_options.config_paths = config_paths;
-  mapper_options.device = device;
+  mapper_options.device = mapper_device;
   mapper_options.own_cuda_stream = own_mapper_stream;
   auto mapper = MapperSession::Create(mapper_options, (*tracker)->tracking_calibration());
   if (!mapper.ok()) {
@@ -461,11 +464,16 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1000))
       ->capture_default_str();
   app.add_option("--profile-trace", profile.trace_path, "write the profile as a Chrome trace (JSON)");
+  std::string mapper_device;
+  app.add_option("--mapper-device", mapper_device, "the mapper's device (default: --device)");
   CLI11_PARSE(app, argc, argv);
-  if (!std::regex_match(device, std::regex("cpu|cuda(:[0-9]+)?"))) {
-    std::fprintf(stderr, "hislam_bench_pipeline: --device must be cpu, cuda or cuda:N\n");
-    return 2;
+  if (mapper_device.empty()) mapper_device = device;
+  for (const std::string& name : {device, mapper_device}) {
+    if (!std::regex_match(name, std::regex("cpu|cuda(:[0-9]+)?"))) {
+      std::fprintf(stderr, "hislam_bench_pipeline: --device and --mapper-device must be cpu, cuda or cuda:N\n");
+      return 2;
+    }
   }
   return hislam::Run(config_paths, device, width, height, sequence_frames, frames, seed, loops, loop_closure,
-                     !no_refine, mesh_metrics, native_rate, mapper_stream == "own", profile);
+                     !no_refine, mesh_metrics, native_rate, mapper_stream == "own", mapper_device, profile);
 }
