@@ -240,14 +240,12 @@ absl::Status NeuralMap::CreateField(const AxisAlignedBox& box) {
   }
   field.initialisation_seed = options_.seed;
   ASSIGN_OR_RETURN(field_, NeuralField::Create(field, box, device_));
-  std::vector<torch::optim::OptimizerParamGroup> groups;
-  groups.emplace_back(field_->hash_grid()->parameters(),
-                      std::make_unique<torch::optim::AdamOptions>(options_.hash_grid_learning_rate));
   std::vector<torch::Tensor> networks = field_->sdf_network()->parameters();
   for (const torch::Tensor& p : field_->colour_network()->parameters()) networks.push_back(p);
-  groups.emplace_back(networks, std::make_unique<torch::optim::AdamOptions>(options_.network_learning_rate));
-  optimizer_ = std::make_unique<torch::optim::Adam>(
-      std::move(groups), torch::optim::AdamOptions(options_.network_learning_rate));
+  ASSIGN_OR_RETURN(FlatAdam optimizer,
+                   FlatAdam::Create({{field_->hash_grid()->parameters(), options_.hash_grid_learning_rate},
+                                     {networks, options_.network_learning_rate}}));
+  optimizer_ = std::make_unique<FlatAdam>(std::move(optimizer));
   return absl::OkStatus();
 }
 
@@ -451,7 +449,6 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
   const torch::Tensor random_all = iterations > 0 ? torch::cat(draws, 1).to(device_) : torch::Tensor();
   const int64_t columns = iterations > 0 ? random_all.size(1) / iterations : 0;
 
-  const std::vector<torch::Tensor> parameters = field_->parameters();
   MapIterationSummary summary;
   std::vector<torch::Tensor> totals;
   torch::Tensor last_terms;
@@ -528,16 +525,13 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
     in.sample_depths = z;
     in.sample_sdf = sdf;
     ASSIGN_OR_RETURN(MappingLosses losses, ComputeMappingLosses(options_.losses, in));
-    optimizer_->zero_grad();
+    optimizer_->ZeroGrad();
     losses.total.backward();
     // A non-finite loss must not reach the field. Reading the loss here would wait for the device every
     // iteration, so the step's gradients are dropped on the device instead (the step then only decays
     // Adam's moments) and the losses are read once after the loop.
-    const torch::Tensor not_finite = torch::isfinite(losses.total.detach()).logical_not();
-    for (const torch::Tensor& parameter : parameters) {
-      if (parameter.grad().defined()) parameter.grad().masked_fill_(not_finite, 0.0);
-    }
-    optimizer_->step();
+    optimizer_->DropGradientsIf(torch::isfinite(losses.total.detach()).logical_not());
+    optimizer_->Step();
     ++stats_.iterations;
     totals.push_back(losses.total.detach());
     if (it + 1 == iterations) {

@@ -36,7 +36,6 @@
 #pragma once
 
 #include <ATen/core/Generator.h>
-#include <torch/optim/adam.h>
 #include <torch/types.h>
 
 #include <Eigen/Core>
@@ -53,6 +52,7 @@
 #include "common/core/image.h"
 #include "common/geometry/se3.h"
 #include "common/io/mesh.h"
+#include "common/mapping/flat_adam.h"
 #include "common/mapping/mapping_losses.h"
 #include "common/mapping/neural_field.h"
 #include "common/mapping/volume_rendering.h"
@@ -265,7 +265,7 @@ class NeuralMap {
   Eigen::AlignedBox3d observed_;  // union of keyframe bounds (empty at first)
   double far_m_ = 0.0;            // uniform sampling far plane in use
   std::shared_ptr<NeuralField> field_;
-  std::unique_ptr<torch::optim::Adam> optimizer_;
+  std::unique_ptr<FlatAdam> optimizer_;
   Stacked stacked_;
   bool stacked_dirty_ = true;
   bool poses_dirty_ = true;

@@ -1,6 +1,7 @@
 // hislam_bench_field: one map-optimisation iteration of the neural field at the paper's settings (Sec. IV-A:
 // 2048 rays x (11 + 32) samples, 16 levels, table 2^16, base 16, 4 cm finest cell, two 32-unit MLPs): sample
-// depths, query the field with SDF gradients (normals), render, the five losses, backward, Adam step.
+// depths, query the field with SDF gradients (normals), render, the five losses, backward, Adam step (the
+// mapper's FlatAdam, or torch::optim::Adam with --torch-adam, to compare).
 // Prints machine-readable `key value` lines; the timings are means over --iterations after --warmup.
 #include <torch/cuda.h>
 #include <torch/optim/adam.h>
@@ -10,10 +11,13 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
+#include <optional>
 #include <string>
 
 #include "common/core/allocator.h"
 #include "common/core/timer.h"
+#include "common/mapping/flat_adam.h"
 #include "common/mapping/hash_grid_kernels.h"
 #include "common/mapping/mapping_losses.h"
 #include "common/mapping/neural_field.h"
@@ -59,6 +63,9 @@ int main(int argc, char** argv) {
       "--hash-kernels", hash_kernels,
       "on CUDA, encode with the hash-grid kernels (HashGridOptions::cuda_kernels) instead of the tensor "
       "code");
+  bool torch_adam = false;
+  app.add_flag("--torch-adam", torch_adam,
+               "step with torch::optim::Adam (one set of kernels per parameter tensor) instead of FlatAdam");
   CLI11_PARSE(app, argc, argv);
   if (device_name == "cuda" && !torch::cuda::is_available()) {
     std::fprintf(stderr, "hislam_bench_field: CUDA is not available\n");
@@ -77,7 +84,13 @@ int main(int argc, char** argv) {
   field_options.hash_grid.log2_table_size = log2_table_size;
   field_options.hash_grid.cuda_kernels = hash_kernels;
   auto field = OrDie(NeuralField::Create(field_options, box, device));
-  torch::optim::Adam adam(field->parameters(), torch::optim::AdamOptions(1e-2));
+  std::unique_ptr<torch::optim::Adam> adam;
+  std::optional<FlatAdam> flat_adam;
+  if (torch_adam) {
+    adam = std::make_unique<torch::optim::Adam>(field->parameters(), torch::optim::AdamOptions(1e-2));
+  } else {
+    flat_adam = OrDie(FlatAdam::Create({{field->parameters(), 1e-2}}));
+  }
   const VolumeRenderingOptions render_options;
   DepthSampleOptions sample_options;
   sample_options.far_m = 6.0;
@@ -116,11 +129,19 @@ int main(int argc, char** argv) {
     const MappingLosses losses = OrDie(ComputeMappingLosses(loss_options, in));
     Sync(device);
     const double t_forward = timer.ElapsedMilliseconds();
-    adam.zero_grad();
+    if (adam != nullptr) {
+      adam->zero_grad();
+    } else {
+      flat_adam->ZeroGrad();
+    }
     losses.total.backward();
     Sync(device);
     const double t_backward = timer.ElapsedMilliseconds();
-    adam.step();
+    if (adam != nullptr) {
+      adam->step();
+    } else {
+      flat_adam->Step();
+    }
     Sync(device);
     const double t_total = timer.ElapsedMilliseconds();
     if (it >= warmup) {
@@ -139,6 +160,7 @@ int main(int argc, char** argv) {
       FusedHashGridApplies(torch::zeros({1, 3}, floats), field->hash_grid()->table(), field_options.hash_grid)
           ? 1
           : 0);
+  std::printf("optimizer %s\n", torch_adam ? "torch_adam" : "flat_adam");
   std::printf("rays %lld\n", static_cast<long long>(rays));
   std::printf("samples_per_ray %lld\n", static_cast<long long>(samples));
   std::printf("points %lld\n", static_cast<long long>(rays * samples));
