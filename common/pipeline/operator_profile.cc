@@ -59,6 +59,16 @@ void Add(std::map<std::string, ProfileTotal>* totals, const std::string& name, i
   ++total.count;
 }
 
+// The CUDA runtime and driver calls as the profiler names them.
+bool IsLaunch(const std::string& name) {
+  return absl::StartsWith(name, "cudaLaunchKernel") || absl::StartsWith(name, "cuLaunchKernel") ||
+         absl::StartsWith(name, "cudaLaunchCooperativeKernel") || absl::StartsWith(name, "cudaGraphLaunch");
+}
+bool IsWait(const std::string& name) {
+  return absl::StartsWith(name, "cudaStreamSynchronize") || absl::StartsWith(name, "cudaDeviceSynchronize") ||
+         absl::StartsWith(name, "cudaEventSynchronize") || name == "cudaMemcpy" || name == "cudaMemcpy2D";
+}
+
 std::string JsonEscaped(const std::string& text) {
   std::string out;
   out.reserve(text.size());
@@ -144,7 +154,6 @@ ProfileSummary SummarizeProfile(const std::vector<ProfiledEvent>& events) {
     } else {
       ++summary.host_events;
       host_by_thread[event.thread].push_back(&event);
-      if (absl::StartsWith(event.name, kProfileScopePrefix)) Add(&scopes, event.name, duration);
     }
   }
   summary.window_ms = (last - first) * 1e-3;
@@ -172,18 +181,38 @@ ProfileSummary SummarizeProfile(const std::vector<ProfiledEvent>& events) {
     });
     std::vector<int64_t> self(list.size());
     std::vector<size_t> stack;
+    std::vector<ProfileTotal> scope_of(list.size());  // per event that is a scope: what nests in it
+    std::vector<size_t> open_scopes;                  // indices into list, innermost last
     for (size_t k = 0; k < list.size(); ++k) {
-      const int64_t begin = list[k]->start_us, end = begin + std::max<int64_t>(list[k]->duration_us, 0);
+      const ProfiledEvent& event = *list[k];
+      const int64_t begin = event.start_us, end = begin + std::max<int64_t>(event.duration_us, 0);
       self[k] = end - begin;
-      while (!stack.empty() && list[stack.back()]->start_us + list[stack.back()]->duration_us <= begin)
+      while (!stack.empty() && list[stack.back()]->start_us + list[stack.back()]->duration_us <= begin) {
+        if (!open_scopes.empty() && open_scopes.back() == stack.back()) open_scopes.pop_back();
         stack.pop_back();
+      }
       if (!stack.empty()) {
         const ProfiledEvent* parent = list[stack.back()];
         self[stack.back()] -= std::min(end, parent->start_us + parent->duration_us) - begin;
       }
+      const bool launch = IsLaunch(event.name), wait = IsWait(event.name);
+      for (size_t scope : open_scopes) {
+        scope_of[scope].launches += launch ? 1 : 0;
+        scope_of[scope].waits += wait ? 1 : 0;
+        scope_of[scope].wait_ms += wait ? (end - begin) * 1e-3 : 0.0;
+      }
       stack.push_back(k);
+      if (absl::StartsWith(event.name, kProfileScopePrefix)) open_scopes.push_back(k);
     }
-    for (size_t k = 0; k < list.size(); ++k) Add(&host, list[k]->name, std::max<int64_t>(self[k], 0));
+    for (size_t k = 0; k < list.size(); ++k) {
+      Add(&host, list[k]->name, std::max<int64_t>(self[k], 0));
+      if (!absl::StartsWith(list[k]->name, kProfileScopePrefix)) continue;
+      Add(&scopes, list[k]->name, std::max<int64_t>(list[k]->duration_us, 0));
+      ProfileTotal& total = scopes[list[k]->name];
+      total.launches += scope_of[k].launches;
+      total.waits += scope_of[k].waits;
+      total.wait_ms += scope_of[k].wait_ms;
+    }
   }
   summary.device = Sorted(device);
   summary.host = Sorted(host);

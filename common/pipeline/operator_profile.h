@@ -34,8 +34,13 @@ absl::StatusOr<std::vector<ProfiledEvent>> StopOperatorProfile();
 
 struct ProfileTotal {
   std::string name;
-  double milliseconds = 0.0;  // device events: their time; host events: their self time
+  double milliseconds = 0.0;  // device events: their time; host events: their self time; scopes: inclusive
   int64_t count = 0;
+  // Scopes only: the CUDA runtime calls nested in them, kernel launches and waits for the device (stream,
+  // device and event synchronisations, synchronous copies), and the time spent waiting.
+  int64_t launches = 0;
+  int64_t waits = 0;
+  double wait_ms = 0.0;
 };
 
 struct ProfileSummary {

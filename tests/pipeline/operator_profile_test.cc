@@ -58,7 +58,8 @@ TEST(OperatorProfileTest, SelfTimeTakesNestedEventsOffTheirParentAndDeviceTimeIs
       {"aten::mm", false, 10, 30, 1},     // its own 30 minus the launch inside it
       {"cudaLaunchKernel", false, 15, 5, 1},
       {"aten::add", false, 50, 20, 1},
-      {"aten::add", false, 0, 40, 2},  // another thread: not nested in thread 1's events
+      {"aten::add", false, 0, 40, 2},               // another thread: not nested in thread 1's events
+      {"cudaStreamSynchronize", false, 80, 10, 1},  // inside the scope: a wait
       {"gemm", true, 20, 40, 0},
       {"gemm", true, 30, 20, 0},  // overlaps the first: the union counts it once
       {"add", true, 90, 30, 0},
@@ -67,9 +68,9 @@ TEST(OperatorProfileTest, SelfTimeTakesNestedEventsOffTheirParentAndDeviceTimeIs
   EXPECT_DOUBLE_EQ(summary.window_ms, 0.120);
   EXPECT_DOUBLE_EQ(summary.device_busy_ms, 0.070);  // [20, 60) and [90, 120)
   EXPECT_EQ(summary.device_events, 3);
-  EXPECT_EQ(summary.host_events, 5);
+  EXPECT_EQ(summary.host_events, 6);
   ASSERT_NE(Find(summary.host, "hislam.step"), nullptr);
-  EXPECT_DOUBLE_EQ(Find(summary.host, "hislam.step")->milliseconds, 0.050);  // 100 - 30 - 20
+  EXPECT_DOUBLE_EQ(Find(summary.host, "hislam.step")->milliseconds, 0.040);  // 100 - 30 - 20 - 10
   EXPECT_DOUBLE_EQ(Find(summary.host, "aten::mm")->milliseconds, 0.025);
   EXPECT_DOUBLE_EQ(Find(summary.host, "cudaLaunchKernel")->milliseconds, 0.005);
   EXPECT_DOUBLE_EQ(Find(summary.host, "aten::add")->milliseconds, 0.060);
@@ -79,6 +80,9 @@ TEST(OperatorProfileTest, SelfTimeTakesNestedEventsOffTheirParentAndDeviceTimeIs
   EXPECT_EQ(summary.device.front().name, "gemm");  // largest first
   ASSERT_EQ(summary.scopes.size(), 1u);
   EXPECT_DOUBLE_EQ(summary.scopes[0].milliseconds, 0.100);  // inclusive
+  EXPECT_EQ(summary.scopes[0].launches, 1);                 // the launch inside aten::mm counts too
+  EXPECT_EQ(summary.scopes[0].waits, 1);
+  EXPECT_DOUBLE_EQ(summary.scopes[0].wait_ms, 0.010);
 }
 
 TEST(OperatorProfileTest, ChromeTraceEscapesNamesAndKeepsEveryEvent) {

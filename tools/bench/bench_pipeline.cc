@@ -42,7 +42,9 @@
 // that time (the mapper's too), and prints, after the lines above:
 //   profile_frames, profile_window_ms, profile_device_busy_ms (union of the kernels' and copies' intervals),
 //   profile_device_busy_pct, profile_device_events, profile_host_events
-//   profile_scope <ms> <calls> <name>      the code's marked scopes (hislam.*), inclusive
+//   profile_scope <ms> <calls> <launches> <waits> <wait_ms> <name>
+//                                          the code's marked scopes (hislam.*), inclusive, with the kernel
+//                                          launches and the waits for the device (synchronisations) in them
 //   profile_device <ms> <count> <name>     device time per kernel name (top --profile-top)
 //   profile_host_self <ms> <count> <name>  the tracker thread's self time per operator, scope or CUDA
 //                                          runtime call (a synchronisation shows as its waiting time)
@@ -241,7 +243,11 @@ void PrintProfile(const std::vector<ProfiledEvent>& events, int frames, int top)
                   Shortened(totals[k].name).c_str());
     }
   };
-  table("profile_scope", summary.scopes, summary.scopes.size());
+  for (const ProfileTotal& scope : summary.scopes) {
+    std::printf("profile_scope %.2f %lld %lld %lld %.2f %s\n", scope.milliseconds,
+                static_cast<long long>(scope.count), static_cast<long long>(scope.launches),
+                static_cast<long long>(scope.waits), scope.wait_ms, scope.name.c_str());
+  }
   table("profile_device", summary.device, static_cast<size_t>(top));
   table("profile_host_self", summary.host, static_cast<size_t>(top));
 }
