@@ -7,6 +7,7 @@ option(HISLAM_WITH_CUDA "Build the CUDA fast paths (needs nvcc and a CUDA libtor
 option(HISLAM_WITH_OPENCV "Use OpenCV for video files and camera capture" ON)
 option(HISLAM_BUILD_TESTS "Build the unit tests" ON)
 option(HISLAM_WITH_GRPC "Build the gRPC proto / wire library" ON)
+option(HISLAM_OPERATOR_PROFILE "Benchmarks can record libtorch's operator profile (Kineto)" ON)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

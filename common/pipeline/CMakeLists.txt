@@ -12,3 +12,6 @@ hislam_add_library(NAME hislam_sessions SHARED
   SRCS tracker_session.cc mapper_session.cc backend_session.cc operator_profile.cc
   DEPS hislam_camera hislam_geometry hislam_io hislam_core absl::status absl::statusor
   PRIVATE_DEPS hislam_pipeline ${TORCH_LIBRARIES})
+if(NOT HISLAM_OPERATOR_PROFILE)
+  target_compile_definitions(hislam_sessions PRIVATE HISLAM_NO_OPERATOR_PROFILE)
+endif()

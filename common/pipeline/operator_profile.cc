@@ -1,6 +1,8 @@
 #include "common/pipeline/operator_profile.h"
 
+#ifndef HISLAM_NO_OPERATOR_PROFILE
 #include <torch/csrc/autograd/profiler_kineto.h>
+#endif
 
 #include <algorithm>
 #include <atomic>
@@ -17,6 +19,7 @@
 namespace hislam {
 namespace {
 
+#ifndef HISLAM_NO_OPERATOR_PROFILE
 namespace autograd_profiler = torch::autograd::profiler;
 namespace profiler_impl = torch::profiler::impl;
 
@@ -41,6 +44,7 @@ int64_t DurationNs(const Event& event, long) {
 
 std::atomic<bool> profile_running{false};
 std::thread::id profile_thread;
+#endif
 
 std::vector<ProfileTotal> Sorted(const std::map<std::string, ProfileTotal>& totals) {
   std::vector<ProfileTotal> sorted;
@@ -87,6 +91,15 @@ std::string JsonEscaped(const std::string& text) {
 
 }  // namespace
 
+#ifdef HISLAM_NO_OPERATOR_PROFILE
+// Built without the profiler (CMake HISLAM_OPERATOR_PROFILE=OFF, for a libtorch whose profiler API differs).
+absl::Status StartOperatorProfile(bool) {
+  return absl::UnavailableError("StartOperatorProfile: built with HISLAM_OPERATOR_PROFILE=OFF");
+}
+absl::StatusOr<std::vector<ProfiledEvent>> StopOperatorProfile() {
+  return absl::FailedPreconditionError("StopOperatorProfile: no profile was started on this thread");
+}
+#else
 absl::Status StartOperatorProfile(bool with_cuda) {
   if (profile_running.exchange(true)) {
     return absl::FailedPreconditionError("StartOperatorProfile: a profile is already running");
@@ -135,6 +148,7 @@ absl::StatusOr<std::vector<ProfiledEvent>> StopOperatorProfile() {
   for (ProfiledEvent& event : events) event.start_us = (event.start_us - first_ns) / 1000;
   return events;
 }
+#endif
 
 ProfileSummary SummarizeProfile(const std::vector<ProfiledEvent>& events) {
   ProfileSummary summary;

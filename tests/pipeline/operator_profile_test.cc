@@ -17,7 +17,9 @@ const ProfileTotal* Find(const std::vector<ProfileTotal>& totals, const std::str
 }
 
 TEST(OperatorProfileTest, RecordsTheMarkedScopeAndTheOperatorsInsideIt) {
-  ASSERT_TRUE(StartOperatorProfile(/*with_cuda=*/false).ok());
+  const absl::Status started = StartOperatorProfile(/*with_cuda=*/false);
+  if (absl::IsUnavailable(started)) GTEST_SKIP() << started;  // HISLAM_OPERATOR_PROFILE=OFF
+  ASSERT_TRUE(started.ok()) << started;
   {
     RECORD_USER_SCOPE("hislam.test.product");
     const torch::Tensor a = torch::rand({64, 64});
@@ -43,7 +45,9 @@ TEST(OperatorProfileTest, RecordsTheMarkedScopeAndTheOperatorsInsideIt) {
 
 TEST(OperatorProfileTest, RefusesASecondProfileAndAStopWithoutStart) {
   EXPECT_EQ(StopOperatorProfile().status().code(), absl::StatusCode::kFailedPrecondition);
-  ASSERT_TRUE(StartOperatorProfile(false).ok());
+  const absl::Status started = StartOperatorProfile(false);
+  if (absl::IsUnavailable(started)) GTEST_SKIP() << started;
+  ASSERT_TRUE(started.ok()) << started;
   EXPECT_EQ(StartOperatorProfile(false).code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_TRUE(StopOperatorProfile().ok());
   EXPECT_EQ(StopOperatorProfile().status().code(), absl::StatusCode::kFailedPrecondition);
