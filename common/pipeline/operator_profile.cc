@@ -24,22 +24,15 @@ namespace autograd_profiler = torch::autograd::profiler;
 namespace profiler_impl = torch::profiler::impl;
 
 // libtorch 1.13 reports microseconds (startUs, durationUs), 2.x nanoseconds (startNs, durationNs); the
-// overload for the newer names wins where they exist.
+// overload for the newer names wins where they exist. Returns {start, duration} in nanoseconds.
 template <typename Event>
-auto StartNs(const Event& event, int) -> decltype(static_cast<int64_t>(event.startNs())) {
-  return static_cast<int64_t>(event.startNs());
+auto StartAndDurationNs(const Event& event, int)
+    -> decltype(std::pair<int64_t, int64_t>(event.startNs(), event.durationNs())) {
+  return {static_cast<int64_t>(event.startNs()), static_cast<int64_t>(event.durationNs())};
 }
 template <typename Event>
-int64_t StartNs(const Event& event, long) {
-  return static_cast<int64_t>(event.startUs()) * 1000;
-}
-template <typename Event>
-auto DurationNs(const Event& event, int) -> decltype(static_cast<int64_t>(event.durationNs())) {
-  return static_cast<int64_t>(event.durationNs());
-}
-template <typename Event>
-int64_t DurationNs(const Event& event, long) {
-  return static_cast<int64_t>(event.durationUs()) * 1000;
+std::pair<int64_t, int64_t> StartAndDurationNs(const Event& event, long) {
+  return {static_cast<int64_t>(event.startUs()) * 1000, static_cast<int64_t>(event.durationUs()) * 1000};
 }
 
 std::atomic<bool> profile_running{false};
@@ -139,8 +132,9 @@ absl::StatusOr<std::vector<ProfiledEvent>> StopOperatorProfile() {
     ProfiledEvent event;
     event.name = kineto.name();
     event.on_device = kineto.deviceType() != c10::DeviceType::CPU;
-    event.start_us = StartNs(kineto, 0);  // ns until rebased below
-    event.duration_us = DurationNs(kineto, 0) / 1000;
+    const auto [start_ns, duration_ns] = StartAndDurationNs(kineto, 0);
+    event.start_us = start_ns;  // ns until rebased below
+    event.duration_us = duration_ns / 1000;
     event.thread = event.on_device ? 0 : kineto.startThreadId();
     first_ns = std::min(first_ns, event.start_us);
     events.push_back(std::move(event));
