@@ -3,10 +3,10 @@
 # scripts/gpu_build.sh, see README "Building on the NVIDIA GPU machine"):
 #     bash scripts/gpu_bench.sh [--build-dir build-gpu] [--frames 300]
 # Builds only what it runs, then prints the CUDA test summary and the `key value` lines of
-# hislam_bench_pipeline with the default kernels (matcher and BA), with the BA kernel off, with the hash-grid
-# kernels on as well (off by default until their CUDA test has passed) and with no kernels (one lap, same
-# machine, so the rows compare), the two-lap run with loop closure and mesh metrics, and the field (with and
-# without the hash-grid kernels) and PGBA benchmarks. Logs go to $OUT (the device tool's folder) or ./gpu-bench-logs.
+# hislam_bench_pipeline with the default kernels (matcher, BA, hash grid), with the BA kernel off, with the
+# hash-grid kernels off and with no kernels (one lap, same machine, so the rows compare), the two-lap run
+# with loop closure and mesh metrics, and the field (kernels, tensor hash grid, torch's Adam) and PGBA
+# benchmarks. Logs go to $OUT (the device tool's folder) or ./gpu-bench-logs.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 build_dir=build-gpu
@@ -44,7 +44,7 @@ config=deploy/config/tracker_default.yaml
 printf 'ba_cuda_kernels: false\n' > "$logs/no_ba_kernel.yaml"
 printf 'matcher_cuda_kernels: false\nba_cuda_kernels: false\nmapper:\n  hash_grid_cuda_kernels: false\n' \
   > "$logs/no_kernels.yaml"
-printf 'mapper:\n  hash_grid_cuda_kernels: true\n' > "$logs/hash_kernels.yaml"
+printf 'mapper:\n  hash_grid_cuda_kernels: false\n' > "$logs/no_hash_kernels.yaml"
 keys='fps|stage_ms|mapping_ms|mapping_sync|ate|mesh|gpu_mem|keyframes|frame_ms|loops|pgba'
 run() {
   local name=$1; shift
@@ -54,10 +54,10 @@ run() {
 }
 run all_kernels --frames "$frames"
 run no_ba_kernel --frames "$frames" --config "$config" --config "$logs/no_ba_kernel.yaml"
-run hash_kernels --frames "$frames" --config "$config" --config "$logs/hash_kernels.yaml"
+run no_hash_kernels --frames "$frames" --config "$config" --config "$logs/no_hash_kernels.yaml"
 run no_kernels --frames "$frames" --config "$config" --config "$logs/no_kernels.yaml"
 run two_laps --mesh-metrics
-for flag in "" --hash-kernels; do
+for flag in "" --tensor-hash-grid --torch-adam; do
   echo "--- hislam_bench_field --device cuda $flag"
   "$build_dir/tools/bench/hislam_bench_field" --device cuda $flag | grep -E "kernels|_ms"
 done

@@ -79,11 +79,11 @@ struct HashGridOptions {
   double init_scale = 1e-4;
   // On a CUDA device, encode with the fused kernels of hash_grid_kernels.h (forward, both gradients and
   // their derivatives for the normal loss, one launch each) instead of the tensor code, which stays the CPU
-  // path and the reference. Default false until their CUDA test
-  // (HashGridTest.FusedEncodingMatchesTheTensorCodeUpToTheDoubleBackward/Cuda) has passed on a GPU: the
-  // kernels' arithmetic is checked on the CPU, the launches have not run yet. No effect in builds without
-  // HISLAM_WITH_CUDA.
-  bool cuda_kernels = false;
+  // path and the reference. Default true: their CUDA test
+  // (HashGridTest.FusedEncodingMatchesTheTensorCodeUpToTheDoubleBackward/Cuda) passed on an H100
+  // (2026-12-22), and they took hislam_bench_field from 10.3 to 7.4 ms per iteration there. No effect on
+  // CPU tensors or in builds without HISLAM_WITH_CUDA.
+  bool cuda_kernels = true;
   // Tests only: run the kernels' arithmetic through host loops on CPU tensors. Default false.
   bool fused_arithmetic_on_cpu = false;
 

@@ -150,12 +150,15 @@ ProfileSummary SummarizeProfile(const std::vector<ProfiledEvent>& events) {
   int64_t first = std::numeric_limits<int64_t>::max(), last = std::numeric_limits<int64_t>::min();
   std::vector<std::pair<int64_t, int64_t>> device_intervals;
   std::map<uint64_t, std::vector<const ProfiledEvent*>> host_by_thread;
-  std::map<std::string, ProfileTotal> device, host, scopes;
+  std::map<std::string, ProfileTotal> device, host, scopes, device_scopes;
   for (const ProfiledEvent& event : events) {
     const int64_t duration = std::max<int64_t>(event.duration_us, 0);
     first = std::min(first, event.start_us);
     last = std::max(last, event.start_us + duration);
-    if (event.on_device) {
+    if (event.on_device && absl::StartsWith(event.name, kProfileScopePrefix)) {
+      // Kineto's device-side span of a marked scope (first to last kernel, gaps included): not device work.
+      Add(&device_scopes, event.name, duration);
+    } else if (event.on_device) {
       ++summary.device_events;
       device_intervals.emplace_back(event.start_us, event.start_us + duration);
       Add(&device, event.name, duration);
@@ -225,6 +228,7 @@ ProfileSummary SummarizeProfile(const std::vector<ProfiledEvent>& events) {
   summary.device = Sorted(device);
   summary.host = Sorted(host);
   summary.scopes = Sorted(scopes);
+  summary.device_scopes = Sorted(device_scopes);
   return summary;
 }
 

@@ -54,6 +54,9 @@ struct ProfileSummary {
   std::vector<ProfileTotal> host;
   // The marked scopes (names that start with kProfileScopePrefix): inclusive time.
   std::vector<ProfileTotal> scopes;
+  // Their device-side spans as CUDA builds record them (from the first to the last kernel launched in the
+  // scope, gaps included); not counted as device work above.
+  std::vector<ProfileTotal> device_scopes;
 };
 
 // Events whose name starts with this are the SLAM code's own scopes.

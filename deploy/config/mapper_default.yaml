@@ -21,9 +21,9 @@ mapper:
   finest_cell_size_m: 0.04
   # CUDA builds on a CUDA device: the hash-grid encoding, its gradients and the double backward of the
   # normal loss as fused kernels (common/mapping/hash_grid_kernels.cu) instead of about sixty tensor ops
-  # over [8, N, L] index and weight tensors. Off until their CUDA test has passed on a GPU (their
-  # arithmetic is checked on the CPU; the launches have not run yet).
-  hash_grid_cuda_kernels: false
+  # over [8, N, L] index and weight tensors. Their CUDA test passed on an H100 (2026-12-22); false runs the
+  # tensor code (the CPU path and reference) on the GPU too.
+  hash_grid_cuda_kernels: true
   # Truncation tr (band half width of the depth-guided samples, SDF target of free space; paper 10 cm) and
   # the bell width of Eq. (4) (see common/mapping/volume_rendering.h for why it is not tr).
   truncation_m: 0.10

@@ -67,6 +67,7 @@ TEST(OperatorProfileTest, SelfTimeTakesNestedEventsOffTheirParentAndDeviceTimeIs
       {"gemm", true, 20, 40, 0},
       {"gemm", true, 30, 20, 0},  // overlaps the first: the union counts it once
       {"add", true, 90, 30, 0},
+      {"hislam.step", true, 20, 100, 0},  // the scope's device span: neither a kernel nor busy time
   };
   const ProfileSummary summary = SummarizeProfile(events);
   EXPECT_DOUBLE_EQ(summary.window_ms, 0.120);
@@ -82,6 +83,8 @@ TEST(OperatorProfileTest, SelfTimeTakesNestedEventsOffTheirParentAndDeviceTimeIs
   EXPECT_DOUBLE_EQ(Find(summary.device, "gemm")->milliseconds, 0.060);
   EXPECT_EQ(Find(summary.device, "gemm")->count, 2);
   EXPECT_EQ(summary.device.front().name, "gemm");  // largest first
+  ASSERT_EQ(summary.device_scopes.size(), 1u);
+  EXPECT_DOUBLE_EQ(summary.device_scopes[0].milliseconds, 0.100);
   ASSERT_EQ(summary.scopes.size(), 1u);
   EXPECT_DOUBLE_EQ(summary.scopes[0].milliseconds, 0.100);  // inclusive
   EXPECT_EQ(summary.scopes[0].launches, 1);                 // the launch inside aten::mm counts too

@@ -58,11 +58,10 @@ int main(int argc, char** argv) {
   app.add_option("--rays", rays, "rays per iteration")->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--log2-table-size", log2_table_size, "hash table size per level (log2)")
       ->capture_default_str();
-  bool hash_kernels = false;
-  app.add_flag(
-      "--hash-kernels", hash_kernels,
-      "on CUDA, encode with the hash-grid kernels (HashGridOptions::cuda_kernels) instead of the tensor "
-      "code");
+  bool tensor_hash_grid = false;
+  app.add_flag("--tensor-hash-grid", tensor_hash_grid,
+               "on CUDA, encode with the tensor code instead of the hash-grid kernels (HashGridOptions::"
+               "cuda_kernels, default on)");
   bool torch_adam = false;
   app.add_flag("--torch-adam", torch_adam,
                "step with torch::optim::Adam (one set of kernels per parameter tensor) instead of FlatAdam");
@@ -82,7 +81,7 @@ int main(int argc, char** argv) {
   box.max = Eigen::Vector3d(8.0, 6.0, 3.0);
   NeuralFieldOptions field_options;
   field_options.hash_grid.log2_table_size = log2_table_size;
-  field_options.hash_grid.cuda_kernels = hash_kernels;
+  field_options.hash_grid.cuda_kernels = !tensor_hash_grid;
   auto field = OrDie(NeuralField::Create(field_options, box, device));
   std::unique_ptr<torch::optim::Adam> adam;
   std::optional<FlatAdam> flat_adam;

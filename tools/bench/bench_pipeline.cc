@@ -45,6 +45,7 @@
 //   profile_scope <ms> <calls> <launches> <waits> <wait_ms> <name>
 //                                          the code's marked scopes (hislam.*), inclusive, with the kernel
 //                                          launches and the waits for the device (synchronisations) in them
+//   profile_device_scope <ms> <count> <name>  a scope's device-side span (first to last kernel in it)
 //   profile_device <ms> <count> <name>     device time per kernel name (top --profile-top)
 //   profile_host_self <ms> <count> <name>  the tracker thread's self time per operator, scope or CUDA
 //                                          runtime call (a synchronisation shows as its waiting time)
@@ -248,6 +249,7 @@ void PrintProfile(const std::vector<ProfiledEvent>& events, int frames, int top)
                 static_cast<long long>(scope.count), static_cast<long long>(scope.launches),
                 static_cast<long long>(scope.waits), scope.wait_ms, scope.name.c_str());
   }
+  table("profile_device_scope", summary.device_scopes, summary.device_scopes.size());
   table("profile_device", summary.device, static_cast<size_t>(top));
   table("profile_host_self", summary.host, static_cast<size_t>(top));
 }
