@@ -66,6 +66,9 @@ bool IsWait(const std::string& name) {
          absl::StartsWith(name, "cudaEventSynchronize") || name == "cudaMemcpy" || name == "cudaMemcpy2D";
 }
 
+// An event's end; a negative duration counts as zero.
+int64_t EndUs(const ProfiledEvent& event) { return event.start_us + std::max<int64_t>(event.duration_us, 0); }
+
 std::string JsonEscaped(const std::string& text) {
   std::string out;
   out.reserve(text.size());
@@ -127,19 +130,21 @@ absl::StatusOr<std::vector<ProfiledEvent>> StopOperatorProfile() {
   std::vector<ProfiledEvent> events;
   if (result == nullptr) return events;
   events.reserve(result->events().size());
-  int64_t first_ns = std::numeric_limits<int64_t>::max();
+  std::vector<int64_t> starts_ns;
+  starts_ns.reserve(result->events().size());
   for (const autograd_profiler::KinetoEvent& kineto : result->events()) {
     ProfiledEvent event;
     event.name = kineto.name();
     event.on_device = kineto.deviceType() != c10::DeviceType::CPU;
     const auto [start_ns, duration_ns] = StartAndDurationNs(kineto, 0);
-    event.start_us = start_ns;  // ns until rebased below
+    starts_ns.push_back(start_ns);
     event.duration_us = duration_ns / 1000;
     event.thread = event.on_device ? 0 : kineto.startThreadId();
-    first_ns = std::min(first_ns, event.start_us);
     events.push_back(std::move(event));
   }
-  for (ProfiledEvent& event : events) event.start_us = (event.start_us - first_ns) / 1000;
+  if (events.empty()) return events;
+  const int64_t first_ns = *std::min_element(starts_ns.begin(), starts_ns.end());
+  for (size_t k = 0; k < events.size(); ++k) events[k].start_us = (starts_ns[k] - first_ns) / 1000;
   return events;
 }
 #endif
@@ -152,15 +157,15 @@ ProfileSummary SummarizeProfile(const std::vector<ProfiledEvent>& events) {
   std::map<uint64_t, std::vector<const ProfiledEvent*>> host_by_thread;
   std::map<std::string, ProfileTotal> device, host, scopes, device_scopes;
   for (const ProfiledEvent& event : events) {
-    const int64_t duration = std::max<int64_t>(event.duration_us, 0);
+    const int64_t duration = EndUs(event) - event.start_us;
     first = std::min(first, event.start_us);
-    last = std::max(last, event.start_us + duration);
+    last = std::max(last, EndUs(event));
     if (event.on_device && absl::StartsWith(event.name, kProfileScopePrefix)) {
       // Kineto's device-side span of a marked scope (first to last kernel, gaps included): not device work.
       Add(&device_scopes, event.name, duration);
     } else if (event.on_device) {
       ++summary.device_events;
-      device_intervals.emplace_back(event.start_us, event.start_us + duration);
+      device_intervals.emplace_back(event.start_us, EndUs(event));
       Add(&device, event.name, duration);
     } else {
       ++summary.host_events;
@@ -196,16 +201,13 @@ ProfileSummary SummarizeProfile(const std::vector<ProfiledEvent>& events) {
     std::vector<size_t> open_scopes;                  // indices into list, innermost last
     for (size_t k = 0; k < list.size(); ++k) {
       const ProfiledEvent& event = *list[k];
-      const int64_t begin = event.start_us, end = begin + std::max<int64_t>(event.duration_us, 0);
+      const int64_t begin = event.start_us, end = EndUs(event);
       self[k] = end - begin;
-      while (!stack.empty() && list[stack.back()]->start_us + list[stack.back()]->duration_us <= begin) {
+      while (!stack.empty() && EndUs(*list[stack.back()]) <= begin) {
         if (!open_scopes.empty() && open_scopes.back() == stack.back()) open_scopes.pop_back();
         stack.pop_back();
       }
-      if (!stack.empty()) {
-        const ProfiledEvent* parent = list[stack.back()];
-        self[stack.back()] -= std::min(end, parent->start_us + parent->duration_us) - begin;
-      }
+      if (!stack.empty()) self[stack.back()] -= std::min(end, EndUs(*list[stack.back()])) - begin;
       const bool launch = IsLaunch(event.name), wait = IsWait(event.name);
       for (size_t scope : open_scopes) {
         scope_of[scope].launches += launch ? 1 : 0;
@@ -218,7 +220,7 @@ ProfileSummary SummarizeProfile(const std::vector<ProfiledEvent>& events) {
     for (size_t k = 0; k < list.size(); ++k) {
       Add(&host, list[k]->name, std::max<int64_t>(self[k], 0));
       if (!absl::StartsWith(list[k]->name, kProfileScopePrefix)) continue;
-      Add(&scopes, list[k]->name, std::max<int64_t>(list[k]->duration_us, 0));
+      Add(&scopes, list[k]->name, EndUs(*list[k]) - list[k]->start_us);
       ProfileTotal& total = scopes[list[k]->name];
       total.launches += scope_of[k].launches;
       total.waits += scope_of[k].waits;

@@ -73,6 +73,7 @@
 #include "common/core/timer.h"
 #include "common/eval/mesh_metrics.h"
 #include "common/eval/trajectory_metrics.h"
+#include "common/io/image_codec.h"
 #include "common/pipeline/mapper_session.h"
 #include "common/pipeline/operator_profile.h"
 #include "common/pipeline/tracker_session.h"
@@ -415,14 +416,12 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
   if (profile.frames > 0) {
     PrintProfile(profile_events, profile_end - profile_start, profile.top);
     if (!profile.trace_path.empty()) {
-      std::FILE* file = std::fopen(profile.trace_path.c_str(), "w");
       const std::string json = ProfileToChromeTrace(profile_events);
-      if (file == nullptr || std::fwrite(json.data(), 1, json.size(), file) != json.size()) {
-        std::fprintf(stderr, "hislam_bench_pipeline: cannot write %s\n", profile.trace_path.c_str());
-        if (file != nullptr) std::fclose(file);
+      if (absl::Status s = WriteFileBytes(profile.trace_path, std::vector<uint8_t>(json.begin(), json.end()));
+          !s.ok()) {
+        std::fprintf(stderr, "hislam_bench_pipeline: %s\n", s.ToString().c_str());
         return 1;
       }
-      std::fclose(file);
     }
   }
   return 0;
