@@ -157,6 +157,7 @@ absl::Status LoadConfigNode(const YAML::Node& root, const std::string& path, Sla
       {"max_factors", [&](const YAML::Node& v) { f.graph.max_factors = v.as<int64_t>(); }},
       {"forward_backward", [&](const YAML::Node& v) { f.matcher.forward_backward = v.as<bool>(); }},
       {"matcher_edge_batch", [&](const YAML::Node& v) { f.matcher.edge_batch = v.as<int>(); }},
+      {"matcher_fused_edge_batch", [&](const YAML::Node& v) { f.matcher.fused_edge_batch = v.as<int>(); }},
       {"matcher_cuda_kernels", [&](const YAML::Node& v) { f.matcher.cuda_kernels = v.as<bool>(); }},
       {"motion_prior_weight", [&](const YAML::Node& v) { f.matcher.motion_prior_weight = v.as<double>(); }},
       {"global_shift_level", [&](const YAML::Node& v) { f.matcher.global_shift_level = v.as<int>(); }},

@@ -146,11 +146,9 @@ torch::Tensor GlobalShift(const torch::Tensor& src, const torch::Tensor& dst,
 
 // Coarse-to-fine correlation search. src/dst: per level [E,K,hl,wl]; src_pts: 1/8 coordinates [E,N,2] where
 // the source descriptor is taken; centre: start of the search in the destination (1/8 coordinates).
-// With use_kernels each level after the correlation volume is one fused step (matcher_kernels_math.h; a
-// CUDA kernel on CUDA) computing the same window, prior, argmax and parabola per point.
 SearchResult Search(const std::vector<torch::Tensor>& src, const std::vector<torch::Tensor>& dst,
                     const torch::Tensor& src_pts, torch::Tensor centre, int top_level, int radius,
-                    double prior_weight, double prior_scale, bool use_kernels) {
+                    double prior_weight, double prior_scale) {
   const torch::Tensor start = centre;
   const int side = 2 * radius + 1;
   const auto opts = centre.options();
@@ -165,13 +163,6 @@ SearchResult Search(const std::vector<torch::Tensor>& src, const std::vector<tor
         SampleBilinear(src[level], ToLevel(src_pts, level), SamplePadding::kZeros);  // [E,K,N]
     const int64_t hl = dst[level].size(2), wl = dst[level].size(3);
     const torch::Tensor volume = CorrelationVolume(a, dst[level]);
-    if (use_kernels) {
-      SearchLevelOutput step = FusedSearchLevel(volume, centre, start, level, hl, wl, radius,
-                                                prior_weight / (prior_scale * prior_scale), level == 0);
-      if (level == 0) out.distinct = step.distinct;
-      centre = step.next_centre;
-      continue;
-    }
     const torch::Tensor cand = centre.unsqueeze(2) + s * offsets;  // [E,N,M,2]
     // Correlation minus a quadratic penalty on the distance from the current reprojection (the BA's
     // estimate is the prior; weakly distinctive descriptors otherwise pick far spurious peaks).
@@ -216,16 +207,10 @@ struct RefineResult {
 
 // Translation-only inverse-compositional Lucas-Kanade (coarse to fine over the image stages). tmpl/target:
 // per stage [E,3,Hs,Ws] (gray, gx, gy); tmpl_pts, init: full-res coordinates [E,N,2].
-// With use_kernels all stages run as one fused step (a CUDA kernel on CUDA) with the same formulas per point.
 RefineResult Refine(const std::vector<torch::Tensor>& tmpl, const std::vector<torch::Tensor>& target,
                     const torch::Tensor& tmpl_pts, const torch::Tensor& init,
-                    const CorrelationMatcherOptions& o, bool use_kernels) {
+                    const CorrelationMatcherOptions& o) {
   const int stages = static_cast<int>(std::min(tmpl.size(), target.size()));
-  if (use_kernels) {
-    RefineOutput k = FusedRefine(tmpl, target, tmpl_pts, init, std::min(o.refine_stages, stages),
-                                 o.patch_size, o.refine_iterations, o.max_step_px);
-    return RefineResult{k.position, k.ncc, k.texture};
-  }
   const auto opts = init.options();
   const int ps = o.patch_size;
   const torch::Tensor k = torch::arange(ps, opts) - 0.5 * (ps - 1);
@@ -297,6 +282,7 @@ absl::Status CorrelationMatcherOptions::Validate() const {
   if (refine_iterations < 0 || refine_iterations > 50) return bad("refine_iterations must be in [0, 50]");
   if (patch_size < 2 || patch_size > 32) return bad("patch_size must be in [2, 32]");
   if (edge_batch < 1) return bad("edge_batch must be >= 1");
+  if (fused_edge_batch < 1) return bad("fused_edge_batch must be >= 1");
   if (global_shift_level < -1 || global_shift_level > 5) return bad("global_shift_level must be in [-1, 5]");
   if (global_shift_radius < 1 || global_shift_radius > 32)
     return bad("global_shift_radius must be in [1, 32]");
@@ -441,9 +427,10 @@ absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& reques
     const bool use_kernels =
         options_.cuda_kernels &&
         FusedMatcherApplies(first->descriptor_pyramid[0], options_.search_radius, options_.refine_stages,
-                            options_.patch_size, options_.fused_arithmetic_on_cpu);
+                            options_.patch_size, options_.fused_arithmetic_on_cpu, levels);
     std::vector<torch::Tensor> out_targets, out_weights;
-    const int64_t kChunk = options_.edge_batch;
+    // The fused path builds no correlation volume, so its chunks are bounded only by the gathered features.
+    const int64_t kChunk = use_kernels ? options_.fused_edge_batch : options_.edge_batch;
     for (int64_t begin = 0; begin < num_edges; begin += kChunk) {
       const int64_t count = std::min(kChunk, num_edges - begin);
       std::vector<int64_t> src, dst;
@@ -463,18 +450,31 @@ absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& reques
       const torch::Tensor p = grid.expand({count, n, 2});
       const torch::Tensor start = coords.narrow(0, begin, count).to(fopts).reshape({count, n, 2});
 
-      torch::Tensor search_start = start;
+      torch::Tensor shift;  // [E,1,2] added to the search start, or undefined
       if (options_.global_shift_level >= 0) {
         const int level = std::min(options_.global_shift_level, levels - 1);
-        search_start = start + GlobalShift(di[level], dj[level], start.view({count, h, w, 2}), level,
-                                           options_.global_shift_radius, options_.global_shift_min,
-                                           options_.global_shift_margin, options_.global_shift_min_overlap);
+        const bool fused_shift = use_kernels && FusedGlobalShiftApplies(di[level].size(2), di[level].size(3),
+                                                                        options_.global_shift_radius);
+        shift = fused_shift
+                    ? FusedGlobalShift(di[level], dj[level], start.view({count, h, w, 2}), level, options_)
+                    : GlobalShift(di[level], dj[level], start.view({count, h, w, 2}), level,
+                                  options_.global_shift_radius, options_.global_shift_min,
+                                  options_.global_shift_margin, options_.global_shift_min_overlap);
       }
+      if (use_kernels) {
+        // The same steps below, per point in one pass (matcher_kernels_math.h).
+        FusedMatchOutput fused =
+            FusedMatch(di, dj, gi, gj, start, shift, static_cast<int>(h), static_cast<int>(w), options_);
+        out_targets.push_back(fused.targets.view({count, h, w, 2}));
+        out_weights.push_back(fused.weights.view({count, h, w, 2}));
+        continue;
+      }
+      const torch::Tensor search_start = shift.defined() ? start + shift : start;
       // Forward: coarse-to-fine correlation search, then sub-pixel LK at full resolution.
       const SearchResult fwd = Search(di, dj, p, search_start, levels - 1, options_.search_radius,
-                                      options_.motion_prior_weight, options_.motion_prior_scale, use_kernels);
+                                      options_.motion_prior_weight, options_.motion_prior_scale);
       const torch::Tensor p_full = EighthToFull(p);
-      const RefineResult ref = Refine(gi, gj, p_full, EighthToFull(fwd.best), options_, use_kernels);
+      const RefineResult ref = Refine(gi, gj, p_full, EighthToFull(fwd.best), options_);
       const torch::Tensor target = FullToEighth(ref.position);
 
       torch::Tensor weight = Ramp(ref.texture, options_.texture_low, options_.texture_high) *
@@ -484,10 +484,9 @@ absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& reques
       if (options_.forward_backward) {
         // Backward: j's descriptor at the target searched around p in i (level 0), then LK of j's patch at
         // the target back into i; a consistent match returns to p.
-        const SearchResult bwd =
-            Search(dj, di, target, p, 0, options_.search_radius, options_.motion_prior_weight,
-                   options_.motion_prior_scale, use_kernels);
-        const RefineResult back = Refine(gj, gi, ref.position, EighthToFull(bwd.best), options_, use_kernels);
+        const SearchResult bwd = Search(dj, di, target, p, 0, options_.search_radius,
+                                        options_.motion_prior_weight, options_.motion_prior_scale);
+        const RefineResult back = Refine(gj, gi, ref.position, EighthToFull(bwd.best), options_);
         const torch::Tensor err = (back.position - p_full).norm(2, -1);
         weight = weight * (-0.5 * (err / options_.forward_backward_px).pow(2)).exp().unsqueeze(-1);
       }

@@ -59,15 +59,19 @@ struct CorrelationMatcherOptions {
   // Targets further than this outside j's 1/8 image (1/8 pixels) get weight 0.
   double border_margin = 0.0;
   bool forward_backward = true;  // false skips the backward match (about 30% faster; weight term 1)
-  // Edges processed together; bounds the temporary correlation memory (about 7 MB per edge at 32x24 with
-  // the defaults, float32).
+  // Edges processed together by the tensor code; bounds the temporary correlation memory (the all-pairs
+  // volume: about 38 MB per edge at 64x48, i.e. 384x512 images, float32).
   int edge_batch = 8;
-  // CUDA builds, float32 features on a CUDA device: each search level and the whole Lucas-Kanade refinement
-  // run as single kernels (common/tracking/matcher_kernels.cu) instead of many small tensor ops, whose launch
-  // overhead dominates on a GPU. The tensor code stays the reference (CPU, and this flag off).
+  // Edges processed together by the fused path, which builds no volume: about 8 MB of gathered features
+  // per edge at 384x512. The default takes the keyframe graph's 48 factors in one launch.
+  int fused_edge_batch = 48;
+  // CUDA builds, float32 features on a CUDA device: the whole match of a chunk of edges after the global
+  // shift (search, refinement, backward match, weights) runs as one kernel (common/tracking/
+  // matcher_kernels.cu) instead of several hundred small tensor ops, whose launch overhead dominates on a
+  // GPU. The tensor code stays the reference (CPU, and this flag off).
   bool cuda_kernels = true;
-  // Tests only: run the kernels' per-point arithmetic as a host loop for float32 CPU features too, so that
-  // CI (no GPU) checks that arithmetic against the tensor code. Slower than the tensor code on the CPU.
+  // Tests only: run the kernel's per-point arithmetic as a host loop for float32 CPU features too, so that
+  // CI (no GPU) checks that arithmetic against the tensor code.
   bool fused_arithmetic_on_cpu = false;
 
   absl::Status Validate() const;

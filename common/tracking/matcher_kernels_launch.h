@@ -1,5 +1,5 @@
-// Plain-C++ interface of the correlation matcher's CUDA kernels (matcher_kernels.cu). It holds no torch and
-// no CUDA types, so the kernels compile with nvcc alone and the torch glue (matcher_kernels.cc) only passes
+// Plain-C++ interface of the correlation matcher's CUDA kernel (matcher_kernels.cu). It holds no torch and
+// no CUDA types, so the kernel compiles with nvcc alone and the torch glue (matcher_kernels.cc) only passes
 // raw device pointers. All arrays are contiguous float32 on the device; "stream" is a cudaStream_t.
 #pragma once
 
@@ -9,48 +9,78 @@
 namespace hislam {
 namespace matcher_kernels {
 
+inline constexpr int kMaxLevels = 6;
 inline constexpr int kMaxRefineStages = 3;
 inline constexpr int kMaxPatchSize = 16;
 inline constexpr int kMaxSearchRadius = 4;
 
-// One coarse-to-fine search level for every (edge, point): the correlation window around `centre` read
-// from the level's correlation volume with bilinear weights, minus the motion prior, argmax, parabola
-// sub-pixel offset, and the centre moved by the step (CorrelationMatcher's Search, one level).
-struct SearchLevelArgs {
-  const float* volume = nullptr;  // [E, N, level_height * level_width]
-  const float* centre = nullptr;  // [E, N, 2] 1/8 coordinates: the search centre at this level
-  const float* start = nullptr;   // [E, N, 2] 1/8 coordinates: the motion prior's origin
-  float* next_centre = nullptr;   // [E, N, 2] out: centre + 2^level * step
-  float* distinct = nullptr;      // [E, N] out (may be null): best minus second-best correlation
-  int64_t edges = 0, points = 0;
-  int level = 0;
-  int level_height = 0, level_width = 0;
-  int radius = 3;
-  float prior_coefficient = 0.0f;  // motion_prior_weight / motion_prior_scale^2
-};
-
-// Translation-only inverse-compositional Lucas-Kanade over all stages for every (edge, point)
-// (CorrelationMatcher's Refine).
-struct RefineArgs {
-  const float* templ[kMaxRefineStages] = {};   // per stage [E, 3, H_s, W_s] (gray, gx, gy)
-  const float* target[kMaxRefineStages] = {};  // per stage [E, 3, H_s, W_s]
+// The whole match of every (edge, point) of the 1/8 pixel grid (CorrelationMatcher::Match after the global
+// shift): the coarse-to-fine correlation search (correlations computed in the search window only, from the
+// descriptors, instead of read from an all-pairs volume), the Lucas-Kanade refinement, the backward match
+// and the confidence weight. Per edge e, i = edge e's source keyframe and j its destination.
+struct MatchArgs {
+  // Descriptor pyramids, per level [E, K, level_height, level_width].
+  const float* source_descriptors[kMaxLevels] = {};
+  const float* destination_descriptors[kMaxLevels] = {};
+  int level_height[kMaxLevels] = {};
+  int level_width[kMaxLevels] = {};
+  int levels = 1;
+  int channels = 0;  // K
+  // Refinement images, per stage [E, 3, stage_height, stage_width] (gray, gx, gy).
+  const float* source_images[kMaxRefineStages] = {};
+  const float* destination_images[kMaxRefineStages] = {};
   int stage_height[kMaxRefineStages] = {};
   int stage_width[kMaxRefineStages] = {};
-  int stages = 1;                       // stages run: stages - 1 (coarsest) .. 0
-  const float* templ_points = nullptr;  // [E, N, 2] full-resolution coordinates in the template image
-  const float* initial = nullptr;       // [E, N, 2] full-resolution start in the target image
-  float* position = nullptr;            // [E, N, 2] out
-  float* ncc = nullptr;                 // [E, N] out: ZNCC of the final full-resolution patches
-  float* texture = nullptr;             // [E, N, 2] out: RMS template gradient (x, y)
-  int64_t edges = 0, points = 0;
+  int stages = 1;
+  const float* start = nullptr;  // [E, N, 2] 1/8 coordinates in j: the current reprojection
+  const float* shift = nullptr;  // [E, 2] or null: the whole-image shift added to the search start
+  float* targets = nullptr;      // [E, N, 2] out, 1/8 coordinates in j
+  float* weights = nullptr;      // [E, N, 2] out
+  int64_t edges = 0;
+  int grid_height = 0, grid_width = 0;  // the 1/8 grid, N = grid_height * grid_width
+  int radius = 3;
+  float prior_coefficient = 0.0f;  // motion_prior_weight / motion_prior_scale^2
   int patch_size = 8;
   int iterations = 4;
   float max_step = 2.0f;
+  float texture_low = 0.0f, texture_high = 1.0f;
+  float distinct_low = 0.0f, distinct_high = 1.0f;
+  float ncc_low = 0.0f, ncc_high = 1.0f;
+  bool forward_backward = true;
+  float forward_backward_px = 1.0f;
+  float border_margin = 0.0f;
 };
 
+// The whole-image shift of the search start per edge (correlation_matcher.cc's GlobalShift) at one pyramid
+// level: every level pixel q of i correlated with the level pixel round(start(q)) + t of j for all integer
+// shifts |t| <= radius, one block per edge.
+struct GlobalShiftArgs {
+  const float* source = nullptr;       // [E, K, level_height, level_width] descriptors at the level
+  const float* destination = nullptr;  // [E, K, level_height, level_width]
+  const float* start = nullptr;        // [E, grid_height, grid_width, 2] 1/8 coordinates in j
+  float* shift = nullptr;              // [E, 2] out (1/8 pixels)
+  int64_t edges = 0;
+  int channels = 0;
+  int level = 0;
+  int level_height = 0, level_width = 0;
+  int grid_height = 0, grid_width = 0;
+  int radius = 6;
+  int min_shift = 2;
+  float margin = 0.0f;
+  float min_overlap = 0.3f;
+};
+
+// Shared memory (bytes) the global-shift kernel needs per block; LaunchGlobalShift refuses more than
+// kMaxGlobalShiftSharedBytes.
+inline constexpr int64_t kMaxGlobalShiftSharedBytes = 48 * 1024;
+inline int64_t GlobalShiftSharedBytes(const GlobalShiftArgs& a) {
+  const int64_t side = 2 * a.radius + 1;
+  return (2 * static_cast<int64_t>(a.level_height) * a.level_width + side * side) * 4;
+}
+
 // Launch on the stream; an empty string on success, else CUDA's error message.
-std::string LaunchSearchLevel(const SearchLevelArgs& args, void* stream);
-std::string LaunchRefine(const RefineArgs& args, void* stream);
+std::string LaunchMatch(const MatchArgs& args, void* stream);
+std::string LaunchGlobalShift(const GlobalShiftArgs& args, void* stream);
 
 }  // namespace matcher_kernels
 }  // namespace hislam

@@ -45,10 +45,13 @@ max_factors: 48
 
 # Weight-free matcher: forward-backward consistency check (about 30% of the matcher time).
 forward_backward: true
-# Edges matched together (bounds the correlation volumes: about 38 MB per edge at 384 x 512, float32), and,
-# in CUDA builds on a CUDA device, each search level and the Lucas-Kanade refinement as single fused
-# kernels (common/tracking/matcher_kernels.cu) instead of many small tensor ops.
+# Edges matched together by the tensor code (bounds the correlation volumes: about 38 MB per edge at
+# 384 x 512, float32), and, in CUDA builds on a CUDA device, the whole match (search, refinement, backward
+# match, weights) as one fused kernel (common/tracking/matcher_kernels.cu) instead of several hundred small
+# tensor ops; it correlates only the search windows (no volume), so it takes matcher_fused_edge_batch edges
+# together (about 8 MB of gathered features per edge; 48 = max_factors, one launch per update step).
 matcher_edge_batch: 8
+matcher_fused_edge_batch: 48
 matcher_cuda_kernels: true
 
 # Dense BA: poses of the window kept fixed as the gauge; Gauss-Newton iterations per update step (DROID: 2;

@@ -522,10 +522,62 @@ TEST(CorrelationMatcherTest, FusedArithmeticMatchesTheTensorCodeOnCpu) {
   ExpectFusedMatchesTensorCode(torch::kCPU, /*fused_on_cpu=*/true);
 }
 
+// A frame and a copy of it shifted 80 pixels (10 1/8 pixels) to the left, matched from the identity with a
+// search too short to reach (3 levels of radius 1: 7 1/8 pixels): only the global shift finds it, so the
+// fused path's global shift is checked against the tensor code's, and both must really use it.
+void ExpectFusedGlobalShiftMatchesTensorCode(torch::Device device, bool fused_on_cpu) {
+  CorrelationMatcherOptions fused_options;
+  fused_options.fused_arithmetic_on_cpu = fused_on_cpu;
+  fused_options.pyramid_levels = 3;
+  fused_options.search_radius = 1;
+  CorrelationMatcherOptions tensor_options = fused_options;
+  tensor_options.cuda_kernels = false;
+  auto fused = CorrelationMatcher::Create(fused_options);
+  auto reference = CorrelationMatcher::Create(tensor_options);
+  ASSERT_TRUE(fused.ok() && reference.ok());
+  const torch::Tensor image = Fixture::Get().Image(0);
+  const torch::Tensor shifted = torch::roll(image, {-80}, {2});
+  std::vector<FrameFeatures> features;
+  for (const torch::Tensor& t : {image, shifted}) {
+    auto f = (*reference)->ComputeFeatures(t.to(device));
+    ASSERT_TRUE(f.ok()) << f.status();
+    features.push_back(*f);
+  }
+  ASSERT_TRUE(FusedMatcherApplies(features[0].descriptor_pyramid[0], fused_options.search_radius,
+                                  fused_options.refine_stages, fused_options.patch_size, fused_on_cpu, 3));
+  std::vector<const FrameFeatures*> table = {&features[0], &features[1]};
+  MatchRequest request;
+  request.ii = torch::tensor(std::vector<int64_t>{0}, torch::kLong).to(device);
+  request.jj = torch::tensor(std::vector<int64_t>{1}, torch::kLong).to(device);
+  request.coords = PixelGrid(1, device);
+  auto a = (*fused)->Match(request, table);
+  auto b = (*reference)->Match(request, table);
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE(b.ok()) << b.status();
+  // Pixels whose match stays inside the shifted image (x >= 10 at 1/8).
+  const torch::Tensor kept = PixelGrid(1, torch::kCPU).select(-1, 0) >= 10.0;
+  for (const MatchResult* m : {&*a, &*b}) {
+    const torch::Tensor flow = (m->targets.cpu() - PixelGrid(1, torch::kCPU)).select(-1, 0);
+    const torch::Tensor confident = kept & (m->weights.cpu().select(-1, 0) > 0.5);
+    ASSERT_GT(confident.sum().item<int64_t>(), 100);
+    EXPECT_NEAR(flow.masked_select(confident).median().item<double>(), -10.0, 0.25);
+  }
+  const torch::Tensor target_diff = (a->targets - b->targets).norm(2, -1).cpu();
+  const double close = (target_diff < 1e-3).sum().item<double>() / static_cast<double>(target_diff.numel());
+  std::printf("[matcher] global shift, fused (%s) vs tensor code: %.4f of targets within 1e-3\n",
+              device.str().c_str(), close);
+  EXPECT_GT(close, 0.98);
+}
+
+TEST(CorrelationMatcherTest, FusedGlobalShiftMatchesTheTensorCodeOnCpu) {
+  ExpectFusedGlobalShiftMatchesTensorCode(torch::kCPU, /*fused_on_cpu=*/true);
+}
+
 TEST(CorrelationMatcherTest, CudaKernelsMatchTheTensorCode) {
   if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device";
   if (!MatcherKernelsBuilt()) GTEST_SKIP() << "built without HISLAM_WITH_CUDA";
   ExpectFusedMatchesTensorCode(torch::kCUDA, /*fused_on_cpu=*/false);
+  ExpectFusedGlobalShiftMatchesTensorCode(torch::kCUDA, /*fused_on_cpu=*/false);
 }
 
 }  // namespace

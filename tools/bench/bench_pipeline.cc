@@ -9,6 +9,7 @@
 //                         [--loop-closure on|off] [--no-refine] [--mesh-metrics] [--native-rate]
 //                         [--mapper-stream current|own] [--mapper-device cuda:1]
 //                         [--profile-frames N [--profile-start F] [--profile-trace trace.json]]
+//                         [--frame-log frames.txt]
 //
 // A generated room (the two-lap path of the loop-closure tests, so that a loop is closed: --loops laps in
 // --sequence-frames frames), of which the first --frames frames (default all) are rendered before anything is
@@ -16,6 +17,9 @@
 //   fps_end_to_end            frames / wall time from the first frame in to the last pose out, with the
 //                             mapper and the backend running beside the tracker
 //   frame_ms_mean/p50/p95/max latency of one frame (Track(): frame in, pose out)
+//   frame_ms_max_index        the frame of the maximum
+//   frame_ms_keyframe_mean, frame_ms_other_mean
+//                             the mean over the frames that became keyframes and over the others
 //   stage_ms_per_frame_*      the frontend's stages (motion filter, matcher, BA, JDSA) per frame while
 //                             streaming
 //   keyframes, keyframes_per_second
@@ -51,6 +55,7 @@
 //                                          runtime call (a synchronisation shows as its waiting time)
 // Profiling slows the run (every operator is recorded), so the timings above are not benchmark figures in
 // such a run. --profile-trace also writes the events as a Chrome trace (chrome://tracing, Perfetto).
+// --frame-log writes a line per frame: index, latency (ms), 1 if it became a keyframe else 0.
 #include <sys/resource.h>
 
 #include <CLI/CLI.hpp>
@@ -70,6 +75,7 @@
 #include <cuda_runtime_api.h>
 #endif
 
+#include "absl/strings/str_format.h"
 #include "common/core/timer.h"
 #include "common/eval/mesh_metrics.h"
 #include "common/eval/trajectory_metrics.h"
@@ -258,7 +264,7 @@ void PrintProfile(const std::vector<ProfiledEvent>& events, int frames, int top)
 int Run(const std::vector<std::string>& config_paths, const std::string& device, int width, int height,
         int sequence_frames, int frames, uint64_t seed, int loops, const std::string& loop_closure,
         bool refine, bool mesh_metrics, bool native_rate, bool own_mapper_stream,
-        const std::string& mapper_device, const ProfileRequest& profile) {
+        const std::string& mapper_device, const ProfileRequest& profile, const std::string& frame_log) {
   SynthOptions synth;
   synth.seed = seed;
   synth.num_frames = sequence_frames;
@@ -314,6 +320,7 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
   MappingThread mapping(mapper->get());
 
   std::vector<double> frame_ms;
+  std::vector<bool> frame_is_keyframe;
   frame_ms.reserve(frames);
   const int profile_start = std::min(profile.start, frames - 1);
   const int profile_end = std::min(frames, profile_start + profile.frames);
@@ -348,6 +355,7 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
       return 1;
     }
     frame_ms.push_back(frame_timer.ElapsedMilliseconds());
+    frame_is_keyframe.push_back(result->is_keyframe);
     mapping.Push((*tracker)->TakeMapUpdates());
   }
   const double streaming_seconds = wall.ElapsedSeconds();
@@ -373,6 +381,20 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
   std::printf("fps_end_to_end %.2f\n", frames / streaming_seconds);
   std::printf("frame_ms_mean %.2f\nframe_ms_p50 %.2f\nframe_ms_p95 %.2f\nframe_ms_max %.2f\n", mean_ms,
               Percentile(frame_ms, 0.5), Percentile(frame_ms, 0.95), Percentile(frame_ms, 1.0));
+  {
+    double keyframe_sum = 0.0, other_sum = 0.0;
+    int keyframe_count = 0;
+    for (int i = 0; i < frames; ++i) {
+      (frame_is_keyframe[i] ? keyframe_sum : other_sum) += frame_ms[i];
+      keyframe_count += frame_is_keyframe[i] ? 1 : 0;
+    }
+    const int other_count = frames - keyframe_count;
+    std::printf("frame_ms_max_index %d\n",
+                static_cast<int>(std::max_element(frame_ms.begin(), frame_ms.end()) - frame_ms.begin()));
+    std::printf("frame_ms_keyframe_mean %.2f\nframe_ms_other_mean %.2f\n",
+                keyframe_count > 0 ? keyframe_sum / keyframe_count : 0.0,
+                other_count > 0 ? other_sum / other_count : 0.0);
+  }
   std::printf("stage_ms_per_frame_motion_filter %.2f\nstage_ms_per_frame_matcher %.2f\n",
               streaming.frontend.motion_filter_ms / frames, streaming.frontend.matcher_ms / frames);
   std::printf("stage_ms_per_frame_ba %.2f\nstage_ms_per_frame_jdsa %.2f\n", streaming.frontend.ba_ms / frames,
@@ -413,6 +435,17 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
   std::printf("peak_rss_mb %.1f\n", usage.ru_maxrss / 1024.0);
   const double gpu_mib = gpu_memory.PeakMib();
   if (gpu_mib >= 0) std::printf("gpu_memory_peak_mib %.0f\n", gpu_mib);
+  if (!frame_log.empty()) {
+    std::string lines;
+    for (int i = 0; i < frames; ++i) {
+      lines += absl::StrFormat("%d %.3f %d\n", i, frame_ms[i], frame_is_keyframe[i] ? 1 : 0);
+    }
+    if (absl::Status s = WriteFileBytes(frame_log, std::vector<uint8_t>(lines.begin(), lines.end()));
+        !s.ok()) {
+      std::fprintf(stderr, "hislam_bench_pipeline: %s\n", s.ToString().c_str());
+      return 1;
+    }
+  }
   if (profile.frames > 0) {
     PrintProfile(profile_events, profile_end - profile_start, profile.top);
     if (!profile.trace_path.empty()) {
@@ -471,8 +504,9 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1000))
       ->capture_default_str();
   app.add_option("--profile-trace", profile.trace_path, "write the profile as a Chrome trace (JSON)");
-  std::string mapper_device;
+  std::string mapper_device, frame_log;
   app.add_option("--mapper-device", mapper_device, "the mapper's device (default: --device)");
+  app.add_option("--frame-log", frame_log, "write each frame's latency and keyframe flag to this file");
   CLI11_PARSE(app, argc, argv);
   if (mapper_device.empty()) mapper_device = device;
   for (const std::string& name : {device, mapper_device}) {
@@ -482,5 +516,6 @@ int main(int argc, char** argv) {
     }
   }
   return hislam::Run(config_paths, device, width, height, sequence_frames, frames, seed, loops, loop_closure,
-                     !no_refine, mesh_metrics, native_rate, mapper_stream == "own", mapper_device, profile);
+                     !no_refine, mesh_metrics, native_rate, mapper_stream == "own", mapper_device, profile,
+                     frame_log);
 }
