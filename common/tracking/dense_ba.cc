@@ -172,9 +172,10 @@ DenseBaLinearization Linearize(const DenseBaProblem& problem, const DenseBaOptio
                                const torch::Tensor& poses, const torch::Tensor& disps, bool with_jacobians) {
   const int64_t e = problem.ii.size(0), h = disps.size(1), w = disps.size(2), p = h * w;
   const auto opts = disps.options();
-  if (with_jacobians && options.cuda_kernels && DenseBaKernelsApply(disps)) {
+  // The kernel also fills the Jacobians when they are not asked for (the final cost): one launch instead
+  // of about eighty.
+  if (options.cuda_kernels && DenseBaKernelsApply(disps))
     return LinearizeOnCuda(problem, options, poses, disps);
-  }
   const torch::Tensor pose_i = poses.index_select(0, problem.ii);
   const torch::Tensor pose_j = poses.index_select(0, problem.jj);
   const torch::Tensor t_ji = lie::Se3Compose(pose_j, lie::Se3Inverse(pose_i));  // [E, 7]
@@ -431,9 +432,13 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
       dz = c_inv * (wz - torch::zeros({num_sources, p}, opts).index_add_(0, edge_slot, e_dx));
       if (options.compute_depth_variance && iter + 1 == options.iterations) {
         // Var(d_p) = 1/C + C^-1 E_p^T S^-1 E_p C^-1: the blocks of S^-1 for every edge pair, on the device.
-        const torch::Tensor s_inv = torch::cholesky_inverse(factor);
+        const torch::Tensor s_inv = torch::cholesky_inverse(factor).contiguous();
         const int64_t pairs = static_cast<int64_t>(graph.pair_e.size());
         torch::Tensor inv_blocks = torch::zeros({pairs, kEdgeDof, kEdgeDof}, torch::kFloat64);
+        // Element loops on the host tensors (a few hundred pairs: slicing tensor views per block took
+        // about 8,000 small ops per call, ~10 ms).
+        const auto si = s_inv.accessor<double, 2>();
+        auto ib = inv_blocks.accessor<double, 3>();
         for (int64_t q = 0; q < pairs; ++q) {
           for (int a = 0; a < 2; ++a) {
             const int64_t ea = graph.pair_e[q];
@@ -443,10 +448,11 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
               const int64_t fb = graph.pair_f[q];
               const int64_t sb = graph.pose_slot[b == 0 ? graph.ii[fb] : graph.jj[fb]];
               if (sb < 0) continue;
-              inv_blocks[q]
-                  .slice(0, a * kDof, (a + 1) * kDof)
-                  .slice(1, b * kDof, (b + 1) * kDof)
-                  .copy_(s_inv.slice(0, sa * kDof, (sa + 1) * kDof).slice(1, sb * kDof, (sb + 1) * kDof));
+              for (int64_t row = 0; row < kDof; ++row) {
+                for (int64_t col = 0; col < kDof; ++col) {
+                  ib[q][a * kDof + row][b * kDof + col] = si[sa * kDof + row][sb * kDof + col];
+                }
+              }
             }
           }
         }

@@ -70,7 +70,47 @@ dense_ba_kernels::LinearizeArgs PrepareArgs(const DenseBaProblem& problem, const
   return args;
 }
 
+dense_ba_kernels::ReprojectArgs PrepareReprojectArgs(const torch::Tensor& poses, const torch::Tensor& disps,
+                                                     const torch::Tensor& intrinsics, const torch::Tensor& ii,
+                                                     const torch::Tensor& jj, torch::Tensor* coords,
+                                                     std::vector<torch::Tensor>* keep) {
+  TORCH_CHECK(poses.scalar_type() == torch::kFloat32 && disps.scalar_type() == torch::kFloat32 &&
+                  intrinsics.scalar_type() == torch::kFloat32,
+              "Reproject kernel: float32 tensors only");
+  TORCH_CHECK(ii.scalar_type() == torch::kInt64 && jj.scalar_type() == torch::kInt64,
+              "Reproject kernel: int64 edge indices");
+  TORCH_CHECK(disps.dim() == 3 && poses.dim() == 2 && poses.size(1) == 7 && intrinsics.numel() == 4,
+              "Reproject kernel: poses [N,7], disps [N,h,w], intrinsics [4]");
+  const int64_t e = ii.size(0), h = disps.size(1), w = disps.size(2);
+  *keep = {poses.contiguous(), disps.contiguous(), ii.contiguous(), jj.contiguous(), intrinsics.contiguous()};
+  *coords = torch::empty({e, h, w, 2}, disps.options());
+  dense_ba_kernels::ReprojectArgs args;
+  args.poses = (*keep)[0].data_ptr<float>();
+  args.disps = (*keep)[1].data_ptr<float>();
+  args.ii = (*keep)[2].data_ptr<int64_t>();
+  args.jj = (*keep)[3].data_ptr<int64_t>();
+  args.intrinsics = (*keep)[4].data_ptr<float>();
+  args.coords = coords->data_ptr<float>();
+  args.edges = e;
+  args.height = static_cast<int>(h);
+  args.width = static_cast<int>(w);
+  return args;
+}
+
 }  // namespace
+
+torch::Tensor ReprojectWithKernelArithmetic(const torch::Tensor& poses, const torch::Tensor& disps,
+                                            const torch::Tensor& intrinsics, const torch::Tensor& ii,
+                                            const torch::Tensor& jj) {
+  TORCH_CHECK(!disps.is_cuda(), "ReprojectWithKernelArithmetic: CPU tensors only");
+  torch::Tensor coords;
+  std::vector<torch::Tensor> keep;
+  const dense_ba_kernels::ReprojectArgs args =
+      PrepareReprojectArgs(poses, disps, intrinsics, ii, jj, &coords, &keep);
+  const int64_t work = args.edges * args.height * args.width;
+  for (int64_t index = 0; index < work; ++index) dense_ba_kernels::ReprojectOne(args, index);
+  return coords;
+}
 
 DenseBaLinearization LinearizeWithKernelArithmetic(const DenseBaProblem& problem,
                                                    const DenseBaOptions& options, const torch::Tensor& poses,
@@ -103,7 +143,26 @@ DenseBaLinearization LinearizeOnCuda(const DenseBaProblem& problem, const DenseB
   return lin;
 }
 
+torch::Tensor ReprojectOnCuda(const torch::Tensor& poses, const torch::Tensor& disps,
+                              const torch::Tensor& intrinsics, const torch::Tensor& ii,
+                              const torch::Tensor& jj) {
+  const c10::cuda::CUDAGuard guard(disps.device());
+  torch::Tensor coords;
+  std::vector<torch::Tensor> keep;
+  const dense_ba_kernels::ReprojectArgs args =
+      PrepareReprojectArgs(poses, disps, intrinsics, ii, jj, &coords, &keep);
+  const std::string error = dense_ba_kernels::LaunchReproject(
+      args, static_cast<void*>(c10::cuda::getCurrentCUDAStream(disps.device().index()).stream()));
+  TORCH_CHECK(error.empty(), "ReprojectOnCuda: ", error);
+  return coords;
+}
+
 #else  // !HISLAM_WITH_CUDA
+
+torch::Tensor ReprojectOnCuda(const torch::Tensor&, const torch::Tensor&, const torch::Tensor&,
+                              const torch::Tensor&, const torch::Tensor&) {
+  TORCH_CHECK(false, "ReprojectOnCuda: this build has no CUDA kernels (HISLAM_WITH_CUDA off)");
+}
 
 bool DenseBaKernelsApply(const torch::Tensor&) { return false; }
 

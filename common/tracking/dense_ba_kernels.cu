@@ -18,7 +18,21 @@ __global__ void LinearizeKernel(LinearizeArgs a) {
   if (index < a.edges * a.height * a.width) LinearizeOne(a, index);
 }
 
+__global__ void ReprojectKernel(ReprojectArgs a) {
+  const int64_t index = static_cast<int64_t>(blockIdx.x) * blockDim.x + threadIdx.x;
+  if (index < a.edges * a.height * a.width) ReprojectOne(a, index);
+}
+
 }  // namespace
+
+std::string LaunchReproject(const ReprojectArgs& args, void* stream) {
+  const int64_t work = args.edges * args.height * args.width;
+  if (work == 0) return {};
+  const int blocks = static_cast<int>((work + kThreads - 1) / kThreads);
+  ReprojectKernel<<<blocks, kThreads, 0, static_cast<cudaStream_t>(stream)>>>(args);
+  const cudaError_t error = cudaGetLastError();
+  return error == cudaSuccess ? std::string() : std::string(cudaGetErrorString(error));
+}
 
 std::string LaunchLinearize(const LinearizeArgs& args, void* stream) {
   const int64_t work = args.edges * args.height * args.width;

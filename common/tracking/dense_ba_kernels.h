@@ -25,4 +25,15 @@ DenseBaLinearization LinearizeWithKernelArithmetic(const DenseBaProblem& problem
                                                    const DenseBaOptions& options, const torch::Tensor& poses,
                                                    const torch::Tensor& disps);
 
+// ReprojectEdges (reprojection.h) as one kernel: poses [N,7], disps [N,h,w], intrinsics [4], ii/jj [E] int64,
+// all float32 on one CUDA device -> [E,h,w,2]. Throws c10::Error on a CUDA failure.
+torch::Tensor ReprojectOnCuda(const torch::Tensor& poses, const torch::Tensor& disps,
+                              const torch::Tensor& intrinsics, const torch::Tensor& ii,
+                              const torch::Tensor& jj);
+
+// The same arithmetic on the host over CPU float32 tensors, for the CPU tests.
+torch::Tensor ReprojectWithKernelArithmetic(const torch::Tensor& poses, const torch::Tensor& disps,
+                                            const torch::Tensor& intrinsics, const torch::Tensor& ii,
+                                            const torch::Tensor& jj);
+
 }  // namespace hislam

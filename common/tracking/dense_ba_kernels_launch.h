@@ -34,8 +34,24 @@ struct LinearizeArgs {
   float robust_scale = 1.0f;
 };
 
+// Reprojection of every edge's source pixels into its target (ReprojectEdges in reprojection.cc, the
+// reference): where each 1/8 pixel of keyframe ii[e] lands in keyframe jj[e] with its inverse depth, or the
+// pixel itself where the point is behind the camera (z <= min_depth) or the result is not finite.
+struct ReprojectArgs {
+  const float* poses = nullptr;       // [N, 7] world-to-camera (tx ty tz qx qy qz qw)
+  const float* disps = nullptr;       // [N, P] inverse depths
+  const int64_t* ii = nullptr;        // [E]
+  const int64_t* jj = nullptr;        // [E]
+  const float* intrinsics = nullptr;  // [4] fx, fy, cx, cy (1/8 resolution)
+  float* coords = nullptr;            // [E, P, 2] out
+  int64_t edges = 0;
+  int height = 0, width = 0;
+  float min_depth = 1e-3f;
+};
+
 // Launch on the stream; an empty string on success, else CUDA's error message.
 std::string LaunchLinearize(const LinearizeArgs& args, void* stream);
+std::string LaunchReproject(const ReprojectArgs& args, void* stream);
 
 }  // namespace dense_ba_kernels
 }  // namespace hislam

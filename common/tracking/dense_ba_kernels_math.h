@@ -129,5 +129,28 @@ HISLAM_HOST_DEVICE inline void LinearizeOne(const LinearizeArgs& a, int64_t inde
   }
 }
 
+// One (edge, pixel) of the reprojection: index = edge * P + pixel (reprojection.cc's order of operations:
+// back-projection (x, y, 1, d), Y = R (x, y, 1) + t d, projection with z > min_depth).
+HISLAM_HOST_DEVICE inline void ReprojectOne(const ReprojectArgs& a, int64_t index) {
+  const int64_t pixels = static_cast<int64_t>(a.height) * a.width;
+  const int64_t e = index / pixels, p = index % pixels;
+  const float row = static_cast<float>(p / a.width), col = static_cast<float>(p % a.width);
+  const float fx = a.intrinsics[0], fy = a.intrinsics[1], cx = a.intrinsics[2], cy = a.intrinsics[3];
+  float r[9], t[3];
+  RelativePose(a.poses + 7 * a.ii[e], a.poses + 7 * a.jj[e], r, t);
+  const float d = a.disps[a.ii[e] * pixels + p];
+  const float rx = (col - cx) / fx, ry = (row - cy) / fy;
+  const float x = r[0] * rx + r[1] * ry + r[2] + t[0] * d;
+  const float y = r[3] * rx + r[4] * ry + r[5] + t[1] * d;
+  const float z = r[6] * rx + r[7] * ry + r[8] + t[2] * d;
+  const bool valid = z > a.min_depth;
+  const float inv_z = 1.0f / (valid ? z : 1.0f);
+  const float u = fx * x * inv_z + cx, v = fy * y * inv_z + cy;
+  // Finite check without std::isfinite (not a device function everywhere): NaN fails every comparison.
+  const bool ok = valid && fabsf(u) <= 3.402823466e38f && fabsf(v) <= 3.402823466e38f;
+  a.coords[2 * index] = ok ? u : col;
+  a.coords[2 * index + 1] = ok ? v : row;
+}
+
 }  // namespace dense_ba_kernels
 }  // namespace hislam

@@ -38,8 +38,9 @@ struct FrameDistanceOptions {
   bool symmetric = true;
   // Minimum homogeneous depth (ratio of depth in j to depth in i) for a pixel to count. Default 0.2.
   double min_depth = 0.2;
-  // Pairs processed per chunk (memory bound). Default 256 (about 60 MB at 48x64 float32).
-  int64_t max_pairs_per_chunk = 256;
+  // Pairs processed per chunk (memory bound). Default 640 (about 150 MB at 48x64 float32): the frontend's
+  // 25-keyframe window (625 pairs) in one chunk, since each chunk is about eighty small ops on the GPU.
+  int64_t max_pairs_per_chunk = 640;
 
   absl::Status Validate() const;
 };

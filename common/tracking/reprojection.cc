@@ -1,14 +1,27 @@
 #include "common/tracking/reprojection.h"
 
+#include "absl/strings/str_cat.h"
 #include "common/camera/projection_tensor.h"
 #include "common/core/status_macros.h"
 #include "common/geometry/lie_tensor.h"
+#include "common/tracking/dense_ba_kernels.h"
 
 namespace hislam {
 
 absl::StatusOr<torch::Tensor> ReprojectEdges(const torch::Tensor& poses, const torch::Tensor& disps,
                                              const torch::Tensor& intrinsics8, const torch::Tensor& ii,
-                                             const torch::Tensor& jj) {
+                                             const torch::Tensor& jj, bool use_kernel) {
+  if (use_kernel && DenseBaKernelsApply(disps) && poses.scalar_type() == torch::kFloat32 &&
+      intrinsics8.scalar_type() == torch::kFloat32 && poses.device() == disps.device() &&
+      intrinsics8.device() == disps.device() && ii.device() == disps.device() &&
+      jj.device() == disps.device() && ii.scalar_type() == torch::kInt64 &&
+      jj.scalar_type() == torch::kInt64 && poses.dim() == 2 && disps.dim() == 3 && intrinsics8.numel() == 4) {
+    try {
+      return ReprojectOnCuda(poses, disps, intrinsics8, ii, jj);
+    } catch (const c10::Error& error) {
+      return absl::InternalError(absl::StrCat("ReprojectEdges: ", error.what_without_backtrace()));
+    }
+  }
   const int64_t e = ii.size(0), h = disps.size(1), w = disps.size(2);
   ASSIGN_OR_RETURN(torch::Tensor grid, PixelGrid(h, w, disps.device(), disps.scalar_type()));
   const torch::Tensor pixels = grid.unsqueeze(0).expand({e, h, w, 2});

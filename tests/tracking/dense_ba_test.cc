@@ -17,6 +17,7 @@
 #include "common/synth/sequence.h"
 #include "common/synth/synth_options.h"
 #include "common/tracking/dense_ba_kernels.h"
+#include "common/tracking/reprojection.h"
 
 namespace hislam {
 namespace {
@@ -261,6 +262,45 @@ TEST(DenseBaTest, KernelArithmeticMatchesTheTensorCodeOnCpu) {
     ASSERT_GT(reference.valid.sum().item<int64_t>(), reference.valid.numel() / 2);
     ExpectSameLinearization(kernel, reference);
   }
+}
+
+// Runs the reprojection both ways on one problem whose source keyframe 0 has its first rows at inverse
+// depths of -1e4 and +1e4, so that t d dominates: one of the two lands behind each target camera, and the
+// identity fallback is compared too.
+void ExpectReprojectionKernelMatchesTheTensorCode(torch::Device device) {
+  DenseBaProblem problem;
+  DenseBaState gt;
+  MakeProblem(EdgesWithin(2), torch::kFloat32, device, &problem, &gt);
+  DenseBaState state = Perturbed(gt, 1);
+  state.disps[0].narrow(0, 0, 4).fill_(-1e4);
+  state.disps[0].narrow(0, 4, 4).fill_(1e4);
+  auto reference = ReprojectEdges(state.poses, state.disps, problem.intrinsics, problem.ii, problem.jj,
+                                  /*use_kernel=*/false);
+  ASSERT_TRUE(reference.ok()) << reference.status();
+  const torch::Tensor kernel =
+      device.is_cuda() ? ReprojectOnCuda(state.poses, state.disps, problem.intrinsics, problem.ii, problem.jj)
+                       : ReprojectWithKernelArithmetic(state.poses, state.disps, problem.intrinsics,
+                                                       problem.ii, problem.jj);
+  const torch::Tensor grid = torch::stack({torch::arange(kW, torch::kFloat).view({1, kW}).expand({kH, kW}),
+                                           torch::arange(kH, torch::kFloat).view({kH, 1}).expand({kH, kW})},
+                                          -1);
+  const torch::Tensor fallback = (reference->cpu() == grid).all(-1);
+  EXPECT_GT(fallback.sum().item<int64_t>(), 10);
+  EXPECT_LT(fallback.sum().item<int64_t>(), fallback.numel() / 2);
+  EXPECT_LT((kernel.cpu() - reference->cpu()).abs().max().item<double>(), 1e-3);
+}
+
+// ReprojectEdges' kernel arithmetic (dense_ba_kernels_math.h's ReprojectOne) on the host against its tensor
+// code: CI has no GPU, so this is where that arithmetic is checked.
+TEST(DenseBaTest, ReprojectionKernelArithmeticMatchesTheTensorCodeOnCpu) {
+  ExpectReprojectionKernelMatchesTheTensorCode(torch::kCPU);
+}
+
+TEST(DenseBaTest, CudaReprojectionKernelMatchesTheTensorCode) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "CUDA not available";
+  if (!DenseBaKernelsApply(torch::zeros({1}, torch::TensorOptions().device(torch::kCUDA))))
+    GTEST_SKIP() << "built without HISLAM_WITH_CUDA";
+  ExpectReprojectionKernelMatchesTheTensorCode(torch::kCUDA);
 }
 
 // The CUDA linearisation kernel (dense_ba_kernels.cu) against the tensor code it replaces, for every robust
