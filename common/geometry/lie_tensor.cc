@@ -527,7 +527,7 @@ void AppendSe3(const Se3d& pose, std::vector<double>* data) {
 Tensor FromData(std::vector<double> data, std::vector<int64_t> shape, const torch::TensorOptions& options) {
   return torch::from_blob(data.data(), shape, torch::TensorOptions().dtype(torch::kFloat64))
       .clone()
-      .to(options);
+      .to(options, /*non_blocking=*/true);  // no wait for queued GPU work (pageable: staged at once)
 }
 
 // Validated copy of a [..., size] tensor as row-major doubles on the CPU.

@@ -112,8 +112,12 @@ absl::Status ValidateInputs(const DenseBaProblem& problem, const DenseBaState& s
                     problem.eta.defined()
                         ? (torch::isfinite(problem.eta) & (problem.eta >= 0)).all()
                         : torch::ones({}, torch::TensorOptions().dtype(torch::kBool).device(device))})
-          .cpu();
-  const bool* ok = checks.data_ptr<bool>();
+          .to(torch::kInt64);
+  // The checks and the edge list in one download (each download waits for the queued device work).
+  const torch::Tensor host = torch::cat({checks, problem.ii, problem.jj}).cpu();
+  const int64_t* values = host.data_ptr<int64_t>();
+  bool ok[8];
+  for (int k = 0; k < 8; ++k) ok[k] = values[k] != 0;
   if (!ok[0] || !ok[1]) return Invalid("intrinsics must be finite with fx, fy > 0");
   if (!ok[2]) return Invalid("targets contain non-finite values");
   if (!ok[3] || !ok[4]) return Invalid("weights must be finite and >= 0");
@@ -121,10 +125,8 @@ absl::Status ValidateInputs(const DenseBaProblem& problem, const DenseBaState& s
   if (!ok[6]) return Invalid("disps contain non-finite values");
   if (!ok[7]) return Invalid("eta must be finite and >= 0");
 
-  const torch::Tensor ii_host = problem.ii.to(torch::kCPU).contiguous();
-  const torch::Tensor jj_host = problem.jj.to(torch::kCPU).contiguous();
-  graph->ii.assign(ii_host.data_ptr<int64_t>(), ii_host.data_ptr<int64_t>() + e);
-  graph->jj.assign(jj_host.data_ptr<int64_t>(), jj_host.data_ptr<int64_t>() + e);
+  graph->ii.assign(values + 8, values + 8 + e);
+  graph->jj.assign(values + 8 + e, values + 8 + 2 * e);
   for (int64_t k = 0; k < e; ++k) {
     if (graph->ii[k] < 0 || graph->ii[k] >= n || graph->jj[k] < 0 || graph->jj[k] >= n) {
       return Invalid(
@@ -163,7 +165,9 @@ void BuildGraph(const std::vector<int64_t>& free_poses, Graph* graph) {
 }
 
 torch::Tensor IndexTensor(const std::vector<int64_t>& values, torch::Device device) {
-  return torch::tensor(values, torch::TensorOptions().dtype(torch::kInt64)).to(device);
+  // Non-blocking: a blocking upload waits for all queued GPU work (pageable source memory is staged at
+  // once, so the temporary may go).
+  return torch::tensor(values, torch::TensorOptions().dtype(torch::kInt64)).to(device, /*non_blocking=*/true);
 }
 
 // The reprojection and its Jacobians (no validation). Points with invalid depth get zero residual, weight
@@ -270,8 +274,13 @@ void Assemble(const Graph& graph, const torch::Tensor& blocks, const torch::Tens
   *rhs = torch::zeros({kDof * f}, torch::kFloat64);
   auto s = system->accessor<double, 2>();
   auto r = rhs->accessor<double, 1>();
-  const torch::Tensor b = blocks.to(torch::kCPU, torch::kFloat64).contiguous();
-  const torch::Tensor g = gradients.to(torch::kCPU, torch::kFloat64).contiguous();
+  // One download for blocks, gradients and Schur terms (each download waits for the device).
+  std::vector<torch::Tensor> parts = {blocks.reshape({-1}), gradients.reshape({-1})};
+  if (schur.defined()) parts.push_back(schur.reshape({-1}));
+  const torch::Tensor host = torch::cat(parts).to(torch::kCPU, torch::kFloat64).contiguous();
+  const int64_t e = blocks.size(0);
+  const torch::Tensor b = host.narrow(0, 0, e * kEdgeDof * kEdgeDof).view({e, kEdgeDof, kEdgeDof});
+  const torch::Tensor g = host.narrow(0, e * kEdgeDof * kEdgeDof, e * kEdgeDof).view({e, kEdgeDof});
   auto ba = b.accessor<double, 3>();
   auto ga = g.accessor<double, 2>();
   auto slot = [&](int64_t edge, int side) {
@@ -297,7 +306,9 @@ void Assemble(const Graph& graph, const torch::Tensor& blocks, const torch::Tens
     }
   }
   if (!schur.defined()) return;
-  const torch::Tensor q = schur.to(torch::kCPU, torch::kFloat64).contiguous();
+  const int64_t pairs = schur.size(0);
+  const torch::Tensor q = host.narrow(0, e * kEdgeDof * (kEdgeDof + 1), pairs * kEdgeDof * kEdgeDof)
+                              .view({pairs, kEdgeDof, kEdgeDof});
   auto qa = q.accessor<double, 3>();
   for (size_t pair = 0; pair < graph.pair_e.size(); ++pair) {
     for (int a = 0; a < 2; ++a) {
@@ -320,8 +331,10 @@ torch::Tensor EdgeJacobian(const DenseBaLinearization& lin) {
 // (Se3d, double) next to the reduced solve: on a GPU the same few dozen poses as tensor ops (Exp, compose,
 // select) cost about fifty kernel launches per iteration, this costs one download and two uploads. Poses with
 // a zero step (e.g. no valid residual) are not written, so they stay bit-identical.
-absl::Status UpdatePoses(const Graph& graph, const torch::Tensor& dx, torch::Tensor* poses) {
-  ASSIGN_OR_RETURN(const std::vector<Se3d> old, lie::Se3FromTensor(*poses));  // the window's few poses
+// `host` mirrors *poses (downloaded once per BA call, not once per iteration) and is updated with it.
+absl::Status UpdatePoses(const Graph& graph, const torch::Tensor& dx, std::vector<Se3d>* host,
+                         torch::Tensor* poses) {
+  const std::vector<Se3d>& old = *host;
   const auto d = dx.accessor<double, 1>();
   std::vector<int64_t> moved_index;
   std::vector<Se3d> moved;
@@ -333,6 +346,7 @@ absl::Status UpdatePoses(const Graph& graph, const torch::Tensor& dx, torch::Ten
     moved.push_back(Se3d::Exp(delta) * old[graph.free_poses[slot]]);
   }
   if (moved.empty()) return absl::OkStatus();
+  for (size_t k = 0; k < moved.size(); ++k) (*host)[moved_index[k]] = moved[k];
   poses->index_copy_(0, IndexTensor(moved_index, poses->device()),
                      lie::Se3ToTensor(moved, poses->options()).view({-1, 7}));
   return absl::OkStatus();
@@ -350,7 +364,7 @@ torch::Tensor EdgeDelta(const Graph& graph, const torch::Tensor& dx, const torch
       for (int k = 0; k < kDof; ++k) h[e][side * kDof + k] = d[slot * kDof + k];
     }
   }
-  return host.to(opts.device(), opts.dtype());
+  return host.to(opts.device(), opts.dtype(), /*non_blocking=*/true);
 }
 
 absl::Status CheckOptions(const DenseBaOptions& options, DenseBaState* state) {
@@ -387,13 +401,18 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
   DenseBaSummary local;
   local.num_free_poses = static_cast<int>(free_poses.size());
   local.num_optimised_depth_maps = static_cast<int>(num_sources);
+  std::vector<Se3d> host_poses;
+  if (!free_poses.empty()) {
+    ASSIGN_OR_RETURN(host_poses, lie::Se3FromTensor(state->poses));
+  }
+  const bool costs = summary != nullptr && options.compute_costs;
   torch::Tensor last_valid;
   for (int iter = 0; iter < options.iterations; ++iter) {
     const DenseBaLinearization lin = [&] {
       RECORD_USER_SCOPE("hislam.dense_ba.linearize");
       return Linearize(problem, options, state->poses, state->disps, true);
     }();
-    if (iter == 0) local.initial_cost = Cost(lin);
+    if (iter == 0 && costs) local.initial_cost = Cost(lin);
     const torch::Tensor jac = EdgeJacobian(lin);  // [E, P, 2, 12]
     const torch::Tensor wjac = jac * lin.weights.unsqueeze(-1);
     const torch::Tensor blocks =
@@ -457,14 +476,15 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
           }
         }
         const torch::Tensor quad =
-            (torch::matmul(cross_e, inv_blocks.to(device, opts.dtype())) * cross.index_select(0, pair_f))
+            (torch::matmul(cross_e, inv_blocks.to(device, opts.dtype(), /*non_blocking=*/true)) *
+             cross.index_select(0, pair_f))
                 .sum(-1);
         const torch::Tensor corr = torch::zeros({num_sources, p}, opts).index_add_(0, pair_slot, quad);
         local.depth_variance = torch::full({n, h, w}, INFINITY, opts);
         local.depth_variance.index_copy_(0, sources,
                                          (c_inv + c_inv.square() * corr).view({num_sources, h, w}));
       }
-      RETURN_IF_ERROR(UpdatePoses(graph, dx, &state->poses));
+      RETURN_IF_ERROR(UpdatePoses(graph, dx, &host_poses, &state->poses));
     } else if (options.compute_depth_variance && iter + 1 == options.iterations) {
       local.depth_variance = torch::full({n, h, w}, INFINITY, opts);
       local.depth_variance.index_copy_(0, sources, c_inv.view({num_sources, h, w}));
@@ -476,9 +496,11 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
     local.iterations = iter + 1;
   }
   if (summary != nullptr) {
-    // Counted once at the end: a per-iteration count would wait for the GPU every iteration.
-    if (last_valid.defined()) local.num_valid_residuals = last_valid.sum().item<int64_t>();
-    local.final_cost = Cost(Linearize(problem, options, state->poses, state->disps, false));
+    if (costs) {
+      // Counted once at the end: a per-iteration count would wait for the GPU every iteration.
+      if (last_valid.defined()) local.num_valid_residuals = last_valid.sum().item<int64_t>();
+      local.final_cost = Cost(Linearize(problem, options, state->poses, state->disps, false));
+    }
     *summary = local;
   }
   return absl::OkStatus();
@@ -501,10 +523,12 @@ absl::Status RunPoseOnlyBa(const DenseBaProblem& problem, const std::vector<int6
   const int64_t e = graph.num_edges, p = graph.height * graph.width;
   DenseBaSummary local;
   local.num_free_poses = static_cast<int>(unique.size());
+  ASSIGN_OR_RETURN(std::vector<Se3d> host_poses, lie::Se3FromTensor(state->poses));
+  const bool costs = summary != nullptr && options.compute_costs;
   torch::Tensor last_valid;
   for (int iter = 0; iter < options.iterations; ++iter) {
     const DenseBaLinearization lin = Linearize(problem, options, state->poses, state->disps, true);
-    if (iter == 0) local.initial_cost = Cost(lin);
+    if (iter == 0 && costs) local.initial_cost = Cost(lin);
     const torch::Tensor jac = EdgeJacobian(lin);
     const torch::Tensor wjac = jac * lin.weights.unsqueeze(-1);
     const torch::Tensor blocks =
@@ -518,13 +542,15 @@ absl::Status RunPoseOnlyBa(const DenseBaProblem& problem, const std::vector<int6
       return absl::InternalError("PoseOnlyBundleAdjust: non-finite pose update");
     }
     local.last_step_norm = dx.norm().item<double>();
-    RETURN_IF_ERROR(UpdatePoses(graph, dx, &state->poses));
+    RETURN_IF_ERROR(UpdatePoses(graph, dx, &host_poses, &state->poses));
     last_valid = lin.valid;
     local.iterations = iter + 1;
   }
   if (summary != nullptr) {
-    if (last_valid.defined()) local.num_valid_residuals = last_valid.sum().item<int64_t>();
-    local.final_cost = Cost(Linearize(problem, options, state->poses, state->disps, false));
+    if (costs) {
+      if (last_valid.defined()) local.num_valid_residuals = last_valid.sum().item<int64_t>();
+      local.final_cost = Cost(Linearize(problem, options, state->poses, state->disps, false));
+    }
     *summary = local;
   }
   return absl::OkStatus();

@@ -73,6 +73,9 @@ struct DenseBaOptions {
   double robust_loss_scale = 0.2;
   // Also compute the per-pixel marginal variance of the inverse depths at the last iteration.
   bool compute_depth_variance = false;
+  // Fill the summary's costs and valid-residual count. Each is a wait for the device on a GPU (the
+  // frontend, which does not read them, turns this off). Default true.
+  bool compute_costs = true;
   // CUDA builds, float32 state on a CUDA device: the linearisation (reprojection, weights, Jacobians) runs
   // as one kernel (common/tracking/dense_ba_kernels.cu) instead of about eighty small tensor ops, whose
   // launch overhead dominates on a GPU. The tensor code stays the reference (CPU, and this flag off).
@@ -107,7 +110,8 @@ struct DenseBaState {
 
 struct DenseBaSummary {
   int iterations = 0;  // iterations run (0 = not run)
-  // 0.5 sum r^T W r over valid residuals (scaled weights) before the first and after the last update.
+  // 0.5 sum r^T W r over valid residuals (scaled weights) before the first and after the last update
+  // (0 without DenseBaOptions::compute_costs).
   double initial_cost = 0.0;
   double final_cost = 0.0;
   // Pixel-edge pairs whose point passed the depth checks (min_homogeneous_depth, min_depth) at the last

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <future>
 #include <map>
 #include <utility>
 
@@ -380,8 +381,8 @@ absl::Status Frontend::TrackAgainstKeyframes(const std::vector<int64_t>& keyfram
   const auto longs = torch::TensorOptions().dtype(torch::kInt64);
   DenseBaProblem problem;
   problem.intrinsics = intrinsics8_;
-  problem.ii = torch::tensor(ii, longs).to(options_.device);
-  problem.jj = torch::tensor(jj, longs).to(options_.device);
+  problem.ii = torch::tensor(ii, longs).to(options_.device, /*non_blocking=*/true);
+  problem.jj = torch::tensor(jj, longs).to(options_.device, /*non_blocking=*/true);
   RETURN_IF_ERROR(PoseOnlyPasses(features, free_poses, passes, /*match_first=*/true, &problem, &state));
   // Support per frame: the best of its edges' confident share of pixels (edges sources * k ...).
   const torch::Tensor edge_support =
@@ -473,6 +474,7 @@ absl::Status Frontend::AddKeyframe(int64_t timestamp_ns, const torch::Tensor& im
 }
 
 absl::Status Frontend::Initialize() {
+  RECORD_USER_SCOPE("hislam.frontend.initialize");
   const int64_t n = buffer_.size();
   std::vector<int64_t> ii, jj;
   for (int64_t i = 0; i < n; ++i) {
@@ -502,6 +504,7 @@ absl::Status Frontend::Initialize() {
 }
 
 absl::Status Frontend::InitializeFromTwoViews() {
+  RECORD_USER_SCOPE("hislam.frontend.two_view_init");
   const int64_t n = buffer_.size();
   if (n < 2 || static_cast<int64_t>(warmup_matches_.size()) != n) {
     return absl::FailedPreconditionError("two-view init: warm-up matches missing");
@@ -538,11 +541,32 @@ absl::Status Frontend::InitializeFromTwoViews() {
   int64_t best = -1;
   TwoViewGeometry geometry;
   absl::Status last_error = absl::FailedPreconditionError("two-view init: no pair");
+  // The pairs are independent host work (EstimateTwoViewGeometry runs on the host), so they are estimated
+  // concurrently, each in its own thread; the choice below goes through them in order as before.
+  std::vector<torch::Tensor> pair_targets, pair_weights;
   for (int64_t k = 1; k < n; ++k) {
-    const torch::Tensor weights =
-        direct.weights[k - 1].to(options_.dtype) * insides[k - 1].unsqueeze(-1).to(options_.dtype);
-    absl::StatusOr<TwoViewGeometry> pair =
-        EstimateTwoViewGeometry(direct.targets[k - 1], weights, intrinsics8_, options_.two_view);
+    pair_targets.push_back(direct.targets[k - 1].cpu());
+    pair_weights.push_back(
+        (direct.weights[k - 1].to(options_.dtype) * insides[k - 1].unsqueeze(-1).to(options_.dtype)).cpu());
+  }
+  const torch::Tensor intrinsics_host = intrinsics8_.cpu();
+  std::vector<std::future<absl::StatusOr<TwoViewGeometry>>> estimates;
+  for (int64_t k = 1; k < n; ++k) {
+    estimates.push_back(std::async(std::launch::async, [&, k] {
+      try {
+        return EstimateTwoViewGeometry(pair_targets[k - 1], pair_weights[k - 1], intrinsics_host,
+                                       options_.two_view);
+      } catch (const c10::Error& e) {
+        return absl::StatusOr<TwoViewGeometry>(absl::InternalError(e.what_without_backtrace()));
+      }
+    }));
+  }
+  for (int64_t k = 1; k < n; ++k) {
+    absl::StatusOr<TwoViewGeometry> pair = estimates[k - 1].get();
+    if (pair.ok()) {
+      pair->inverse_depth = pair->inverse_depth.to(options_.device);
+      pair->triangulated = pair->triangulated.to(options_.device);
+    }
     if (!pair.ok()) {
       if (!absl::IsFailedPrecondition(pair.status())) return pair.status();
       last_error = pair.status();
@@ -581,8 +605,8 @@ absl::Status Frontend::InitializeFromTwoViews() {
     DenseBaState state{poses.clone(), disps.clone()};
     DenseBaProblem problem;
     problem.intrinsics = intrinsics8_;
-    problem.ii = torch::tensor(ii, torch::TensorOptions().dtype(torch::kInt64)).to(options_.device);
-    problem.jj = torch::tensor(jj, torch::TensorOptions().dtype(torch::kInt64)).to(options_.device);
+    problem.ii = torch::tensor(ii, torch::TensorOptions().dtype(torch::kInt64)).to(options_.device, true);
+    problem.jj = torch::tensor(jj, torch::TensorOptions().dtype(torch::kInt64)).to(options_.device, true);
     RETURN_IF_ERROR(PoseOnlyPasses(features, free_poses, 2, /*match_first=*/true, &problem, &state));
     if (IsFinite(state.poses)) poses.copy_(state.poses);
   }
@@ -711,6 +735,7 @@ absl::Status Frontend::UpdateLoopOnGraph(KeyframeGraph* graph, int64_t begin, in
   DenseBaState state{window.camera_from_world, window.inverse_depths};
   DenseBaOptions ba_options = options_.ba;
   ba_options.num_fixed_poses = num_fixed_poses;
+  ba_options.compute_costs = false;  // only the variances are read here; the costs would wait for the GPU
   torch::Tensor targets = active.targets, weights = active.weights;
   for (int step = 0; step < steps; ++step) {
     ASSIGN_OR_RETURN(torch::Tensor coords, ReprojectEdges(state.poses, state.disps, intrinsics8_, ii, jj));
@@ -754,7 +779,7 @@ absl::Status Frontend::UpdateLoopOnGraph(KeyframeGraph* graph, int64_t begin, in
 
   torch::Tensor all_targets = graph->active().targets.clone();
   torch::Tensor all_weights = graph->active().weights.clone();
-  const torch::Tensor index = active.indices.to(all_targets.device());
+  const torch::Tensor index = active.indices.to(all_targets.device(), /*non_blocking=*/true);
   all_targets.index_copy_(0, index, targets.to(all_targets.scalar_type()));
   all_weights.index_copy_(0, index, weights.to(all_weights.scalar_type()));
   return graph->UpdateMeasurements(all_targets, all_weights);

@@ -15,7 +15,7 @@ namespace {
 torch::Tensor IndexTensor(const std::vector<int64_t>& values, const torch::Device& device) {
   torch::Tensor host = torch::empty({static_cast<int64_t>(values.size())}, torch::kInt64);
   std::copy(values.begin(), values.end(), host.data_ptr<int64_t>());
-  return host.to(device);
+  return host.to(device, /*non_blocking=*/true);  // no wait for queued GPU work
 }
 
 std::vector<int64_t> Pick(const std::vector<int64_t>& values, const std::vector<int64_t>& rows) {

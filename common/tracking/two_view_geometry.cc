@@ -247,11 +247,12 @@ absl::Status TwoViewOptions::Validate() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<TwoViewGeometry> EstimateTwoViewGeometry(const torch::Tensor& targets,
-                                                        const torch::Tensor& weights,
-                                                        const torch::Tensor& intrinsics,
-                                                        const TwoViewOptions& options) {
-  RETURN_IF_ERROR(options.Validate());
+namespace {
+
+absl::StatusOr<TwoViewGeometry> EstimateOnTheInputsDevice(const torch::Tensor& targets,
+                                                          const torch::Tensor& weights,
+                                                          const torch::Tensor& intrinsics,
+                                                          const TwoViewOptions& options) {
   if (targets.dim() != 3 || targets.size(2) != 2 || !weights.sizes().equals(targets.sizes()) ||
       intrinsics.numel() != 4) {
     return absl::InvalidArgumentError(
@@ -415,6 +416,27 @@ absl::StatusOr<TwoViewGeometry> EstimateTwoViewGeometry(const torch::Tensor& tar
   result.triangulated = good.reshape({h, w});
   result.second_from_first =
       Se3d(So3<double>::FromMatrix(best_rotation), best_translation);
+  return result;
+}
+
+}  // namespace
+
+absl::StatusOr<TwoViewGeometry> EstimateTwoViewGeometry(const torch::Tensor& targets,
+                                                        const torch::Tensor& weights,
+                                                        const torch::Tensor& intrinsics,
+                                                        const TwoViewOptions& options) {
+  RETURN_IF_ERROR(options.Validate());
+  if (!targets.defined() || !weights.defined() || !intrinsics.defined()) {
+    return absl::InvalidArgumentError("EstimateTwoViewGeometry: undefined input tensor");
+  }
+  // The per-correspondence work is a few thousand rows, and the refinement alternates small tensor ops
+  // with host solves: on a GPU that is thousands of launches and round trips per pair (the frontend's
+  // initialisation frame took 2.0 s on an H200), so it runs on the host and only the depth goes back.
+  const torch::Device device = targets.device();
+  ASSIGN_OR_RETURN(TwoViewGeometry result,
+                   EstimateOnTheInputsDevice(targets.cpu(), weights.cpu(), intrinsics.cpu(), options));
+  result.inverse_depth = result.inverse_depth.to(device);
+  result.triangulated = result.triangulated.to(device);
   return result;
 }
 

@@ -9,8 +9,9 @@
 // of rotation per keyframe where 7-9 were true, with the translation reversed, and never recovered. The
 // epipolar constraint solved linearly has no such local minimum.
 //
-// Per-pixel work (the design matrix, Sampson errors, triangulation) is on tensors of the inputs' device;
-// the 9x9 and 3x3 decompositions are on the host (Eigen).
+// Per-pixel work (the design matrix, Sampson errors, triangulation) is on host tensors whatever the inputs'
+// device (a few thousand correspondences: on a GPU its small ops only cost launches); the 9x9 and 3x3
+// decompositions are on the host (Eigen). The depth comes back on the inputs' device.
 #pragma once
 
 #include <torch/types.h>
