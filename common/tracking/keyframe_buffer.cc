@@ -216,6 +216,8 @@ absl::StatusOr<int64_t> KeyframeBuffer::Append(const KeyframeInput& keyframe) {
                     .to(torch::kInt8);
     }
     normal_priors_.push_back(normals);
+    const std::lock_guard<std::mutex> lock(*host_images_mutex_);
+    host_images_.push_back(nullptr);
   } catch (const c10::Error& e) {
     return absl::InvalidArgumentError(absl::StrCat("KeyframeBuffer::Append: ", e.what_without_backtrace()));
   }
@@ -251,6 +253,10 @@ absl::Status KeyframeBuffer::Remove(int64_t index) {
   timestamps_ns_.erase(timestamps_ns_.begin() + index);
   features_.erase(features_.begin() + index);
   normal_priors_.erase(normal_priors_.begin() + index);
+  {
+    const std::lock_guard<std::mutex> lock(*host_images_mutex_);
+    host_images_.erase(host_images_.begin() + index);
+  }
   --size_;
   return absl::OkStatus();
 }
@@ -368,9 +374,27 @@ absl::StatusOr<std::vector<KeyframeState>> KeyframeBuffer::StatesOf(int64_t begi
     const torch::Tensor variances = host(depth_variances_, torch::kFloat32);
     const torch::Tensor priors = host(prior_inverse_depths_, torch::kFloat32);
     const torch::Tensor alignments = host(prior_parameters_, torch::kFloat32);
-    // [3, H, W] planar -> interleaved row-major RGB.
-    const torch::Tensor images =
-        images_.narrow(0, begin, count).permute({0, 2, 3, 1}).to(torch::kCPU).contiguous();
+    // [3, H, W] planar -> interleaved row-major RGB, downloaded only for keyframes not exported before.
+    std::vector<std::shared_ptr<const std::vector<uint8_t>>> rgb_of(count);
+    {
+      const std::lock_guard<std::mutex> lock(*host_images_mutex_);
+      std::vector<int64_t> missing;
+      for (int64_t k = 0; k < count; ++k) {
+        if (host_images_[begin + k] == nullptr) missing.push_back(begin + k);
+      }
+      if (!missing.empty()) {
+        const torch::Tensor index =
+            torch::tensor(missing, torch::TensorOptions().dtype(torch::kInt64)).to(images_.device(), true);
+        const torch::Tensor downloaded =
+            images_.index_select(0, index).permute({0, 2, 3, 1}).to(torch::kCPU).contiguous();
+        const int64_t pixels = 3 * options_.image_width * options_.image_height;
+        for (size_t m = 0; m < missing.size(); ++m) {
+          const uint8_t* rgb = downloaded.data_ptr<uint8_t>() + static_cast<int64_t>(m) * pixels;
+          host_images_[missing[m]] = std::make_shared<const std::vector<uint8_t>>(rgb, rgb + pixels);
+        }
+      }
+      for (int64_t k = 0; k < count; ++k) rgb_of[k] = host_images_[begin + k];
+    }
     // The normal priors of the keyframes that have one, decoded and downloaded together too.
     std::vector<torch::Tensor> stored_normals;
     std::vector<int64_t> normals_row(count, -1);
@@ -405,8 +429,7 @@ absl::StatusOr<std::vector<KeyframeState>> KeyframeBuffer::StatesOf(int64_t begi
       state.depth_variance.assign(v, v + cells);
       state.image.width = static_cast<int>(options_.image_width);
       state.image.height = static_cast<int>(options_.image_height);
-      const uint8_t* rgb = images.data_ptr<uint8_t>() + k * pixels;
-      state.image.pixels.assign(rgb, rgb + pixels);
+      state.image.pixels = *rgb_of[k];
       const float* prior = priors.data_ptr<float>() + k * cells;
       if (std::any_of(prior, prior + cells, [](float value) { return value > 0.0f; })) {
         state.inverse_depth_prior.emplace(prior, prior + cells);

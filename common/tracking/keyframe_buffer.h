@@ -18,6 +18,8 @@
 
 #include <cstdint>
 #include <map>
+#include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -169,6 +171,11 @@ class KeyframeBuffer {
   torch::Tensor prior_parameters_;      // [cap, num_prior_parameters], NaN = not estimated
   // Per keyframe [H, W, 3] int8 (n * 127) on the host, or undefined.
   std::vector<torch::Tensor> normal_priors_;
+  // Per keyframe its interleaved RGB on the host once exported (images never change after Append), so
+  // that an export of the whole buffer at every keyframe downloads each image once, not every time.
+  // Guarded by the mutex: the exports are const.
+  mutable std::vector<std::shared_ptr<const std::vector<uint8_t>>> host_images_;
+  std::unique_ptr<std::mutex> host_images_mutex_ = std::make_unique<std::mutex>();
   std::vector<int64_t> ids_;
   std::vector<int64_t> timestamps_ns_;
   std::vector<std::map<std::string, torch::Tensor>> features_;

@@ -5,6 +5,7 @@
 #include <torch/cuda.h>
 #include <torch/types.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -104,6 +105,30 @@ TEST_P(KeyframeBufferTest, RemoveShiftsLaterKeyframesAndKeepsIds) {
   EXPECT_EQ(*index, 3);
   EXPECT_EQ(buffer->ids().back(), 4);  // ids are never reused
   EXPECT_EQ(buffer->Remove(4).code(), absl::StatusCode::kOutOfRange);
+}
+
+// The exports keep each image on the host after its first download: a removal must shift those copies
+// with the keyframes, and a later keyframe must get its own.
+TEST_P(KeyframeBufferTest, ExportedImagesFollowRemovalsAndAppends) {
+  auto buffer = KeyframeBuffer::Create(Options(4, 0));
+  ASSERT_TRUE(buffer.ok());
+  for (int n = 0; n < 3; ++n) ASSERT_TRUE(buffer->Append(Input(n)).ok());
+  auto before = buffer->ToKeyframeStates();
+  ASSERT_TRUE(before.ok()) << before.status();
+  ASSERT_EQ(before->size(), 3u);
+  EXPECT_EQ(before->at(1).image.pixels.front(), 1);
+  ASSERT_TRUE(buffer->Remove(1).ok());
+  ASSERT_TRUE(buffer->Append(Input(5)).ok());
+  auto after = buffer->ToKeyframeStates();
+  ASSERT_TRUE(after.ok()) << after.status();
+  ASSERT_EQ(after->size(), 3u);
+  const std::vector<int> expected = {0, 2, 5};
+  for (size_t k = 0; k < expected.size(); ++k) {
+    const std::vector<uint8_t>& pixels = after->at(k).image.pixels;
+    ASSERT_EQ(pixels.size(), static_cast<size_t>(kW * kH * 3));
+    EXPECT_EQ(*std::min_element(pixels.begin(), pixels.end()), expected[k]) << k;
+    EXPECT_EQ(*std::max_element(pixels.begin(), pixels.end()), expected[k]) << k;
+  }
 }
 
 TEST_P(KeyframeBufferTest, WindowViewsShareMemoryWithTheBuffer) {
