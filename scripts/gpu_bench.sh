@@ -3,10 +3,11 @@
 # scripts/gpu_build.sh, see README "Building on the NVIDIA GPU machine"):
 #     bash scripts/gpu_bench.sh [--build-dir build-gpu] [--frames 300]
 # Builds only what it runs, then prints the CUDA test summary and the `key value` lines of
-# hislam_bench_pipeline with the default kernels (matcher, BA, hash grid), with the BA kernel off, with the
-# hash-grid kernels off and with no kernels (one lap, same machine, so the rows compare), the two-lap run
-# with loop closure and mesh metrics, and the field (kernels, tensor hash grid, torch's Adam) and PGBA
-# benchmarks. Logs go to $OUT (the device tool's folder) or ./gpu-bench-logs.
+# hislam_bench_pipeline with the default kernels (matcher, reprojection, BA, hash grid) and with none (the
+# tensor code; one lap, same machine, so the rows compare), the two-lap run with loop closure and mesh
+# metrics, the first 60 frames (the CPU ratio's command), and the field (kernels, tensor hash grid) and PGBA
+# benchmarks. Logs go to $OUT (the device tool's folder) or ./gpu-bench-logs, packed into gpu-bench.tgz
+# there (the device tool fetches only a few files).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 build_dir=build-gpu
@@ -41,24 +42,25 @@ for t in tracking/tracking_test mapping/mapping_test geometry/geometry_test; do
 done
 bench="$build_dir/tools/bench/hislam_bench_pipeline"
 config=deploy/config/tracker_default.yaml
-printf 'ba_cuda_kernels: false\n' > "$logs/no_ba_kernel.yaml"
 printf 'matcher_cuda_kernels: false\nba_cuda_kernels: false\nmapper:\n  hash_grid_cuda_kernels: false\n' \
   > "$logs/no_kernels.yaml"
-printf 'mapper:\n  hash_grid_cuda_kernels: false\n' > "$logs/no_hash_kernels.yaml"
 keys='fps|stage_ms|mapping_ms|mapping_sync|ate|mesh|gpu_mem|keyframes|frame_ms|loops|pgba'
 run() {
   local name=$1; shift
-  "$bench" --device cuda "$@" > "$logs/$name.txt" 2>&1
+  timeout 240 "$bench" --device cuda "$@" > "$logs/$name.txt" 2>&1
   echo "--- $name (rc=$?): $*"
-  grep -E "$keys" "$logs/$name.txt"
+  grep -E "$keys" "$logs/$name.txt" | tr '\n' ' '
+  echo
 }
-run all_kernels --frames "$frames"
-run no_ba_kernel --frames "$frames" --config "$config" --config "$logs/no_ba_kernel.yaml"
-run no_hash_kernels --frames "$frames" --config "$config" --config "$logs/no_hash_kernels.yaml"
+run all_kernels --frames "$frames" --frame-log "$logs/all_kernels_frames.txt"
 run no_kernels --frames "$frames" --config "$config" --config "$logs/no_kernels.yaml"
-run two_laps --mesh-metrics
-for flag in "" --tensor-hash-grid --torch-adam; do
+run two_laps --mesh-metrics --frame-log "$logs/two_laps_frames.txt"
+run frames60 --frames 60
+for flag in "" --tensor-hash-grid; do
   echo "--- hislam_bench_field --device cuda $flag"
-  "$build_dir/tools/bench/hislam_bench_field" --device cuda $flag | grep -E "kernels|_ms"
+  timeout 60 "$build_dir/tools/bench/hislam_bench_field" --device cuda $flag | grep -E "kernels|_ms" | tr '\n' ' '
+  echo
 done
-"$build_dir/tools/bench/hislam_bench_pgba" --device cuda | grep -E "_ms "
+timeout 120 "$build_dir/tools/bench/hislam_bench_pgba" --device cuda | grep -E "_ms " | tr '\n' ' '
+echo
+(cd "$logs" && tar czf gpu-bench.tgz --exclude gpu-bench.tgz ./*.txt ./*.yaml ./*.log 2>/dev/null)
