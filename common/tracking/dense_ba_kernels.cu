@@ -25,22 +25,23 @@ __global__ void ReprojectKernel(ReprojectArgs a) {
 
 }  // namespace
 
-std::string LaunchReproject(const ReprojectArgs& args, void* stream) {
+// One thread per (edge, pixel) of args.
+template <typename Args>
+std::string LaunchPerPixel(void (*kernel)(Args), const Args& args, void* stream) {
   const int64_t work = args.edges * args.height * args.width;
   if (work == 0) return {};
   const int blocks = static_cast<int>((work + kThreads - 1) / kThreads);
-  ReprojectKernel<<<blocks, kThreads, 0, static_cast<cudaStream_t>(stream)>>>(args);
+  kernel<<<blocks, kThreads, 0, static_cast<cudaStream_t>(stream)>>>(args);
   const cudaError_t error = cudaGetLastError();
   return error == cudaSuccess ? std::string() : std::string(cudaGetErrorString(error));
 }
 
+std::string LaunchReproject(const ReprojectArgs& args, void* stream) {
+  return LaunchPerPixel(ReprojectKernel, args, stream);
+}
+
 std::string LaunchLinearize(const LinearizeArgs& args, void* stream) {
-  const int64_t work = args.edges * args.height * args.width;
-  if (work == 0) return {};
-  const int blocks = static_cast<int>((work + kThreads - 1) / kThreads);
-  LinearizeKernel<<<blocks, kThreads, 0, static_cast<cudaStream_t>(stream)>>>(args);
-  const cudaError_t error = cudaGetLastError();
-  return error == cudaSuccess ? std::string() : std::string(cudaGetErrorString(error));
+  return LaunchPerPixel(LinearizeKernel, args, stream);
 }
 
 }  // namespace dense_ba_kernels

@@ -60,14 +60,41 @@ HISLAM_HOST_DEVICE inline void RelativePose(const float* pose_i, const float* po
   r[8] = 1.0f - 2.0f * (x * x + y * y);
 }
 
+// The source pixel of one (edge, pixel), index = edge * P + pixel, moved into the edge's target camera: T_ji,
+// the pixel's inverse depth d and the homogeneous point's spatial part R (x, y, 1) + t d. Args is
+// LinearizeArgs or ReprojectArgs (the same input fields).
+struct MovedPixel {
+  int64_t pixel = 0;  // p, index into the edge's P pixels
+  float row = 0.0f, col = 0.0f;
+  float r[9] = {}, t[3] = {};  // T_ji
+  float d = 0.0f;
+  float x = 0.0f, y = 0.0f, z = 0.0f;
+};
+
+template <typename Args>
+HISLAM_HOST_DEVICE inline MovedPixel MovePixel(const Args& a, int64_t index) {
+  const int64_t pixels = static_cast<int64_t>(a.height) * a.width;
+  const int64_t e = index / pixels;
+  MovedPixel m;
+  m.pixel = index % pixels;
+  m.row = static_cast<float>(m.pixel / a.width);
+  m.col = static_cast<float>(m.pixel % a.width);
+  RelativePose(a.poses + 7 * a.ii[e], a.poses + 7 * a.jj[e], m.r, m.t);
+  m.d = a.disps[a.ii[e] * pixels + m.pixel];
+  const float rx = (m.col - a.intrinsics[2]) / a.intrinsics[0],
+              ry = (m.row - a.intrinsics[3]) / a.intrinsics[1];
+  m.x = m.r[0] * rx + m.r[1] * ry + m.r[2] + m.t[0] * m.d;
+  m.y = m.r[3] * rx + m.r[4] * ry + m.r[5] + m.t[1] * m.d;
+  m.z = m.r[6] * rx + m.r[7] * ry + m.r[8] + m.t[2] * m.d;
+  return m;
+}
+
 // One (edge, pixel): index = edge * P + pixel.
 HISLAM_HOST_DEVICE inline void LinearizeOne(const LinearizeArgs& a, int64_t index) {
-  const int64_t pixels = static_cast<int64_t>(a.height) * a.width;
-  const int64_t e = index / pixels, p = index % pixels;
-  const int row = static_cast<int>(p / a.width), col = static_cast<int>(p % a.width);
+  const MovedPixel m = MovePixel(a, index);
   const float fx = a.intrinsics[0], fy = a.intrinsics[1], cx = a.intrinsics[2], cy = a.intrinsics[3];
-  float r[9], t[3];
-  RelativePose(a.poses + 7 * a.ii[e], a.poses + 7 * a.jj[e], r, t);
+  const float* r = m.r;
+  const float* t = m.t;
   // Hat(t) R, the upper right block of Ad(T_ji) = [[R, Hat(t) R], [0, R]].
   float tr[9];
   for (int c = 0; c < 3; ++c) {
@@ -75,12 +102,8 @@ HISLAM_HOST_DEVICE inline void LinearizeOne(const LinearizeArgs& a, int64_t inde
     tr[3 + c] = t[2] * r[c] - t[0] * r[6 + c];
     tr[6 + c] = -t[1] * r[c] + t[0] * r[3 + c];
   }
-  const float d = a.disps[a.ii[e] * pixels + p];
   // Homogeneous point (x, y, 1, d) moved by T_ji: spatial part R (x, y, 1) + t d.
-  const float rx = (static_cast<float>(col) - cx) / fx, ry = (static_cast<float>(row) - cy) / fy;
-  const float x = r[0] * rx + r[1] * ry + r[2] + t[0] * d;
-  const float y = r[3] * rx + r[4] * ry + r[5] + t[1] * d;
-  const float z = r[6] * rx + r[7] * ry + r[8] + t[2] * d;
+  const float d = m.d, x = m.x, y = m.y, z = m.z;
   bool valid = z > a.min_homogeneous_depth && d > 0.0f;
   if (a.min_depth > 0.0f) valid = valid && d * a.min_depth <= 1.0f && z >= d * a.min_depth;
   const float inv_z = 1.0f / (valid ? z : 1.0f);
@@ -132,24 +155,15 @@ HISLAM_HOST_DEVICE inline void LinearizeOne(const LinearizeArgs& a, int64_t inde
 // One (edge, pixel) of the reprojection: index = edge * P + pixel (reprojection.cc's order of operations:
 // back-projection (x, y, 1, d), Y = R (x, y, 1) + t d, projection with z > min_depth).
 HISLAM_HOST_DEVICE inline void ReprojectOne(const ReprojectArgs& a, int64_t index) {
-  const int64_t pixels = static_cast<int64_t>(a.height) * a.width;
-  const int64_t e = index / pixels, p = index % pixels;
-  const float row = static_cast<float>(p / a.width), col = static_cast<float>(p % a.width);
-  const float fx = a.intrinsics[0], fy = a.intrinsics[1], cx = a.intrinsics[2], cy = a.intrinsics[3];
-  float r[9], t[3];
-  RelativePose(a.poses + 7 * a.ii[e], a.poses + 7 * a.jj[e], r, t);
-  const float d = a.disps[a.ii[e] * pixels + p];
-  const float rx = (col - cx) / fx, ry = (row - cy) / fy;
-  const float x = r[0] * rx + r[1] * ry + r[2] + t[0] * d;
-  const float y = r[3] * rx + r[4] * ry + r[5] + t[1] * d;
-  const float z = r[6] * rx + r[7] * ry + r[8] + t[2] * d;
-  const bool valid = z > a.min_depth;
-  const float inv_z = 1.0f / (valid ? z : 1.0f);
-  const float u = fx * x * inv_z + cx, v = fy * y * inv_z + cy;
+  const MovedPixel m = MovePixel(a, index);
+  const bool valid = m.z > a.min_depth;
+  const float inv_z = 1.0f / (valid ? m.z : 1.0f);
+  const float u = a.intrinsics[0] * m.x * inv_z + a.intrinsics[2],
+              v = a.intrinsics[1] * m.y * inv_z + a.intrinsics[3];
   // Finite check without std::isfinite (not a device function everywhere): NaN fails every comparison.
   const bool ok = valid && fabsf(u) <= 3.402823466e38f && fabsf(v) <= 3.402823466e38f;
-  a.coords[2 * index] = ok ? u : col;
-  a.coords[2 * index + 1] = ok ? v : row;
+  a.coords[2 * index] = ok ? u : m.col;
+  a.coords[2 * index + 1] = ok ? v : m.row;
 }
 
 }  // namespace dense_ba_kernels
