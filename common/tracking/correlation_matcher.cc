@@ -429,8 +429,15 @@ absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& reques
         FusedMatcherApplies(first->descriptor_pyramid[0], options_.search_radius, options_.refine_stages,
                             options_.patch_size, options_.fused_arithmetic_on_cpu, levels);
     std::vector<torch::Tensor> out_targets, out_weights;
-    // The fused path builds no correlation volume, so its chunks are bounded only by the gathered features.
-    const int64_t kChunk = use_kernels ? options_.fused_edge_batch : options_.edge_batch;
+    // The fused path builds no correlation volume, so its chunks are bounded only by the gathered features;
+    // but a global-shift level too large for its kernel falls back to the tensor code's [E,N,N] volume.
+    const int shift_level = std::min(options_.global_shift_level, levels - 1);
+    const bool fused_shift =
+        use_kernels && (options_.global_shift_level < 0 ||
+                        FusedGlobalShiftApplies(first->descriptor_pyramid[shift_level].size(1),
+                                                first->descriptor_pyramid[shift_level].size(2),
+                                                options_.global_shift_radius));
+    const int64_t kChunk = use_kernels && fused_shift ? options_.fused_edge_batch : options_.edge_batch;
     for (int64_t begin = 0; begin < num_edges; begin += kChunk) {
       const int64_t count = std::min(kChunk, num_edges - begin);
       std::vector<int64_t> src, dst;
@@ -452,9 +459,7 @@ absl::StatusOr<MatchResult> CorrelationMatcher::Match(const MatchRequest& reques
 
       torch::Tensor shift;  // [E,1,2] added to the search start, or undefined
       if (options_.global_shift_level >= 0) {
-        const int level = std::min(options_.global_shift_level, levels - 1);
-        const bool fused_shift = use_kernels && FusedGlobalShiftApplies(di[level].size(2), di[level].size(3),
-                                                                        options_.global_shift_radius);
+        const int level = shift_level;
         shift = fused_shift
                     ? FusedGlobalShift(di[level], dj[level], start.view({count, h, w, 2}), level, options_)
                     : GlobalShift(di[level], dj[level], start.view({count, h, w, 2}), level,

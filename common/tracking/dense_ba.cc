@@ -278,9 +278,10 @@ void Assemble(const Graph& graph, const torch::Tensor& blocks, const torch::Tens
   std::vector<torch::Tensor> parts = {blocks.reshape({-1}), gradients.reshape({-1})};
   if (schur.defined()) parts.push_back(schur.reshape({-1}));
   const torch::Tensor host = torch::cat(parts).to(torch::kCPU, torch::kFloat64).contiguous();
-  const int64_t e = blocks.size(0);
-  const torch::Tensor b = host.narrow(0, 0, e * kEdgeDof * kEdgeDof).view({e, kEdgeDof, kEdgeDof});
-  const torch::Tensor g = host.narrow(0, e * kEdgeDof * kEdgeDof, e * kEdgeDof).view({e, kEdgeDof});
+  const int64_t edges = blocks.size(0);
+  const torch::Tensor b = host.narrow(0, 0, edges * kEdgeDof * kEdgeDof).view({edges, kEdgeDof, kEdgeDof});
+  const torch::Tensor g =
+      host.narrow(0, edges * kEdgeDof * kEdgeDof, edges * kEdgeDof).view({edges, kEdgeDof});
   auto ba = b.accessor<double, 3>();
   auto ga = g.accessor<double, 2>();
   auto slot = [&](int64_t edge, int side) {
@@ -307,7 +308,7 @@ void Assemble(const Graph& graph, const torch::Tensor& blocks, const torch::Tens
   }
   if (!schur.defined()) return;
   const int64_t pairs = schur.size(0);
-  const torch::Tensor q = host.narrow(0, e * kEdgeDof * (kEdgeDof + 1), pairs * kEdgeDof * kEdgeDof)
+  const torch::Tensor q = host.narrow(0, edges * kEdgeDof * (kEdgeDof + 1), pairs * kEdgeDof * kEdgeDof)
                               .view({pairs, kEdgeDof, kEdgeDof});
   auto qa = q.accessor<double, 3>();
   for (size_t pair = 0; pair < graph.pair_e.size(); ++pair) {

@@ -79,8 +79,10 @@ dense_ba_kernels::ReprojectArgs PrepareReprojectArgs(const torch::Tensor& poses,
               "Reproject kernel: float32 tensors only");
   TORCH_CHECK(ii.scalar_type() == torch::kInt64 && jj.scalar_type() == torch::kInt64,
               "Reproject kernel: int64 edge indices");
-  TORCH_CHECK(disps.dim() == 3 && poses.dim() == 2 && poses.size(1) == 7 && intrinsics.numel() == 4,
+  TORCH_CHECK(disps.dim() == 3 && poses.dim() == 2 && poses.size(1) == 7 && poses.size(0) == disps.size(0) &&
+                  intrinsics.numel() == 4,
               "Reproject kernel: poses [N,7], disps [N,h,w], intrinsics [4]");
+  TORCH_CHECK(ii.dim() == 1 && jj.dim() == 1 && ii.size(0) == jj.size(0), "Reproject kernel: ii, jj [E]");
   const int64_t e = ii.size(0), h = disps.size(1), w = disps.size(2);
   *keep = {poses.contiguous(), disps.contiguous(), ii.contiguous(), jj.contiguous(), intrinsics.contiguous()};
   *coords = torch::empty({e, h, w, 2}, disps.options());

@@ -160,10 +160,10 @@ HISLAM_HOST_DEVICE inline void ReprojectOne(const ReprojectArgs& a, int64_t inde
   const float inv_z = 1.0f / (valid ? m.z : 1.0f);
   const float u = a.intrinsics[0] * m.x * inv_z + a.intrinsics[2],
               v = a.intrinsics[1] * m.y * inv_z + a.intrinsics[3];
-  // Finite check without std::isfinite (not a device function everywhere): NaN fails every comparison.
-  const bool ok = valid && fabsf(u) <= 3.402823466e38f && fabsf(v) <= 3.402823466e38f;
-  a.coords[2 * index] = ok ? u : m.col;
-  a.coords[2 * index + 1] = ok ? v : m.row;
+  // Per coordinate, as the tensor code. Finite check without std::isfinite (not a device function
+  // everywhere): NaN fails every comparison.
+  a.coords[2 * index] = valid && fabsf(u) <= 3.402823466e38f ? u : m.col;
+  a.coords[2 * index + 1] = valid && fabsf(v) <= 3.402823466e38f ? v : m.row;
 }
 
 }  // namespace dense_ba_kernels

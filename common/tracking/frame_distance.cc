@@ -132,8 +132,10 @@ absl::StatusOr<torch::Tensor> FrameDistance(const torch::Tensor& poses, const to
     RETURN_IF_ERROR(CheckIndices(ii_any, "ii", n));
     RETURN_IF_ERROR(CheckIndices(jj_any, "jj", n));
     // Index lists built on the host (the graph's) are moved to the data's device.
-    const torch::Tensor ii = ii_any.to(poses.device(), /*non_blocking=*/true);
-    const torch::Tensor jj = jj_any.to(poses.device(), /*non_blocking=*/true);
+    // Non-blocking only towards a GPU (a host upload is staged at once; a non-blocking download is not).
+    const bool to_gpu = poses.is_cuda();
+    const torch::Tensor ii = ii_any.to(poses.device(), /*non_blocking=*/to_gpu);
+    const torch::Tensor jj = jj_any.to(poses.device(), /*non_blocking=*/to_gpu);
     if (ii.size(0) != jj.size(0)) {
       return absl::InvalidArgumentError("FrameDistance: ii and jj must have the same length");
     }

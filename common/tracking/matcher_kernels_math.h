@@ -51,8 +51,9 @@ HISLAM_MATCHER_HOST_DEVICE inline float SampleBorder(const float* image, int hei
 // the image by more than a pixel read 0 everywhere, so they are clamped first (no overflow in the cast).
 HISLAM_MATCHER_HOST_DEVICE inline float SampleZeros(const float* image, int height, int width, float x,
                                                     float y) {
-  x = Clamp(x, -2.0f, static_cast<float>(width + 1));
-  y = Clamp(y, -2.0f, static_cast<float>(height + 1));
+  // grid_sample with align_corners maps every coordinate of a dimension of size 1 onto its one pixel.
+  x = width == 1 ? 0.0f : Clamp(x, -2.0f, static_cast<float>(width + 1));
+  y = height == 1 ? 0.0f : Clamp(y, -2.0f, static_cast<float>(height + 1));
   const float x0f = floorf(x), y0f = floorf(y);
   const int x0 = static_cast<int>(x0f), y0 = static_cast<int>(y0f);
   const float wx = x - x0f, wy = y - y0f;
@@ -348,8 +349,10 @@ HISLAM_MATCHER_HOST_DEVICE inline void MatchOne(const MatchArgs& a, int64_t i) {
   const bool inside = target_x >= -m && target_x <= static_cast<float>(a.grid_width - 1) + m &&
                       target_y >= -m && target_y <= static_cast<float>(a.grid_height - 1) + m;
   if (!inside) weight_x = weight_y = 0.0f;
-  // Non-finite results (not expected; guards the BA) become zero-weight measurements at the start.
-  const bool finite = Finite(target_x) && Finite(target_y) && Finite(weight_x) && Finite(weight_y);
+  // Non-finite results (not expected; guards the BA) become zero-weight measurements at the start. The
+  // weight's inputs are checked too: Ramp clamps a NaN to 0, where the tensor code's weight stays NaN.
+  const bool finite = Finite(target_x) && Finite(target_y) && Finite(weight_x) && Finite(weight_y) &&
+                      Finite(distinct) && Finite(ref.ncc) && Finite(ref.texture_x) && Finite(ref.texture_y);
   a.targets[2 * i] = finite ? target_x : start_x;
   a.targets[2 * i + 1] = finite ? target_y : start_y;
   a.weights[2 * i] = finite ? weight_x : 0.0f;
