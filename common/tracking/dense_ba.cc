@@ -368,6 +368,19 @@ torch::Tensor EdgeDelta(const Graph& graph, const torch::Tensor& dx, const torch
   return host.to(opts.device(), opts.dtype(), /*non_blocking=*/true);
 }
 
+// Hands `local` out through `summary` (when given), with the valid-residual count and the final cost when
+// DenseBaOptions::compute_costs: counted once at the end, since a per-iteration count would wait for the
+// GPU every iteration.
+void FinishSummary(const DenseBaProblem& problem, const DenseBaOptions& options, const DenseBaState& state,
+                   const torch::Tensor& last_valid, DenseBaSummary* local, DenseBaSummary* summary) {
+  if (summary == nullptr) return;
+  if (options.compute_costs) {
+    if (last_valid.defined()) local->num_valid_residuals = last_valid.sum().item<int64_t>();
+    local->final_cost = Cost(Linearize(problem, options, state.poses, state.disps, false));
+  }
+  *summary = *local;
+}
+
 absl::Status CheckOptions(const DenseBaOptions& options, DenseBaState* state) {
   RETURN_IF_ERROR(options.Validate());
   if (state == nullptr) return Invalid("state is null");
@@ -496,14 +509,7 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
     last_valid = lin.valid;
     local.iterations = iter + 1;
   }
-  if (summary != nullptr) {
-    if (costs) {
-      // Counted once at the end: a per-iteration count would wait for the GPU every iteration.
-      if (last_valid.defined()) local.num_valid_residuals = last_valid.sum().item<int64_t>();
-      local.final_cost = Cost(Linearize(problem, options, state->poses, state->disps, false));
-    }
-    *summary = local;
-  }
+  FinishSummary(problem, options, *state, last_valid, &local, summary);
   return absl::OkStatus();
 }
 
@@ -547,13 +553,7 @@ absl::Status RunPoseOnlyBa(const DenseBaProblem& problem, const std::vector<int6
     last_valid = lin.valid;
     local.iterations = iter + 1;
   }
-  if (summary != nullptr) {
-    if (costs) {
-      if (last_valid.defined()) local.num_valid_residuals = last_valid.sum().item<int64_t>();
-      local.final_cost = Cost(Linearize(problem, options, state->poses, state->disps, false));
-    }
-    *summary = local;
-  }
+  FinishSummary(problem, options, *state, last_valid, &local, summary);
   return absl::OkStatus();
 }
 

@@ -15,19 +15,33 @@
 namespace hislam {
 namespace {
 
+// Keeps contiguous copies of the inputs both kernels read (poses, inverse depths, edge list, intrinsics)
+// alive in *keep, in that order, and points args (LinearizeArgs or ReprojectArgs) at them.
+template <typename Args>
+void SetEdgeInputs(const torch::Tensor& poses, const torch::Tensor& disps, const torch::Tensor& ii,
+                   const torch::Tensor& jj, const torch::Tensor& intrinsics, std::vector<torch::Tensor>* keep,
+                   Args* args) {
+  *keep = {poses.contiguous(), disps.contiguous(), ii.contiguous(), jj.contiguous(), intrinsics.contiguous()};
+  args->poses = (*keep)[0].data_ptr<float>();
+  args->disps = (*keep)[1].data_ptr<float>();
+  args->ii = (*keep)[2].data_ptr<int64_t>();
+  args->jj = (*keep)[3].data_ptr<int64_t>();
+  args->intrinsics = (*keep)[4].data_ptr<float>();
+  args->edges = ii.size(0);
+  args->height = static_cast<int>(disps.size(1));
+  args->width = static_cast<int>(disps.size(2));
+}
+
 // Allocates the outputs next to the inputs (same device) and points the kernel arguments at them; *keep
 // holds the contiguous inputs alive until the kernel has been queued or run.
 dense_ba_kernels::LinearizeArgs PrepareArgs(const DenseBaProblem& problem, const DenseBaOptions& options,
                                             const torch::Tensor& poses, const torch::Tensor& disps,
                                             DenseBaLinearization* lin, std::vector<torch::Tensor>* keep) {
   const int64_t e = problem.ii.size(0), h = disps.size(1), w = disps.size(2), p = h * w;
-  *keep = {poses.contiguous(),
-           disps.contiguous(),
-           problem.ii.contiguous(),
-           problem.jj.contiguous(),
-           problem.intrinsics.contiguous(),
-           problem.targets.contiguous(),
-           problem.weights.contiguous()};
+  dense_ba_kernels::LinearizeArgs args;
+  SetEdgeInputs(poses, disps, problem.ii, problem.jj, problem.intrinsics, keep, &args);
+  keep->push_back(problem.targets.contiguous());
+  keep->push_back(problem.weights.contiguous());
   const auto opts = disps.options();
   lin->residuals = torch::empty({e, p, 2}, opts);
   lin->weights = torch::empty({e, p, 2}, opts);
@@ -36,12 +50,6 @@ dense_ba_kernels::LinearizeArgs PrepareArgs(const DenseBaProblem& problem, const
   lin->jacobian_disp = torch::empty({e, p, 2}, opts);
   lin->jacobian_i = lin->jacobian.narrow(-1, 0, 6);
   lin->jacobian_j = lin->jacobian.narrow(-1, 6, 6);
-  dense_ba_kernels::LinearizeArgs args;
-  args.poses = (*keep)[0].data_ptr<float>();
-  args.disps = (*keep)[1].data_ptr<float>();
-  args.ii = (*keep)[2].data_ptr<int64_t>();
-  args.jj = (*keep)[3].data_ptr<int64_t>();
-  args.intrinsics = (*keep)[4].data_ptr<float>();
   args.targets = (*keep)[5].data_ptr<float>();
   args.weights_in = (*keep)[6].data_ptr<float>();
   args.residuals = lin->residuals.data_ptr<float>();
@@ -49,9 +57,6 @@ dense_ba_kernels::LinearizeArgs PrepareArgs(const DenseBaProblem& problem, const
   args.valid = lin->valid.data_ptr<bool>();
   args.jacobian = lin->jacobian.data_ptr<float>();
   args.jacobian_disp = lin->jacobian_disp.data_ptr<float>();
-  args.edges = e;
-  args.height = static_cast<int>(h);
-  args.width = static_cast<int>(w);
   args.min_homogeneous_depth = static_cast<float>(options.min_homogeneous_depth);
   args.min_depth = static_cast<float>(options.min_depth);
   args.weight_scale = static_cast<float>(options.weight_scale);
@@ -83,19 +88,10 @@ dense_ba_kernels::ReprojectArgs PrepareReprojectArgs(const torch::Tensor& poses,
                   intrinsics.numel() == 4,
               "Reproject kernel: poses [N,7], disps [N,h,w], intrinsics [4]");
   TORCH_CHECK(ii.dim() == 1 && jj.dim() == 1 && ii.size(0) == jj.size(0), "Reproject kernel: ii, jj [E]");
-  const int64_t e = ii.size(0), h = disps.size(1), w = disps.size(2);
-  *keep = {poses.contiguous(), disps.contiguous(), ii.contiguous(), jj.contiguous(), intrinsics.contiguous()};
-  *coords = torch::empty({e, h, w, 2}, disps.options());
   dense_ba_kernels::ReprojectArgs args;
-  args.poses = (*keep)[0].data_ptr<float>();
-  args.disps = (*keep)[1].data_ptr<float>();
-  args.ii = (*keep)[2].data_ptr<int64_t>();
-  args.jj = (*keep)[3].data_ptr<int64_t>();
-  args.intrinsics = (*keep)[4].data_ptr<float>();
+  SetEdgeInputs(poses, disps, ii, jj, intrinsics, keep, &args);
+  *coords = torch::empty({ii.size(0), disps.size(1), disps.size(2), 2}, disps.options());
   args.coords = coords->data_ptr<float>();
-  args.edges = e;
-  args.height = static_cast<int>(h);
-  args.width = static_cast<int>(w);
   return args;
 }
 

@@ -563,10 +563,6 @@ absl::Status Frontend::InitializeFromTwoViews() {
   }
   for (int64_t k = 1; k < n; ++k) {
     absl::StatusOr<TwoViewGeometry> pair = estimates[k - 1].get();
-    if (pair.ok()) {
-      pair->inverse_depth = pair->inverse_depth.to(options_.device);
-      pair->triangulated = pair->triangulated.to(options_.device);
-    }
     if (!pair.ok()) {
       if (!absl::IsFailedPrecondition(pair.status())) return pair.status();
       last_error = pair.status();
@@ -579,6 +575,9 @@ absl::Status Frontend::InitializeFromTwoViews() {
     }
   }
   if (best < 0) return last_error;
+  // Only the chosen pair's depth goes to the device (the estimates are host tensors).
+  geometry.inverse_depth = geometry.inverse_depth.to(options_.device);
+  geometry.triangulated = geometry.triangulated.to(options_.device);
   stats_.two_view_init_message =
       absl::StrCat("keyframes 0-", best, ": ", geometry.inliers, " inliers of ", geometry.correspondences,
                    ", median parallax ", geometry.median_parallax_pixels, " px at 1/8");

@@ -334,15 +334,36 @@ const std::map<std::string, torch::Tensor>& KeyframeBuffer::features(int64_t ind
   return features_[index];
 }
 
+std::vector<std::shared_ptr<const std::vector<uint8_t>>> KeyframeBuffer::HostImagesOf(int64_t begin,
+                                                                                      int64_t count) const {
+  // [3, H, W] planar -> interleaved row-major RGB, downloaded (together) only for keyframes not seen before.
+  const std::lock_guard<std::mutex> lock(*host_images_mutex_);
+  std::vector<int64_t> missing;
+  for (int64_t k = 0; k < count; ++k) {
+    if (host_images_[begin + k] == nullptr) missing.push_back(begin + k);
+  }
+  if (!missing.empty()) {
+    const torch::Tensor index =
+        torch::tensor(missing, torch::TensorOptions().dtype(torch::kInt64)).to(images_.device(), true);
+    const torch::Tensor downloaded =
+        images_.index_select(0, index).permute({0, 2, 3, 1}).to(torch::kCPU).contiguous();
+    const int64_t pixels = 3 * options_.image_width * options_.image_height;
+    for (size_t m = 0; m < missing.size(); ++m) {
+      const uint8_t* rgb = downloaded.data_ptr<uint8_t>() + static_cast<int64_t>(m) * pixels;
+      host_images_[missing[m]] = std::make_shared<const std::vector<uint8_t>>(rgb, rgb + pixels);
+    }
+  }
+  return std::vector<std::shared_ptr<const std::vector<uint8_t>>>(host_images_.begin() + begin,
+                                                                  host_images_.begin() + begin + count);
+}
+
 absl::StatusOr<RgbImage> KeyframeBuffer::HostImage(int64_t index) const {
   RETURN_IF_ERROR(CheckIndex(index));
   try {
-    // [3, H, W] planar -> interleaved row-major RGB.
-    const torch::Tensor rgb = images_[index].permute({1, 2, 0}).to(torch::kCPU).contiguous();
     RgbImage image;
     image.width = static_cast<int>(options_.image_width);
     image.height = static_cast<int>(options_.image_height);
-    image.pixels.assign(rgb.data_ptr<uint8_t>(), rgb.data_ptr<uint8_t>() + rgb.numel());
+    image.pixels = *HostImagesOf(index, 1).front();
     return image;
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("KeyframeBuffer::HostImage: ", e.what_without_backtrace()));
@@ -374,27 +395,7 @@ absl::StatusOr<std::vector<KeyframeState>> KeyframeBuffer::StatesOf(int64_t begi
     const torch::Tensor variances = host(depth_variances_, torch::kFloat32);
     const torch::Tensor priors = host(prior_inverse_depths_, torch::kFloat32);
     const torch::Tensor alignments = host(prior_parameters_, torch::kFloat32);
-    // [3, H, W] planar -> interleaved row-major RGB, downloaded only for keyframes not exported before.
-    std::vector<std::shared_ptr<const std::vector<uint8_t>>> rgb_of(count);
-    {
-      const std::lock_guard<std::mutex> lock(*host_images_mutex_);
-      std::vector<int64_t> missing;
-      for (int64_t k = 0; k < count; ++k) {
-        if (host_images_[begin + k] == nullptr) missing.push_back(begin + k);
-      }
-      if (!missing.empty()) {
-        const torch::Tensor index =
-            torch::tensor(missing, torch::TensorOptions().dtype(torch::kInt64)).to(images_.device(), true);
-        const torch::Tensor downloaded =
-            images_.index_select(0, index).permute({0, 2, 3, 1}).to(torch::kCPU).contiguous();
-        const int64_t pixels = 3 * options_.image_width * options_.image_height;
-        for (size_t m = 0; m < missing.size(); ++m) {
-          const uint8_t* rgb = downloaded.data_ptr<uint8_t>() + static_cast<int64_t>(m) * pixels;
-          host_images_[missing[m]] = std::make_shared<const std::vector<uint8_t>>(rgb, rgb + pixels);
-        }
-      }
-      for (int64_t k = 0; k < count; ++k) rgb_of[k] = host_images_[begin + k];
-    }
+    const std::vector<std::shared_ptr<const std::vector<uint8_t>>> rgb_of = HostImagesOf(begin, count);
     // The normal priors of the keyframes that have one, decoded and downloaded together too.
     std::vector<torch::Tensor> stored_normals;
     std::vector<int64_t> normals_row(count, -1);

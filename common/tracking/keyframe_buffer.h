@@ -155,6 +155,9 @@ class KeyframeBuffer {
   KeyframeBuffer() = default;
   // Keyframes [begin, begin + count) as exchange types, one download per quantity.
   absl::StatusOr<std::vector<KeyframeState>> StatesOf(int64_t begin, int64_t count) const;
+  // The host RGB of keyframes [begin, begin + count), downloading (in one copy) those not cached yet.
+  // Throws c10::Error on a failed download.
+  std::vector<std::shared_ptr<const std::vector<uint8_t>>> HostImagesOf(int64_t begin, int64_t count) const;
   absl::Status Reserve(int64_t new_capacity);
   absl::Status CheckIndex(int64_t index) const;
 
@@ -171,9 +174,9 @@ class KeyframeBuffer {
   torch::Tensor prior_parameters_;      // [cap, num_prior_parameters], NaN = not estimated
   // Per keyframe [H, W, 3] int8 (n * 127) on the host, or undefined.
   std::vector<torch::Tensor> normal_priors_;
-  // Per keyframe its interleaved RGB on the host once exported (images never change after Append), so
-  // that an export of the whole buffer at every keyframe downloads each image once, not every time.
-  // Guarded by the mutex: the exports are const.
+  // Per keyframe its interleaved RGB on the host once exported or asked for by HostImage (images never
+  // change after Append), so that an export of the whole buffer at every keyframe downloads each image
+  // once, not every time. Guarded by the mutex: the exports are const.
   mutable std::vector<std::shared_ptr<const std::vector<uint8_t>>> host_images_;
   std::unique_ptr<std::mutex> host_images_mutex_ = std::make_unique<std::mutex>();
   std::vector<int64_t> ids_;

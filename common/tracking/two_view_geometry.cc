@@ -249,10 +249,9 @@ absl::Status TwoViewOptions::Validate() const {
 
 namespace {
 
-absl::StatusOr<TwoViewGeometry> EstimateOnTheInputsDevice(const torch::Tensor& targets,
-                                                          const torch::Tensor& weights,
-                                                          const torch::Tensor& intrinsics,
-                                                          const TwoViewOptions& options) {
+absl::StatusOr<TwoViewGeometry> EstimateOnTheHost(const torch::Tensor& targets, const torch::Tensor& weights,
+                                                  const torch::Tensor& intrinsics,
+                                                  const TwoViewOptions& options) {
   if (targets.dim() != 3 || targets.size(2) != 2 || !weights.sizes().equals(targets.sizes()) ||
       intrinsics.numel() != 4) {
     return absl::InvalidArgumentError(
@@ -434,7 +433,7 @@ absl::StatusOr<TwoViewGeometry> EstimateTwoViewGeometry(const torch::Tensor& tar
   // initialisation frame took 2.0 s on an H200), so it runs on the host and only the depth goes back.
   const torch::Device device = targets.device();
   ASSIGN_OR_RETURN(TwoViewGeometry result,
-                   EstimateOnTheInputsDevice(targets.cpu(), weights.cpu(), intrinsics.cpu(), options));
+                   EstimateOnTheHost(targets.cpu(), weights.cpu(), intrinsics.cpu(), options));
   result.inverse_depth = result.inverse_depth.to(device);
   result.triangulated = result.triangulated.to(device);
   return result;
