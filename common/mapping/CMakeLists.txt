@@ -1,11 +1,12 @@
 # The mapper's neural field (paper Sec. III-C): hash grid, positional encoding, SDF and colour networks, SDF
 # volume rendering and the mapping losses, all on libtorch tensors (CPU or CUDA). Shared because its headers
 # expose torch types. Sources are globbed: more mapper files (meshing, the map itself) join this library.
-# CUDA builds add fused kernels for the hash-grid encoding (hash_grid_kernels.cu), pure CUDA like the
+# CUDA builds add fused kernels for the hash-grid encoding (hash_grid_kernels.cu), the rest of the field
+# query (field_kernels.cu) and the rendering with the losses (rendering_loss_kernels.cu), pure CUDA like the
 # tracking kernels; the tensor code is their CPU path and reference.
 file(GLOB HISLAM_MAPPING_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 if(HISLAM_WITH_CUDA)
-  add_library(hislam_mapping_kernels STATIC hash_grid_kernels.cu)
+  add_library(hislam_mapping_kernels STATIC hash_grid_kernels.cu field_kernels.cu rendering_loss_kernels.cu)
   find_package(CUDAToolkit REQUIRED)
   set_target_properties(hislam_mapping_kernels PROPERTIES POSITION_INDEPENDENT_CODE ON CUDA_RUNTIME_LIBRARY Shared)
   target_link_libraries(hislam_mapping_kernels PUBLIC CUDA::cudart)

@@ -88,6 +88,8 @@ void Run(Pass pass, const kernels::Args& args, const torch::Tensor& like) {
       return HostLoop<Pass::kPointGradient>(args);
     case Pass::kPointGradientBackward:
       return HostLoop<Pass::kPointGradientBackward>(args);
+    case Pass::kCombinedTableGradient:
+      return HostLoop<Pass::kCombinedTableGradient>(args);
   }
 }
 
@@ -226,6 +228,33 @@ bool FusedHashGridApplies(const torch::Tensor& unit_points, const torch::Tensor&
   const int64_t rows = table.size(1);
   return table.size(0) >= 1 && table.size(0) <= kernels::kMaxLevels && table.size(2) >= 1 &&
          table.size(2) <= kernels::kMaxFeatures && rows >= 1 && (rows & (rows - 1)) == 0;
+}
+
+namespace {
+
+const float* ConstData(const torch::Tensor& t) { return t.defined() ? t.data_ptr<float>() : nullptr; }
+float* MutableData(const torch::Tensor& t) { return t.defined() ? t.data_ptr<float>() : nullptr; }
+
+}  // namespace
+
+void RunHashGridPass(hash_grid_kernels::Pass pass, const std::vector<int64_t>& resolutions,
+                     const torch::Tensor& unit_points, const torch::Tensor& table,
+                     const HashGridPassTensors& io) {
+  kernels::Args args = MakeArgs(resolutions, unit_points, table);
+  for (const torch::Tensor* t : {&io.features_out, &io.grad_features, &io.grad_table, &io.grad_points,
+                                 &io.grad_of_grad_points, &io.out_grad_features, &io.tangent_weights}) {
+    TORCH_CHECK(!t->defined() || (t->is_contiguous() && t->scalar_type() == torch::kFloat32 &&
+                                  t->device() == unit_points.device()),
+                "RunHashGridPass: contiguous float32 tensors on the points' device");
+  }
+  args.features_out = MutableData(io.features_out);
+  args.grad_features = ConstData(io.grad_features);
+  args.grad_table = MutableData(io.grad_table);
+  args.grad_points = MutableData(io.grad_points);
+  args.grad_of_grad_points = ConstData(io.grad_of_grad_points);
+  args.out_grad_features = MutableData(io.out_grad_features);
+  args.tangent_weights = ConstData(io.tangent_weights);
+  Run(pass, args, unit_points);
 }
 
 torch::Tensor FusedHashGridEncode(const torch::Tensor& unit_points, const torch::Tensor& table,

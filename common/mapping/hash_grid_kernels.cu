@@ -39,6 +39,9 @@ std::string LaunchPass(Pass pass, const Args& args, void* stream) {
     case Pass::kPointGradientBackward:
       PassKernel<Pass::kPointGradientBackward><<<blocks, kThreads, 0, cuda_stream>>>(args);
       break;
+    case Pass::kCombinedTableGradient:
+      PassKernel<Pass::kCombinedTableGradient><<<blocks, kThreads, 0, cuda_stream>>>(args);
+      break;
   }
   const cudaError_t error = cudaGetLastError();
   return error == cudaSuccess ? std::string() : std::string(cudaGetErrorString(error));

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "common/mapping/hash_grid.h"
+#include "common/mapping/hash_grid_kernels_launch.h"
 
 namespace hislam {
 
@@ -30,5 +31,17 @@ bool FusedHashGridApplies(const torch::Tensor& unit_points, const torch::Tensor&
 // a CUDA failure.
 torch::Tensor FusedHashGridEncode(const torch::Tensor& unit_points, const torch::Tensor& table,
                                   const std::vector<int64_t>& resolutions);
+
+// One pass of the kernels (hash_grid_kernels_launch.h) on tensors, for fused callers that build their own
+// backward (field_kernels.cc): the arrays of hash_grid_kernels::Args as contiguous float32 tensors on the
+// points' device, undefined where the pass does not use them. Accumulated outputs must be zeroed by the
+// caller. Throws c10::Error on bad inputs or a CUDA failure.
+struct HashGridPassTensors {
+  torch::Tensor features_out, grad_features, grad_table, grad_points, grad_of_grad_points, out_grad_features,
+      tangent_weights;
+};
+void RunHashGridPass(hash_grid_kernels::Pass pass, const std::vector<int64_t>& resolutions,
+                     const torch::Tensor& unit_points, const torch::Tensor& table,
+                     const HashGridPassTensors& io);
 
 }  // namespace hislam

@@ -41,12 +41,22 @@ struct Args {
   float* grad_points = nullptr;
   const float* grad_of_grad_points = nullptr;  // v
   float* out_grad_features = nullptr;
+  // CombinedTableGradient: grad_table += sum over corners of (w_c grad_features + (d w_c / d u . v)
+  // tangent_weights), the primal and the double-backward scatter of a fused caller in one pass (v =
+  // grad_of_grad_points; tangent_weights [N, L * F] may be null, then only the primal part).
+  const float* tangent_weights = nullptr;
 };
 
 // The passes over all (point, level) pairs. Encode: features_out [N, L * F]. TableGradient: grad_features
 // in, grad_table accumulated. PointGradient: grad_features in, grad_points accumulated.
-// PointGradientBackward: see Args.
-enum class Pass : int { kEncode, kTableGradient, kPointGradient, kPointGradientBackward };
+// PointGradientBackward, CombinedTableGradient: see Args.
+enum class Pass : int {
+  kEncode,
+  kTableGradient,
+  kPointGradient,
+  kPointGradientBackward,
+  kCombinedTableGradient
+};
 
 // Launches a pass on the stream; an empty string on success, else CUDA's error message. The gradients are
 // accumulated with atomics: grad_table and grad_points must be zeroed by the caller (out_grad_features is

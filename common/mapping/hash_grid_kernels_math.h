@@ -209,6 +209,28 @@ HISLAM_GRID_HOST_DEVICE inline void PointGradientBackwardOne(const Args& a, int6
   }
 }
 
+HISLAM_GRID_HOST_DEVICE inline void CombinedTableGradientOne(const Args& a, int64_t index) {
+  WorkItem item;
+  Locate(a, index, &item);
+  const Cell& cell = item.cell;
+  const float* g = a.grad_features + item.slot;
+  const float* tangent = a.tangent_weights != nullptr ? a.tangent_weights + item.slot : nullptr;
+  const float* v = a.grad_of_grad_points + 3 * item.n;
+  for (int c = 0; c < 8; ++c) {
+    float directional = 0.0f;
+    if (tangent != nullptr) {
+      float dw[3];
+      WeightGradient(cell, c, dw);
+      directional = v[0] * dw[0] + v[1] * dw[1] + v[2] * dw[2];
+    }
+    float* target = GradientRow(a, item.l, cell.row[c]);
+    for (int f = 0; f < a.features; ++f) {
+      const float value = cell.weight[c] * g[f] + (tangent != nullptr ? directional * tangent[f] : 0.0f);
+      AddTo(target + f, value);
+    }
+  }
+}
+
 // One work item of a pass (the kernel's thread body, the host loop's step).
 template <Pass kPass>
 HISLAM_GRID_HOST_DEVICE inline void RunOne(const Args& a, int64_t index) {
@@ -218,8 +240,10 @@ HISLAM_GRID_HOST_DEVICE inline void RunOne(const Args& a, int64_t index) {
     TableGradientOne(a, index);
   } else if constexpr (kPass == Pass::kPointGradient) {
     PointGradientOne(a, index);
-  } else {
+  } else if constexpr (kPass == Pass::kPointGradientBackward) {
     PointGradientBackwardOne(a, index);
+  } else {
+    CombinedTableGradientOne(a, index);
   }
 }
 

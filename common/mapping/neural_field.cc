@@ -13,6 +13,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/core/status_macros.h"
+#include "common/mapping/field_kernels.h"
 
 namespace hislam {
 
@@ -124,6 +125,59 @@ FieldSamples NeuralField::Evaluate(const torch::Tensor& x, bool need_colour) con
   return samples;
 }
 
+namespace {
+
+// The fused kernels' view of `field` for points `x`; false where they do not apply (see
+// NeuralFieldOptions::cuda_kernels).
+bool MakeFusedParameters(const NeuralField& field, const torch::Tensor& x, FusedFieldParameters* p) {
+  const NeuralFieldOptions& options = field.options();
+  if (!x.defined() || x.requires_grad()) return false;
+  if (x.is_cuda() ? !options.cuda_kernels : !options.fused_arithmetic_on_cpu) return false;
+  const auto& sdf_layers = field.sdf_network()->layers();
+  const auto& colour_layers = field.colour_network()->layers();
+  if (sdf_layers.size() != 3 || colour_layers.size() != 3) return false;
+  p->table = field.hash_grid()->table();
+  for (const HashGridLevel& level : field.hash_grid()->levels()) p->resolutions.push_back(level.resolution);
+  for (int layer = 0; layer < 3; ++layer) {
+    p->sdf_weight[layer] = sdf_layers[layer]->weight;
+    p->sdf_bias[layer] = sdf_layers[layer]->bias;
+    p->colour_weight[layer] = colour_layers[layer]->weight;
+    p->colour_bias[layer] = colour_layers[layer]->bias;
+  }
+  auto activation = [](MlpActivation a) {
+    return a == MlpActivation::kSoftplus ? field_kernels::Activation::kSoftplus
+                                         : field_kernels::Activation::kRelu;
+  };
+  p->sdf_activation = activation(options.sdf.activation);
+  p->colour_activation = activation(options.colour.activation);
+  p->sdf_beta = options.sdf.softplus_beta;
+  p->colour_beta = options.colour.softplus_beta;
+  p->num_frequencies = options.positional_encoding.num_frequencies;
+  p->include_input = options.positional_encoding.include_input;
+  p->inv_extent = 1.0 / field.hash_grid()->max_extent_m();
+  p->outside_sdf_m = options.outside_sdf_m;
+  return FusedFieldApplies(*p, x, /*cuda_kernels=*/true, /*on_cpu=*/true);
+}
+
+}  // namespace
+
+bool NeuralField::FusedKernelsApply(const torch::Tensor& points) const {
+  FusedFieldParameters p;
+  return points.defined() && MakeFusedParameters(*this, points.to(torch::kFloat32), &p);
+}
+
+bool NeuralField::EvaluateFused(const torch::Tensor& x, bool need_gradient, FieldSamples* samples) const {
+  FusedFieldParameters p;
+  if (!MakeFusedParameters(*this, x, &p)) return false;
+  const torch::Tensor u = hash_grid_->Normalize(x, &samples->inside);
+  FusedFieldOutputs out = FusedFieldQuery(p, u, samples->inside, need_gradient);
+  samples->sdf = std::move(out.sdf);
+  samples->feature = std::move(out.feature);
+  samples->rgb = std::move(out.rgb);
+  if (need_gradient) samples->gradient = std::move(out.gradient);
+  return true;
+}
+
 absl::StatusOr<FieldSamples> NeuralField::Query(const torch::Tensor& points, bool need_gradient) const {
   RETURN_IF_ERROR(CheckPoints(points, /*same_device=*/true));
   if (need_gradient && c10::InferenceMode::is_enabled()) {
@@ -133,8 +187,10 @@ absl::StatusOr<FieldSamples> NeuralField::Query(const torch::Tensor& points, boo
   try {
     c10::AutoGradMode grad_mode(need_gradient || c10::GradMode::is_enabled());
     torch::Tensor x = points.to(torch::kFloat32);
+    FieldSamples samples;
+    if (EvaluateFused(x, need_gradient, &samples)) return samples;
     if (need_gradient && !x.requires_grad()) x = x.detach().requires_grad_(true);
-    FieldSamples samples = Evaluate(x, /*need_colour=*/true);
+    samples = Evaluate(x, /*need_colour=*/true);
     if (need_gradient) {
       const std::vector<torch::Tensor> g =
           torch::autograd::grad({samples.sdf}, {x}, {at::ones_like(samples.sdf)}, /*retain_graph=*/true,
@@ -156,7 +212,9 @@ absl::StatusOr<torch::Tensor> NeuralField::QueryChunked(const torch::Tensor& poi
     std::vector<torch::Tensor> chunks;
     for (int64_t start = 0; start < x.size(0); start += options_.query_chunk_size) {
       const int64_t length = std::min(options_.query_chunk_size, x.size(0) - start);
-      FieldSamples samples = Evaluate(x.narrow(0, start, length), /*need_colour=*/colour);
+      const torch::Tensor chunk = x.narrow(0, start, length);
+      FieldSamples samples;
+      if (!EvaluateFused(chunk, /*need_gradient=*/false, &samples)) samples = Evaluate(chunk, colour);
       chunks.push_back(colour ? samples.rgb : samples.sdf);
     }
     if (chunks.empty()) {

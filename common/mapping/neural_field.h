@@ -38,6 +38,14 @@ struct NeuralFieldOptions {
   // Seed of the initial hash table and MLP weights (drawn from a generator of their own, not torch's global
   // one, so that a map is reproducible).
   uint64_t initialisation_seed = 0;
+  // CUDA builds on a CUDA device: the whole query (encoding, both networks, the SDF gradient) and its
+  // backward, including the double backward of the normal loss, as fused kernels (field_kernels.h) instead
+  // of some four hundred autograd ops per mapping iteration. Used where the networks have the paper's shape
+  // (two hidden layers of 32 units) and the points do not require a gradient; the tensor code (the CPU path
+  // and the reference) runs otherwise, or everywhere with false. Default true.
+  bool cuda_kernels = true;
+  // Tests only: run the fused kernels' arithmetic through host loops on CPU tensors. Default false.
+  bool fused_arithmetic_on_cpu = false;
 
   absl::Status Validate() const;
 };
@@ -76,6 +84,9 @@ class NeuralField : public torch::nn::Module {
   // device memory).
   absl::StatusOr<std::shared_ptr<NeuralField>> Clone() const;
 
+  // Whether Query() on these points runs through the fused kernels (NeuralFieldOptions::cuda_kernels).
+  bool FusedKernelsApply(const torch::Tensor& points) const;
+
   const std::shared_ptr<HashGrid>& hash_grid() const { return hash_grid_; }
   const std::shared_ptr<SdfNetwork>& sdf_network() const { return sdf_network_; }
   const std::shared_ptr<ColourNetwork>& colour_network() const { return colour_network_; }
@@ -88,6 +99,9 @@ class NeuralField : public torch::nn::Module {
   explicit NeuralField(const NeuralFieldOptions& options) : options_(options) {}
   // Unchecked evaluation; `x` must already be float32 on the field's device.
   FieldSamples Evaluate(const torch::Tensor& x, bool need_colour) const;
+  // Through the fused kernels when they apply (see NeuralFieldOptions::cuda_kernels): samples with the
+  // gradient when asked for; false when they do not apply. `x` float32 on the field's device.
+  bool EvaluateFused(const torch::Tensor& x, bool need_gradient, FieldSamples* samples) const;
   // Gradient-free evaluation in chunks of options_.query_chunk_size: rgb [N,3] when colour, else sdf [N].
   absl::StatusOr<torch::Tensor> QueryChunked(const torch::Tensor& points, bool colour,
                                              const char* caller) const;

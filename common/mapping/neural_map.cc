@@ -13,6 +13,7 @@
 #include "common/core/allocator.h"
 #include "common/core/status_macros.h"
 #include "common/core/timer.h"
+#include "common/mapping/rendering_loss_kernels.h"
 
 namespace hislam {
 namespace {
@@ -502,29 +503,46 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
         (origin.unsqueeze(1) + direction.unsqueeze(1) * z.unsqueeze(-1)).reshape({-1, 3});
     // Eq. (13) needs the SDF gradient (rendered normals) only when some keyframe has a normal prior.
     const bool with_normals = stacked_.has_normals && options_.losses.normal_weight > 0.0;
+    if (field_->FusedKernelsApply(points)) ++stats_.fused_field_iterations;
     ASSIGN_OR_RETURN(FieldSamples field, field_->Query(points, /*need_gradient=*/with_normals));
     const torch::Tensor sdf = field.sdf.view({rays, samples});
-    ASSIGN_OR_RETURN(
-        RenderedRays rendered,
-        RenderRays(options_.rendering, z, sdf, field.rgb.view({rays, samples, 3}),
-                   with_normals ? SdfNormals(field.gradient).view({rays, samples, 3}) : torch::Tensor()));
-    MappingLossInputs in;
+    torch::Tensor prior_normal;
     if (with_normals) {
       // The camera-frame prior turned into the world with the keyframe's current rotation.
       const torch::Tensor camera_normal =
           stacked_.normals.index_select(0, pixel_index).to(torch::kFloat32) / 127.0f;  // [R, 3]
-      in.prior_normal = (rotation * camera_normal.unsqueeze(1)).sum(-1);
-      in.rendered_normal = rendered.normal;
+      prior_normal = (rotation * camera_normal.unsqueeze(1)).sum(-1);
     }
-    in.rendered_colour = rendered.colour;
-    in.target_colour = colour;
-    in.rendered_depth = rendered.depth;
-    in.target_depth = depth;
-    in.depth_variance = variance;
-    in.ray_valid = rendered.valid;
-    in.sample_depths = z;
-    in.sample_sdf = sdf;
-    ASSIGN_OR_RETURN(MappingLosses losses, ComputeMappingLosses(options_.losses, in));
+    FusedRenderingLossInputs fused;
+    fused.z = z;
+    fused.sdf = sdf;
+    fused.rgb = field.rgb.view({rays, samples, 3});
+    if (with_normals) fused.gradient = field.gradient.view({rays, samples, 3});
+    fused.target_colour = colour;
+    fused.target_depth = depth;
+    fused.depth_variance = variance;
+    fused.prior_normal = prior_normal;
+    MappingLosses losses;
+    if (FusedRenderingLossApplies(options_.rendering, fused)) {
+      ++stats_.fused_loss_iterations;
+      ASSIGN_OR_RETURN(losses, FusedRenderAndComputeLosses(options_.rendering, options_.losses, fused));
+    } else {
+      ASSIGN_OR_RETURN(RenderedRays rendered,
+                       RenderRays(options_.rendering, z, sdf, fused.rgb,
+                                  with_normals ? SdfNormals(fused.gradient) : torch::Tensor()));
+      MappingLossInputs in;
+      in.prior_normal = prior_normal;
+      in.rendered_normal = rendered.normal;
+      in.rendered_colour = rendered.colour;
+      in.target_colour = colour;
+      in.rendered_depth = rendered.depth;
+      in.target_depth = depth;
+      in.depth_variance = variance;
+      in.ray_valid = rendered.valid;
+      in.sample_depths = z;
+      in.sample_sdf = sdf;
+      ASSIGN_OR_RETURN(losses, ComputeMappingLosses(options_.losses, in));
+    }
     optimizer_->ZeroGrad();
     losses.total.backward();
     // A non-finite loss must not reach the field. Reading the loss here would wait for the device every

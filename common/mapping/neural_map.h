@@ -150,6 +150,10 @@ struct NeuralMapStats {
   int64_t keyframes_removed = 0;
   int64_t global_updates = 0;
   int64_t bounds_growths = 0;  // the observed bounds outgrew the field's box, which was grown
+  // Iterations whose field query and whose rendering with the losses ran through the fused kernels
+  // (NeuralFieldOptions::cuda_kernels, VolumeRenderingOptions::cuda_kernels).
+  int64_t fused_field_iterations = 0;
+  int64_t fused_loss_iterations = 0;
   double optimize_ms = 0.0;
 };
 

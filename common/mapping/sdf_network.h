@@ -66,6 +66,8 @@ class SdfNetwork : public torch::nn::Module {
   // input: [N, input_dim] float. Throws c10::Error on a shape mismatch.
   SdfNetworkOutput Forward(const torch::Tensor& input) const;
   const SdfNetworkOptions& options() const { return options_; }
+  // Hidden layers, then the output layer (for the fused kernels, field_kernels.h).
+  const std::vector<torch::nn::Linear>& layers() const { return layers_; }
 
  private:
   SdfNetwork(const SdfNetworkOptions& options, int64_t input_dim, const at::Generator& generator);
@@ -82,6 +84,7 @@ class ColourNetwork : public torch::nn::Module {
   // input: [N, input_dim]. Returns RGB [N, 3] in [0, 1] (sigmoid).
   torch::Tensor Forward(const torch::Tensor& input) const;
   const ColourNetworkOptions& options() const { return options_; }
+  const std::vector<torch::nn::Linear>& layers() const { return layers_; }
 
  private:
   ColourNetwork(const ColourNetworkOptions& options, int64_t input_dim, const at::Generator& generator);

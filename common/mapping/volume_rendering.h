@@ -46,6 +46,13 @@ struct VolumeRenderingOptions {
   // Rays whose (masked) weight sum is below this are invalid: their weights, colour, depth and normal are 0
   // (all samples far from any surface; nothing to render). Default 1e-8.
   double min_weight_sum = 1e-8;
+  // CUDA builds on a CUDA device: the mapping iterations render and compute their losses with the fused
+  // kernels of rendering_loss_kernels.h (RenderRays + ComputeMappingLosses and their gradients in two
+  // launches instead of some two hundred autograd ops); false keeps the tensor code (the CPU path and the
+  // reference). Default true.
+  bool cuda_kernels = true;
+  // Tests only: run those kernels' arithmetic through host loops on CPU tensors. Default false.
+  bool fused_arithmetic_on_cpu = false;
 
   absl::Status Validate() const;
 };

@@ -197,6 +197,8 @@ MapperSessionStats MapperSession::stats() const {
   stats.keyframes = map.num_keyframes();
   stats.iterations = map.stats().iterations;
   stats.global_updates = map.stats().global_updates;
+  stats.fused_field_iterations = map.stats().fused_field_iterations;
+  stats.fused_loss_iterations = map.stats().fused_loss_iterations;
   stats.mapping_seconds = state_->mapping->mapping_seconds();
   stats.syncs = state_->mapping->syncs();
   stats.sync_seconds = state_->mapping->sync_seconds();

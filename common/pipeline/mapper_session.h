@@ -39,6 +39,9 @@ struct MapperSessionStats {
   int64_t keyframes = 0;
   int64_t iterations = 0;
   int64_t global_updates = 0;
+  // Iterations through the fused field / rendering-and-loss kernels (NeuralMapStats).
+  int64_t fused_field_iterations = 0;
+  int64_t fused_loss_iterations = 0;
   double mapping_seconds = 0.0;
   // Feeding the map the tracker's keyframe states (depth filters, uploads), per update.
   int64_t syncs = 0;

@@ -24,6 +24,11 @@ mapper:
   # over [8, N, L] index and weight tensors. Their CUDA test passed on an H100 (2026-12-22); false runs the
   # tensor code (the CPU path and reference) on the GPU too.
   hash_grid_cuda_kernels: true
+  # CUDA builds on a CUDA device: the rest of the field query (positional encoding, both networks, the SDF
+  # gradient) and its backward with the normal loss's double backward as fused kernels
+  # (common/mapping/field_kernels.cu) instead of some four hundred autograd ops per iteration; false runs
+  # the tensor code (the CPU path and reference) on the GPU too.
+  field_cuda_kernels: true
   # Truncation tr (band half width of the depth-guided samples, SDF target of free space; paper 10 cm) and
   # the bell width of Eq. (4) (see common/mapping/volume_rendering.h for why it is not tr).
   truncation_m: 0.10

@@ -10,6 +10,10 @@ if(TARGET hislam_mapping)
   target_include_directories(hislam_bench_field PRIVATE ${HISLAM_CLI11_INCLUDE})
   target_link_libraries(hislam_bench_field PRIVATE hislam_mapping hislam_core)
   target_compile_options(hislam_bench_field PRIVATE -Wall -Wextra -Wno-unused-parameter)
+  if(TARGET hislam_sessions)  # the operator profiler (--profile-iterations)
+    target_link_libraries(hislam_bench_field PRIVATE hislam_sessions)
+    target_compile_definitions(hislam_bench_field PRIVATE HISLAM_BENCH_PROFILE)
+  endif()
 endif()
 
 # Tracking frontend: features, matching per edge and the whole frontend on a generated sequence.

@@ -3,6 +3,9 @@
 // depths, query the field with SDF gradients (normals), render, the five losses, backward, Adam step (the
 // mapper's FlatAdam, or torch::optim::Adam with --torch-adam, to compare).
 // Prints machine-readable `key value` lines; the timings are means over --iterations after --warmup.
+// forward_ms splits into query_ms (the field with its SDF gradient) and render_loss_ms. With
+// --profile-iterations N (builds with the pipeline library), N more iterations run under the operator
+// profiler and its tables follow (tools/bench/profile_print.h).
 #include <torch/cuda.h>
 #include <torch/optim/adam.h>
 #include <torch/types.h>
@@ -21,7 +24,11 @@
 #include "common/mapping/hash_grid_kernels.h"
 #include "common/mapping/mapping_losses.h"
 #include "common/mapping/neural_field.h"
+#include "common/mapping/rendering_loss_kernels.h"
 #include "common/mapping/volume_rendering.h"
+#ifdef HISLAM_BENCH_PROFILE
+#include "tools/bench/profile_print.h"
+#endif
 
 namespace {
 
@@ -62,9 +69,25 @@ int main(int argc, char** argv) {
   app.add_flag("--tensor-hash-grid", tensor_hash_grid,
                "on CUDA, encode with the tensor code instead of the hash-grid kernels (HashGridOptions::"
                "cuda_kernels, default on)");
+  bool tensor_field = false;
+  app.add_flag("--tensor-field", tensor_field,
+               "on CUDA, run the networks and the SDF gradient through autograd instead of the fused field "
+               "kernels (NeuralFieldOptions::cuda_kernels, default on)");
+  bool tensor_losses = false;
+  app.add_flag("--tensor-losses", tensor_losses,
+               "on CUDA, render and compute the losses through autograd instead of the fused kernels "
+               "(VolumeRenderingOptions::cuda_kernels, default on)");
   bool torch_adam = false;
   app.add_flag("--torch-adam", torch_adam,
                "step with torch::optim::Adam (one set of kernels per parameter tensor) instead of FlatAdam");
+  int profile_iterations = 0, profile_top = 30;
+#ifdef HISLAM_BENCH_PROFILE
+  app.add_option("--profile-iterations", profile_iterations,
+                 "iterations after the timed ones run under the operator profiler")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app.add_option("--profile-top", profile_top, "lines per profile table")->capture_default_str();
+#endif
   CLI11_PARSE(app, argc, argv);
   if (device_name == "cuda" && !torch::cuda::is_available()) {
     std::fprintf(stderr, "hislam_bench_field: CUDA is not available\n");
@@ -82,6 +105,7 @@ int main(int argc, char** argv) {
   NeuralFieldOptions field_options;
   field_options.hash_grid.log2_table_size = log2_table_size;
   field_options.hash_grid.cuda_kernels = !tensor_hash_grid;
+  field_options.cuda_kernels = !tensor_field;
   auto field = OrDie(NeuralField::Create(field_options, box, device));
   std::unique_ptr<torch::optim::Adam> adam;
   std::optional<FlatAdam> flat_adam;
@@ -90,7 +114,9 @@ int main(int argc, char** argv) {
   } else {
     flat_adam = OrDie(FlatAdam::Create({{field->parameters(), 1e-2}}));
   }
-  const VolumeRenderingOptions render_options;
+  VolumeRenderingOptions render_options;
+  render_options.cuda_kernels = !tensor_losses;
+  bool fused_losses = false;
   DepthSampleOptions sample_options;
   sample_options.far_m = 6.0;
   const MappingLossOptions loss_options;
@@ -107,25 +133,49 @@ int main(int argc, char** argv) {
   in.depth_variance = torch::rand({rays}, floats) * 1e-2 + 1e-3;
   in.prior_normal = SdfNormals(torch::randn({rays, 3}, floats));
 
-  double forward_ms = 0.0, backward_ms = 0.0, step_ms = 0.0, total_ms = 0.0;
+  double forward_ms = 0.0, query_ms = 0.0, backward_ms = 0.0, step_ms = 0.0, total_ms = 0.0;
   double last_loss = 0.0;
-  for (int it = 0; it < warmup + iterations; ++it) {
+  for (int it = 0; it < warmup + iterations + profile_iterations; ++it) {
+#ifdef HISLAM_BENCH_PROFILE
+    if (profile_iterations > 0 && it == warmup + iterations) {
+      if (absl::Status s = StartOperatorProfile(device.is_cuda()); !s.ok()) {
+        std::fprintf(stderr, "hislam_bench_field: %s\n", s.ToString().c_str());
+        return 1;
+      }
+    }
+#endif
     Sync(device);
     Timer timer;
     const torch::Tensor z = OrDie(SampleDepthsAlongRays(sample_options, target_depth));
     const torch::Tensor points = (origin + direction * z.unsqueeze(-1)).reshape({-1, 3});
     const FieldSamples field_samples = OrDie(field->Query(points, /*need_gradient=*/true));
-    const RenderedRays rendered =
-        OrDie(RenderRays(render_options, z, field_samples.sdf.view({rays, samples}),
-                         field_samples.rgb.view({rays, samples, 3}),
-                         SdfNormals(field_samples.gradient).view({rays, samples, 3})));
-    in.rendered_colour = rendered.colour;
-    in.rendered_depth = rendered.depth;
-    in.rendered_normal = rendered.normal;
-    in.ray_valid = rendered.valid;
-    in.sample_depths = z;
-    in.sample_sdf = field_samples.sdf.view({rays, samples});
-    const MappingLosses losses = OrDie(ComputeMappingLosses(loss_options, in));
+    Sync(device);
+    const double t_query = timer.ElapsedMilliseconds();
+    FusedRenderingLossInputs fused;
+    fused.z = z;
+    fused.sdf = field_samples.sdf.view({rays, samples});
+    fused.rgb = field_samples.rgb.view({rays, samples, 3});
+    fused.gradient = field_samples.gradient.view({rays, samples, 3});
+    fused.target_colour = in.target_colour;
+    fused.target_depth = in.target_depth;
+    fused.depth_variance = in.depth_variance;
+    fused.prior_normal = in.prior_normal;
+    fused_losses = FusedRenderingLossApplies(render_options, fused);
+    MappingLosses losses;
+    if (fused_losses) {
+      losses = OrDie(FusedRenderAndComputeLosses(render_options, loss_options, fused));
+    } else {
+      const RenderedRays rendered =
+          OrDie(RenderRays(render_options, z, fused.sdf, fused.rgb,
+                           SdfNormals(field_samples.gradient).view({rays, samples, 3})));
+      in.rendered_colour = rendered.colour;
+      in.rendered_depth = rendered.depth;
+      in.rendered_normal = rendered.normal;
+      in.ray_valid = rendered.valid;
+      in.sample_depths = z;
+      in.sample_sdf = fused.sdf;
+      losses = OrDie(ComputeMappingLosses(loss_options, in));
+    }
     Sync(device);
     const double t_forward = timer.ElapsedMilliseconds();
     if (adam != nullptr) {
@@ -143,14 +193,26 @@ int main(int argc, char** argv) {
     }
     Sync(device);
     const double t_total = timer.ElapsedMilliseconds();
-    if (it >= warmup) {
+    if (it >= warmup && it < warmup + iterations) {
       forward_ms += t_forward;
+      query_ms += t_query;
       backward_ms += t_backward - t_forward;
       step_ms += t_total - t_backward;
       total_ms += t_total;
     }
     last_loss = losses.total.item<double>();
   }
+#ifdef HISLAM_BENCH_PROFILE
+  std::vector<ProfiledEvent> profile_events;
+  if (profile_iterations > 0) {
+    absl::StatusOr<std::vector<ProfiledEvent>> events = StopOperatorProfile();
+    if (!events.ok()) {
+      std::fprintf(stderr, "hislam_bench_field: %s\n", events.status().ToString().c_str());
+      return 1;
+    }
+    profile_events = *std::move(events);
+  }
+#endif
   int64_t parameters = 0;
   for (const auto& p : field->parameters()) parameters += p.numel();
   std::printf("device %s\n", device.str().c_str());
@@ -159,6 +221,8 @@ int main(int argc, char** argv) {
       FusedHashGridApplies(torch::zeros({1, 3}, floats), field->hash_grid()->table(), field_options.hash_grid)
           ? 1
           : 0);
+  std::printf("field_kernels %d\n", field->FusedKernelsApply(torch::zeros({1, 3}, floats)) ? 1 : 0);
+  std::printf("loss_kernels %d\n", fused_losses ? 1 : 0);
   std::printf("optimizer %s\n", torch_adam ? "torch_adam" : "flat_adam");
   std::printf("rays %lld\n", static_cast<long long>(rays));
   std::printf("samples_per_ray %lld\n", static_cast<long long>(samples));
@@ -166,9 +230,15 @@ int main(int argc, char** argv) {
   std::printf("parameters %lld\n", static_cast<long long>(parameters));
   std::printf("iterations %d\n", iterations);
   std::printf("forward_ms %.3f\n", forward_ms / iterations);
+  std::printf("query_ms %.3f\n", query_ms / iterations);
+  std::printf("render_loss_ms %.3f\n", (forward_ms - query_ms) / iterations);
   std::printf("backward_ms %.3f\n", backward_ms / iterations);
   std::printf("adam_step_ms %.3f\n", step_ms / iterations);
   std::printf("iteration_ms %.3f\n", total_ms / iterations);
   std::printf("last_loss %.6g\n", last_loss);
+#ifdef HISLAM_BENCH_PROFILE
+  if (profile_iterations > 0)
+    PrintProfile(profile_events, "profile_iterations", profile_iterations, profile_top);
+#endif
   return 0;
 }

@@ -23,7 +23,9 @@
 //   stage_ms_per_frame_*      the frontend's stages (motion filter, matcher, BA, JDSA) per frame while
 //                             streaming
 //   keyframes, keyframes_per_second
-//   mapping_ms_per_10_iterations, mapping_iterations, mapping_updates, mapping_updates_coalesced (updates
+//   mapping_ms_per_10_iterations, mapping_iterations, mapping_fused_iterations <field> <loss> (iterations
+//   through the fused field and rendering-and-loss kernels), mapping_updates, mapping_updates_coalesced
+//   (updates
 //                             the mapper took together because it was still busy with an earlier one),
 //                             mapping_sync_ms_mean (feeding one update's keyframe states to the map, apart
 //                             from its iterations)
@@ -84,6 +86,7 @@
 #include "common/pipeline/operator_profile.h"
 #include "common/pipeline/tracker_session.h"
 #include "common/synth/sequence.h"
+#include "tools/bench/profile_print.h"
 
 namespace hislam {
 namespace {
@@ -232,35 +235,6 @@ struct ProfileRequest {
   std::string trace_path;
 };
 
-// Long kernel names (templates) are cut so that a line stays readable.
-std::string Shortened(const std::string& name) {
-  constexpr size_t kMaxLength = 160;
-  return name.size() <= kMaxLength ? name : name.substr(0, kMaxLength) + "...";
-}
-
-void PrintProfile(const std::vector<ProfiledEvent>& events, int frames, int top) {
-  const ProfileSummary summary = SummarizeProfile(events);
-  std::printf("profile_frames %d\nprofile_window_ms %.1f\nprofile_device_busy_ms %.1f\n", frames,
-              summary.window_ms, summary.device_busy_ms);
-  std::printf("profile_device_busy_pct %.1f\nprofile_device_events %lld\nprofile_host_events %lld\n",
-              summary.window_ms > 0 ? 100.0 * summary.device_busy_ms / summary.window_ms : 0.0,
-              static_cast<long long>(summary.device_events), static_cast<long long>(summary.host_events));
-  auto table = [&](const char* key, const std::vector<ProfileTotal>& totals, size_t lines) {
-    for (size_t k = 0; k < std::min(lines, totals.size()); ++k) {
-      std::printf("%s %.2f %lld %s\n", key, totals[k].milliseconds, static_cast<long long>(totals[k].count),
-                  Shortened(totals[k].name).c_str());
-    }
-  };
-  for (const ProfileTotal& scope : summary.scopes) {
-    std::printf("profile_scope %.2f %lld %lld %lld %.2f %s\n", scope.milliseconds,
-                static_cast<long long>(scope.count), static_cast<long long>(scope.launches),
-                static_cast<long long>(scope.waits), scope.wait_ms, scope.name.c_str());
-  }
-  table("profile_device_scope", summary.device_scopes, summary.device_scopes.size());
-  table("profile_device", summary.device, static_cast<size_t>(top));
-  table("profile_host_self", summary.host, static_cast<size_t>(top));
-}
-
 int Run(const std::vector<std::string>& config_paths, const std::string& device, int width, int height,
         int sequence_frames, int frames, uint64_t seed, int loops, const std::string& loop_closure,
         bool refine, bool mesh_metrics, bool native_rate, bool own_mapper_stream,
@@ -401,6 +375,9 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
               streaming.frontend.jdsa_ms / frames);
   std::printf("keyframes %lld\nkeyframes_per_second %.2f\n", static_cast<long long>(stats.keyframes),
               streaming.keyframes / streaming_seconds);
+  std::printf("mapping_fused_iterations %lld %lld\n",
+              static_cast<long long>(map_stats.fused_field_iterations),
+              static_cast<long long>(map_stats.fused_loss_iterations));
   std::printf("mapping_iterations %lld\nmapping_ms_per_10_iterations %.1f\n",
               static_cast<long long>(map_stats.iterations),
               map_stats.iterations > 0 ? 1e4 * map_stats.mapping_seconds / map_stats.iterations : 0.0);
@@ -447,7 +424,7 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
     }
   }
   if (profile.frames > 0) {
-    PrintProfile(profile_events, profile_end - profile_start, profile.top);
+    PrintProfile(profile_events, "profile_frames", profile_end - profile_start, profile.top);
     if (!profile.trace_path.empty()) {
       const std::string json = ProfileToChromeTrace(profile_events);
       if (absl::Status s = WriteFileBytes(profile.trace_path, std::vector<uint8_t>(json.begin(), json.end()));

@@ -1,0 +1,332 @@
+#include "common/mapping/field_kernels.h"
+
+#include <c10/util/Exception.h>
+#include <torch/autograd.h>
+
+#include <string>
+
+#include "common/mapping/field_kernels_math.h"
+#include "common/mapping/hash_grid_kernels.h"
+
+#ifdef HISLAM_WITH_CUDA
+#include <c10/cuda/CUDAGuard.h>
+#include <c10/cuda/CUDAStream.h>
+#endif
+
+namespace hislam {
+namespace {
+
+using torch::autograd::AutogradContext;
+using torch::autograd::variable_list;
+namespace kernels = field_kernels;
+using HashPass = hash_grid_kernels::Pass;
+
+int64_t EncodingDim(int64_t num_frequencies, bool include_input) {
+  return (include_input ? 3 : 0) + 6 * num_frequencies;
+}
+
+// The scalar configuration, kept in the autograd context between forward and backward.
+struct Config {
+  std::vector<int64_t> resolutions;
+  int64_t num_frequencies = 0;
+  bool include_input = true;
+  kernels::Activation sdf_activation = kernels::Activation::kSoftplus;
+  kernels::Activation colour_activation = kernels::Activation::kRelu;
+  double sdf_beta = 1.0, colour_beta = 1.0, inv_extent = 1.0, outside_sdf_m = 0.0;
+  bool need_gradient = false;
+
+  void Save(AutogradContext* ctx) const {
+    ctx->saved_data["resolutions"] = resolutions;
+    ctx->saved_data["integers"] =
+        std::vector<int64_t>{num_frequencies, include_input ? 1 : 0, static_cast<int64_t>(sdf_activation),
+                             static_cast<int64_t>(colour_activation), need_gradient ? 1 : 0};
+    ctx->saved_data["reals"] = std::vector<double>{sdf_beta, colour_beta, inv_extent, outside_sdf_m};
+  }
+  static Config Load(AutogradContext* ctx) {
+    Config c;
+    c.resolutions = ctx->saved_data["resolutions"].toIntVector();
+    const std::vector<int64_t> i = ctx->saved_data["integers"].toIntVector();
+    const std::vector<double> r = ctx->saved_data["reals"].toDoubleVector();
+    c.num_frequencies = i[0];
+    c.include_input = i[1] != 0;
+    c.sdf_activation = static_cast<kernels::Activation>(i[2]);
+    c.colour_activation = static_cast<kernels::Activation>(i[3]);
+    c.need_gradient = i[4] != 0;
+    c.sdf_beta = r[0];
+    c.colour_beta = r[1];
+    c.inv_extent = r[2];
+    c.outside_sdf_m = r[3];
+    return c;
+  }
+};
+
+// The twelve weight tensors in the function's argument order: SDF W0 b0 W1 b1 W2 b2, then colour.
+using Weights = std::array<torch::Tensor, 12>;
+
+kernels::Mlp MakeMlp(const torch::Tensor* layers, kernels::Activation activation, double beta) {
+  kernels::Mlp m;
+  m.input_dim = static_cast<int>(layers[0].size(1));
+  m.output_dim = static_cast<int>(layers[4].size(0));
+  m.activation = activation;
+  m.beta = static_cast<float>(beta);
+  for (int layer = 0; layer < 3; ++layer) {
+    m.weight[layer] = layers[2 * layer].data_ptr<float>();
+    m.bias[layer] = layers[2 * layer + 1].data_ptr<float>();
+  }
+  return m;
+}
+
+kernels::Args MakeArgs(const Config& c, const Weights& w, const torch::Tensor& unit_points,
+                       const torch::Tensor& inside, const torch::Tensor& hash) {
+  kernels::Args a;
+  a.points = unit_points.size(0);
+  a.num_frequencies = static_cast<int>(c.num_frequencies);
+  a.include_input = c.include_input;
+  a.encoding_dim = static_cast<int>(EncodingDim(c.num_frequencies, c.include_input));
+  a.hash_dim = static_cast<int>(hash.size(1));
+  a.sdf = MakeMlp(w.data(), c.sdf_activation, c.sdf_beta);
+  a.colour = MakeMlp(w.data() + 6, c.colour_activation, c.colour_beta);
+  a.feature_dim = a.sdf.output_dim - 1;
+  a.inv_extent = static_cast<float>(c.inv_extent);
+  a.outside_sdf = static_cast<float>(c.outside_sdf_m);
+  a.unit_points = unit_points.data_ptr<float>();
+  a.inside = inside.data_ptr<bool>();
+  a.hash_features = hash.data_ptr<float>();
+  return a;
+}
+
+template <kernels::Pass kPass>
+void HostLoop(const kernels::Args& a) {
+  for (int64_t n = 0; n < a.points; ++n) kernels::RunOne<kPass>(a, n);
+}
+
+void RunFieldPass(kernels::Pass pass, const kernels::Args& args, const torch::Tensor& like) {
+  if (like.is_cuda()) {
+#ifdef HISLAM_WITH_CUDA
+    const c10::cuda::CUDAGuard guard(like.device());
+    const std::string error = kernels::LaunchPass(
+        pass, args, static_cast<void*>(c10::cuda::getCurrentCUDAStream(like.device().index()).stream()));
+    TORCH_CHECK(error.empty(), "FusedFieldQuery: ", error);
+    return;
+#else
+    TORCH_CHECK(false, "FusedFieldQuery: this build has no CUDA kernels (HISLAM_WITH_CUDA off)");
+#endif
+  }
+  if (pass == kernels::Pass::kForward) {
+    HostLoop<kernels::Pass::kForward>(args);
+  } else {
+    HostLoop<kernels::Pass::kBackward>(args);
+  }
+}
+
+torch::Tensor FloatContiguous(const torch::Tensor& t) { return t.to(torch::kFloat32).contiguous(); }
+
+class FieldFunction : public torch::autograd::Function<FieldFunction> {
+ public:
+  static variable_list forward(AutogradContext* ctx, torch::Tensor unit_points, torch::Tensor inside,
+                               torch::Tensor table, torch::Tensor sw0, torch::Tensor sb0, torch::Tensor sw1,
+                               torch::Tensor sb1, torch::Tensor sw2, torch::Tensor sb2, torch::Tensor cw0,
+                               torch::Tensor cb0, torch::Tensor cw1, torch::Tensor cb1, torch::Tensor cw2,
+                               torch::Tensor cb2, Config config) {
+    const Weights w = {sw0.contiguous(), sb0.contiguous(), sw1.contiguous(), sb1.contiguous(),
+                       sw2.contiguous(), sb2.contiguous(), cw0.contiguous(), cb0.contiguous(),
+                       cw1.contiguous(), cb1.contiguous(), cw2.contiguous(), cb2.contiguous()};
+    const int64_t n = unit_points.size(0);
+    const auto floats = unit_points.options();
+    const torch::Tensor hash = torch::empty({n, table.size(0) * table.size(2)}, floats);
+    HashGridPassTensors encode;
+    encode.features_out = hash;
+    RunHashGridPass(HashPass::kEncode, config.resolutions, unit_points, table, encode);
+    kernels::Args a = MakeArgs(config, w, unit_points, inside, hash);
+    const torch::Tensor sdf = torch::empty({n}, floats);
+    const torch::Tensor feature = torch::empty({n, a.feature_dim}, floats);
+    const torch::Tensor rgb = torch::empty({n, 3}, floats);
+    torch::Tensor gradient, hash_weights;
+    if (config.need_gradient) {
+      gradient = torch::empty({n, 3}, floats);
+      hash_weights = torch::empty({n, a.hash_dim}, floats);
+      a.gradient_out = gradient.data_ptr<float>();
+      a.hash_gradient_weights = hash_weights.data_ptr<float>();
+    } else {
+      gradient = torch::zeros({n, 3}, floats);
+      hash_weights = torch::zeros({0}, floats);
+    }
+    a.sdf_out = sdf.data_ptr<float>();
+    a.feature_out = feature.data_ptr<float>();
+    a.rgb_out = rgb.data_ptr<float>();
+    RunFieldPass(kernels::Pass::kForward, a, unit_points);
+    if (config.need_gradient) {
+      HashGridPassTensors point_gradient;
+      point_gradient.grad_features = hash_weights;
+      point_gradient.grad_points = gradient;  // adds the hash grid's part to the encoding's
+      RunHashGridPass(HashPass::kPointGradient, config.resolutions, unit_points, table, point_gradient);
+    }
+    std::vector<torch::Tensor> saved = {unit_points, inside, table, hash, hash_weights};
+    saved.insert(saved.end(), w.begin(), w.end());
+    ctx->save_for_backward(saved);
+    config.Save(ctx);
+    ctx->mark_non_differentiable({});
+    return {sdf, feature, rgb, gradient};
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    const variable_list saved = ctx->get_saved_variables();
+    const Config config = Config::Load(ctx);
+    const torch::Tensor& unit_points = saved[0];
+    const torch::Tensor& inside = saved[1];
+    const torch::Tensor& table = saved[2];
+    const torch::Tensor& hash = saved[3];
+    const torch::Tensor& hash_weights = saved[4];
+    Weights w;
+    for (int i = 0; i < 12; ++i) w[i] = saved[5 + i];
+    const int64_t n = unit_points.size(0);
+    const auto floats = unit_points.options();
+    kernels::Args a = MakeArgs(config, w, unit_points, inside, hash);
+    const torch::Tensor grad_sdf = grads[0].defined() ? FloatContiguous(grads[0]) : torch::zeros({n}, floats);
+    const torch::Tensor grad_feature = grads[1].defined() ? FloatContiguous(grads[1]) : torch::Tensor();
+    const torch::Tensor grad_rgb =
+        grads[2].defined() ? FloatContiguous(grads[2]) : torch::zeros({n, 3}, floats);
+    const torch::Tensor grad_gradient =
+        config.need_gradient && grads[3].defined() ? FloatContiguous(grads[3]) : torch::Tensor();
+    const bool tangent = grad_gradient.defined();
+    a.grad_sdf = grad_sdf.data_ptr<float>();
+    a.grad_feature = grad_feature.defined() ? grad_feature.data_ptr<float>() : nullptr;
+    a.grad_rgb = grad_rgb.data_ptr<float>();
+    torch::Tensor hash_tangent;
+    if (tangent) {
+      hash_tangent = torch::empty({n, a.hash_dim}, floats);
+      HashGridPassTensors pass;
+      pass.grad_features = hash_weights;
+      pass.grad_of_grad_points = grad_gradient;
+      pass.out_grad_features = hash_tangent;
+      RunHashGridPass(HashPass::kPointGradientBackward, config.resolutions, unit_points, table, pass);
+      a.grad_gradient = grad_gradient.data_ptr<float>();
+      a.hash_tangent = hash_tangent.data_ptr<float>();
+      a.saved_hash_gradient_weights = hash_weights.data_ptr<float>();
+    }
+    // The GEMM rows of each layer (see field_kernels_launch.h).
+    std::array<torch::Tensor, 3> sdf_rows, sdf_adjoints, colour_rows, colour_adjoints;
+    const int64_t sdf_count = tangent ? 2 * n : n;
+    for (int layer = 0; layer < 3; ++layer) {
+      const kernels::Mlp* mlps[2] = {&a.sdf, &a.colour};
+      for (int k = 0; k < 2; ++k) {
+        const int in = layer == 0 ? mlps[k]->input_dim : kernels::kHidden;
+        const int out = layer == 2 ? mlps[k]->output_dim : kernels::kHidden;
+        const int64_t count = k == 0 ? sdf_count : n;
+        torch::Tensor rows = torch::empty({count, in + 1}, floats);
+        torch::Tensor adjoints = torch::empty({count, out}, floats);
+        (k == 0 ? sdf_rows : colour_rows)[layer] = rows;
+        (k == 0 ? sdf_adjoints : colour_adjoints)[layer] = adjoints;
+        (k == 0 ? a.sdf_rows : a.colour_rows)[layer] = rows.data_ptr<float>();
+        (k == 0 ? a.sdf_adjoints : a.colour_adjoints)[layer] = adjoints.data_ptr<float>();
+      }
+    }
+    const torch::Tensor hash_adjoint = torch::empty({n, a.hash_dim}, floats);
+    a.hash_adjoint = hash_adjoint.data_ptr<float>();
+    RunFieldPass(kernels::Pass::kBackward, a, unit_points);
+
+    const torch::Tensor grad_table = torch::zeros_like(table);
+    HashGridPassTensors scatter;
+    scatter.grad_features = hash_adjoint;
+    scatter.grad_table = grad_table;
+    if (tangent) {
+      scatter.grad_of_grad_points = grad_gradient;
+      scatter.tangent_weights = hash_weights;
+    }
+    RunHashGridPass(HashPass::kCombinedTableGradient, config.resolutions, unit_points, table, scatter);
+
+    variable_list out(2 + 1 + 12);
+    out[2] = grad_table;
+    auto layer_gradients = [&](const std::array<torch::Tensor, 3>& rows,
+                               const std::array<torch::Tensor, 3>& adjoints, int first) {
+      for (int layer = 0; layer < 3; ++layer) {
+        const torch::Tensor g = adjoints[layer].t().mm(rows[layer]);  // [out, in + 1]
+        const int64_t in = rows[layer].size(1) - 1;
+        out[first + 2 * layer] = g.narrow(1, 0, in);
+        out[first + 2 * layer + 1] = g.select(1, in);
+      }
+    };
+    layer_gradients(sdf_rows, sdf_adjoints, 3);
+    layer_gradients(colour_rows, colour_adjoints, 9);
+    out.push_back(torch::Tensor());  // config
+    return out;
+  }
+};
+
+bool Float32On(const torch::Tensor& t, const torch::Device& device) {
+  return t.defined() && t.scalar_type() == torch::kFloat32 && t.device() == device;
+}
+
+}  // namespace
+
+#ifdef HISLAM_WITH_CUDA
+bool FieldKernelsBuilt() { return true; }
+#else
+bool FieldKernelsBuilt() { return false; }
+#endif
+
+bool FusedFieldApplies(const FusedFieldParameters& p, const torch::Tensor& unit_points, bool cuda_kernels,
+                       bool on_cpu) {
+  if (!unit_points.defined() || unit_points.requires_grad()) return false;
+  const torch::Device device = unit_points.device();
+  const bool device_ok =
+      unit_points.is_cuda() ? (cuda_kernels && FieldKernelsBuilt()) : (unit_points.is_cpu() && on_cpu);
+  if (!device_ok || !Float32On(unit_points, device) || unit_points.dim() != 2 || unit_points.size(1) != 3) {
+    return false;
+  }
+  HashGridOptions grid_options;
+  grid_options.cuda_kernels = true;
+  grid_options.fused_arithmetic_on_cpu = true;
+  if (!FusedHashGridApplies(unit_points, p.table, grid_options)) return false;
+  if (p.resolutions.size() != static_cast<size_t>(p.table.size(0))) return false;
+  const int64_t encoding = EncodingDim(p.num_frequencies, p.include_input);
+  const int64_t hash_dim = p.table.size(0) * p.table.size(2);
+  if (p.num_frequencies < 0 || p.num_frequencies > 16 || encoding > kernels::kMaxEncoding) return false;
+  for (int layer = 0; layer < 3; ++layer) {
+    for (const torch::Tensor* t :
+         {&p.sdf_weight[layer], &p.sdf_bias[layer], &p.colour_weight[layer], &p.colour_bias[layer]}) {
+      if (!Float32On(*t, device)) return false;
+    }
+  }
+  auto network_ok = [&](const std::array<torch::Tensor, 3>& weight, const std::array<torch::Tensor, 3>& bias,
+                        int64_t input_dim, int64_t max_output) {
+    const int64_t h = kernels::kHidden;
+    const int64_t output = weight[2].dim() == 2 ? weight[2].size(0) : -1;
+    return weight[0].dim() == 2 && weight[0].size(0) == h && weight[0].size(1) == input_dim &&
+           weight[1].dim() == 2 && weight[1].size(0) == h && weight[1].size(1) == h && output >= 1 &&
+           output <= max_output && weight[2].size(1) == h && bias[0].numel() == h && bias[1].numel() == h &&
+           bias[2].numel() == output;
+  };
+  if (encoding + hash_dim > kernels::kMaxInput) return false;
+  if (!network_ok(p.sdf_weight, p.sdf_bias, encoding + hash_dim, kernels::kMaxSdfOutput)) return false;
+  const int64_t feature_dim = p.sdf_weight[2].size(0) - 1;
+  if (encoding + feature_dim > kernels::kMaxInput) return false;
+  return network_ok(p.colour_weight, p.colour_bias, encoding + feature_dim, 3) &&
+         p.colour_weight[2].size(0) == 3;
+}
+
+FusedFieldOutputs FusedFieldQuery(const FusedFieldParameters& p, const torch::Tensor& unit_points,
+                                  const torch::Tensor& inside, bool need_gradient) {
+  TORCH_CHECK(FusedFieldApplies(p, unit_points, /*cuda_kernels=*/true, /*on_cpu=*/true),
+              "FusedFieldQuery: parameters or points the kernels do not take");
+  TORCH_CHECK(inside.defined() && inside.dim() == 1 && inside.size(0) == unit_points.size(0),
+              "FusedFieldQuery: inside must be [N]");
+  Config config;
+  config.resolutions = p.resolutions;
+  config.num_frequencies = p.num_frequencies;
+  config.include_input = p.include_input;
+  config.sdf_activation = p.sdf_activation;
+  config.colour_activation = p.colour_activation;
+  config.sdf_beta = p.sdf_beta;
+  config.colour_beta = p.colour_beta;
+  config.inv_extent = p.inv_extent;
+  config.outside_sdf_m = p.outside_sdf_m;
+  config.need_gradient = need_gradient;
+  const variable_list out = FieldFunction::apply(
+      unit_points.contiguous(), inside.to(torch::kBool).contiguous(), p.table, p.sdf_weight[0], p.sdf_bias[0],
+      p.sdf_weight[1], p.sdf_bias[1], p.sdf_weight[2], p.sdf_bias[2], p.colour_weight[0], p.colour_bias[0],
+      p.colour_weight[1], p.colour_bias[1], p.colour_weight[2], p.colour_bias[2], config);
+  return {out[0], out[1], out[2], out[3]};
+}
+
+}  // namespace hislam

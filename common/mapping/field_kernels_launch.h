@@ -1,0 +1,83 @@
+// Plain-C++ interface of the fused neural-field kernels (field_kernels.cu): no torch and no CUDA types, so
+// the kernels compile with nvcc alone. One thread per point evaluates everything of NeuralField::Query after
+// the hash-grid encoding: the positional encoding, the SDF network of Eq. (2) with the analytic SDF gradient
+// w.r.t. the point, and the colour network of Eq. (3); the backward pass forms, per point, the rows whose
+// products give every weight gradient (the caller multiplies them with one GEMM per layer), including the
+// double-backward rows of the normal loss. Arrays are contiguous float32 on the device; "stream" is a
+// cudaStream_t.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+namespace hislam {
+namespace field_kernels {
+
+inline constexpr int kHidden = 32;        // units per hidden layer (both networks have two)
+inline constexpr int kMaxInput = 128;     // SDF-network inputs: encoding + hash features
+inline constexpr int kMaxEncoding = 99;   // positional-encoding channels (3 + 6 * 16)
+inline constexpr int kMaxSdfOutput = 32;  // 1 + geometric feature
+
+enum class Activation : int { kRelu, kSoftplus };
+
+// One network: input -> kHidden -> kHidden -> output, weights in torch's [out, in] layout.
+struct Mlp {
+  int input_dim = 0;
+  int output_dim = 0;
+  Activation activation = Activation::kRelu;
+  float beta = 1.0f;  // softplus(x) = log(1 + exp(beta x)) / beta, the identity where beta x > 20 (as torch)
+  const float* weight[3] = {};
+  const float* bias[3] = {};
+};
+
+struct Args {
+  int64_t points = 0;  // N
+  // Positional encoding (positional_encoding.cc): [2u - 1 if include_input, then per frequency k the sines
+  // of the three axes, then their cosines], encoding_dim channels.
+  int num_frequencies = 0;
+  bool include_input = true;
+  int encoding_dim = 0;
+  int hash_dim = 0;         // L * F
+  int feature_dim = 0;      // h of Eq. (2)
+  float inv_extent = 1.0f;  // d u / d x (HashGrid::Normalize scales every axis by 1 / max extent)
+  float outside_sdf = 0.1f;
+  Mlp sdf, colour;
+  const float* unit_points = nullptr;    // [N, 3] u, clamped into the box
+  const bool* inside = nullptr;          // [N]
+  const float* hash_features = nullptr;  // [N, hash_dim]
+  // Forward outputs. gradient_out [N, 3] and hash_gradient_weights [N, hash_dim] only when the SDF gradient
+  // is wanted: the kernel writes the encoding's part of d sdf / d x and the weights of the hash part
+  // (d sdf / d hash features times inv_extent, zero outside), which the hash grid's point-gradient pass
+  // then adds.
+  float* sdf_out = nullptr;      // [N]
+  float* feature_out = nullptr;  // [N, feature_dim]
+  float* rgb_out = nullptr;      // [N, 3]
+  float* gradient_out = nullptr;
+  float* hash_gradient_weights = nullptr;
+  // Backward inputs: d loss / d outputs (grad_feature and grad_gradient may be null: zero), and, with
+  // grad_gradient, hash_tangent [N, hash_dim] = d hash features / d u . grad_gradient (the hash grid's
+  // point-gradient-backward pass).
+  const float* grad_sdf = nullptr;
+  const float* grad_feature = nullptr;
+  const float* grad_rgb = nullptr;
+  const float* grad_gradient = nullptr;
+  const float* hash_tangent = nullptr;
+  const float* saved_hash_gradient_weights = nullptr;  // the forward's hash_gradient_weights
+  // Backward outputs. Per layer i, rows [R, in_i + 1] (the layer's input and a 1 for the bias) and
+  // adjoints [R, out_i] (d loss / d the layer's pre-activation), so that adjoints^T rows = [d W_i, d b_i].
+  // The SDF network has R = 2N when grad_gradient is given: rows N..2N-1 are the double-backward terms of
+  // the normal loss (tangent inputs with a 0 bias column). The colour network has R = N.
+  float* sdf_rows[3] = {};
+  float* sdf_adjoints[3] = {};
+  float* colour_rows[3] = {};
+  float* colour_adjoints[3] = {};
+  float* hash_adjoint = nullptr;  // [N, hash_dim] d loss / d hash features (for the table scatter)
+};
+
+enum class Pass : int { kForward, kBackward };
+
+// Launches a pass on the stream; an empty string on success, else CUDA's error message.
+std::string LaunchPass(Pass pass, const Args& args, void* stream);
+
+}  // namespace field_kernels
+}  // namespace hislam
