@@ -42,7 +42,7 @@ for t in tracking/tracking_test mapping/mapping_test geometry/geometry_test; do
 done
 bench="$build_dir/tools/bench/hislam_bench_pipeline"
 config=deploy/config/tracker_default.yaml
-printf 'matcher_cuda_kernels: false\nba_cuda_kernels: false\nmapper:\n  hash_grid_cuda_kernels: false\n  field_cuda_kernels: false\n' \
+printf 'matcher_cuda_kernels: false\nba_cuda_kernels: false\nmapper:\n  hash_grid_cuda_kernels: false\n  field_cuda_kernels: false\n  rendering_cuda_kernels: false\n' \
   > "$logs/no_kernels.yaml"
 keys='fps|stage_ms|mapping_ms|mapping_sync|ate|mesh|gpu_mem|keyframes|frame_ms|loops|pgba'
 run() {

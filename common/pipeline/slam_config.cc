@@ -77,6 +77,7 @@ absl::Status LoadMapperConfig(const std::string& path, const YAML::Node& node,
        [&](const YAML::Node& v) { m.field.hash_grid.finest_cell_size_m = v.as<double>(); }},
       {"hash_grid_cuda_kernels", [&](const YAML::Node& v) { m.field.hash_grid.cuda_kernels = v.as<bool>(); }},
       {"field_cuda_kernels", [&](const YAML::Node& v) { m.field.cuda_kernels = v.as<bool>(); }},
+      {"rendering_cuda_kernels", [&](const YAML::Node& v) { m.rendering.cuda_kernels = v.as<bool>(); }},
       {"truncation_m",
        [&](const YAML::Node& v) {
          m.losses.truncation_m = v.as<double>();

@@ -29,6 +29,10 @@ mapper:
   # (common/mapping/field_kernels.cu) instead of some four hundred autograd ops per iteration; false runs
   # the tensor code (the CPU path and reference) on the GPU too.
   field_cuda_kernels: true
+  # CUDA builds on a CUDA device: the volume rendering of Eq. (4)-(5) and the losses of Eq. (6)-(10) with
+  # their gradients as two fused kernels (common/mapping/rendering_loss_kernels.cu) instead of some two
+  # hundred autograd ops per iteration; false runs the tensor code on the GPU too.
+  rendering_cuda_kernels: true
   # Truncation tr (band half width of the depth-guided samples, SDF target of free space; paper 10 cm) and
   # the bell width of Eq. (4) (see common/mapping/volume_rendering.h for why it is not tr).
   truncation_m: 0.10
