@@ -213,8 +213,8 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
         const int in = layer == 0 ? mlps[k]->input_dim : kernels::kHidden;
         const int out = layer == 2 ? mlps[k]->output_dim : kernels::kHidden;
         const int64_t count = k == 0 ? sdf_count : n;
-        torch::Tensor rows = torch::empty({count, in + 1}, floats);
-        torch::Tensor adjoints = torch::empty({count, out}, floats);
+        torch::Tensor rows = torch::empty({in + 1, count}, floats);
+        torch::Tensor adjoints = torch::empty({out, count}, floats);
         (k == 0 ? sdf_rows : colour_rows)[layer] = rows;
         (k == 0 ? sdf_adjoints : colour_adjoints)[layer] = adjoints;
         (k == 0 ? a.sdf_rows : a.colour_rows)[layer] = rows.data_ptr<float>();
@@ -240,8 +240,8 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
     auto layer_gradients = [&](const std::array<torch::Tensor, 3>& rows,
                                const std::array<torch::Tensor, 3>& adjoints, int first) {
       for (int layer = 0; layer < 3; ++layer) {
-        const torch::Tensor g = adjoints[layer].t().mm(rows[layer]);  // [out, in + 1]
-        const int64_t in = rows[layer].size(1) - 1;
+        const torch::Tensor g = adjoints[layer].mm(rows[layer].t());  // [out, in + 1]
+        const int64_t in = rows[layer].size(0) - 1;
         out[first + 2 * layer] = g.narrow(1, 0, in);
         out[first + 2 * layer + 1] = g.select(1, in);
       }

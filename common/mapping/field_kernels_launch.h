@@ -16,7 +16,9 @@ namespace field_kernels {
 inline constexpr int kHidden = 32;        // units per hidden layer (both networks have two)
 inline constexpr int kMaxInput = 128;     // SDF-network inputs: encoding + hash features
 inline constexpr int kMaxEncoding = 99;   // positional-encoding channels (3 + 6 * 16)
-inline constexpr int kMaxSdfOutput = 32;  // 1 + geometric feature
+// 1 + geometric feature (paper: 1 + 15). Per-thread vectors of this size live in registers, so it is kept
+// at what the paper needs; larger networks take the tensor code.
+inline constexpr int kMaxSdfOutput = 16;
 
 enum class Activation : int { kRelu, kSoftplus };
 
@@ -63,10 +65,11 @@ struct Args {
   const float* grad_gradient = nullptr;
   const float* hash_tangent = nullptr;
   const float* saved_hash_gradient_weights = nullptr;  // the forward's hash_gradient_weights
-  // Backward outputs. Per layer i, rows [R, in_i + 1] (the layer's input and a 1 for the bias) and
-  // adjoints [R, out_i] (d loss / d the layer's pre-activation), so that adjoints^T rows = [d W_i, d b_i].
-  // The SDF network has R = 2N when grad_gradient is given: rows N..2N-1 are the double-backward terms of
-  // the normal loss (tangent inputs with a 0 bias column). The colour network has R = N.
+  // Backward outputs. Per layer i, rows [in_i + 1, R] (per point the layer's input and a 1 for the bias)
+  // and adjoints [out_i, R] (d loss / d the layer's pre-activation), so that adjoints rows^T = [d W_i, d
+  // b_i]; stored point-minor so that a warp's writes are contiguous. The SDF network has R = 2N when
+  // grad_gradient is given: rows N..2N-1 are the double-backward terms of the normal loss (tangent inputs
+  // with a 0 bias column). The colour network has R = N.
   float* sdf_rows[3] = {};
   float* sdf_adjoints[3] = {};
   float* colour_rows[3] = {};

@@ -56,214 +56,375 @@ HISLAM_FIELD_HOST_DEVICE inline float ActivationCurvature(const Mlp& m, float x)
   return m.beta * e / ((e + 1.0f) * (e + 1.0f));
 }
 
-// y = W x + b (b may be null), W [out, in].
-HISLAM_FIELD_HOST_DEVICE inline void Dense(const float* w, const float* b, int in, int out, const float* x,
-                                           float* y) {
-  for (int j = 0; j < out; ++j) {
-    float s = b != nullptr ? b[j] : 0.0f;
-    const float* row = w + j * in;
-    for (int i = 0; i < in; ++i) s += row[i] * x[i];
-    y[j] = s;
-  }
-}
-
-// x_bar = W^T y_bar, W [out, in].
-HISLAM_FIELD_HOST_DEVICE inline void DenseTransposed(const float* w, int in, int out, const float* y_bar,
-                                                     float* x_bar) {
-  for (int i = 0; i < in; ++i) x_bar[i] = 0.0f;
-  for (int j = 0; j < out; ++j) {
-    const float* row = w + j * in;
-    const float y = y_bar[j];
-    for (int i = 0; i < in; ++i) x_bar[i] += row[i] * y;
-  }
-}
-
-// gamma(u) into z[0, encoding_dim) and each channel's derivative w.r.t. the one axis it depends on
-// (slope, axis), the layout of positional_encoding.cc.
-HISLAM_FIELD_HOST_DEVICE inline void EncodePoint(const Args& a, const float u[3], float* z, float* slope,
-                                                 int* axis) {
-  const float v[3] = {u[0] * 2.0f - 1.0f, u[1] * 2.0f - 1.0f, u[2] * 2.0f - 1.0f};
-  int i = 0;
+// Channel i of gamma(u) (the layout of positional_encoding.cc: 2u - 1 if include_input, then per frequency k
+// the sines of the three axes and their cosines) and its derivative w.r.t. the one axis it depends on. The
+// kernels compute channels when they use them instead of keeping arrays: per-thread arrays indexed at run
+// time live in local memory, and that traffic, not the arithmetic, bounded the first version.
+HISLAM_FIELD_HOST_DEVICE inline float EncodingChannel(const Args& a, const float v[3], int i, float* slope,
+                                                      int* axis) {
   if (a.include_input) {
-    for (int d = 0; d < 3; ++d, ++i) {
-      z[i] = v[d];
-      slope[i] = 2.0f;
-      axis[i] = d;
+    if (i < 3) {
+      *axis = i;
+      *slope = 2.0f;
+      return v[i];
     }
+    i -= 3;
   }
-  for (int k = 0; k < a.num_frequencies; ++k) {
-    // 2^k pi with pi rounded to float first, as torch multiplies a float tensor by a double scalar.
-    const float f = static_cast<float>(1 << k) * static_cast<float>(M_PI);
-    for (int d = 0; d < 3; ++d) {
-      const float arg = v[d] * f;
-      const float s = sinf(arg), c = cosf(arg);
-      z[i + d] = s;
-      slope[i + d] = c * f * 2.0f;
-      axis[i + d] = d;
-      z[i + 3 + d] = c;
-      slope[i + 3 + d] = -s * f * 2.0f;
-      axis[i + 3 + d] = d;
-    }
-    i += 6;
+  const int k = i / 6, r = i % 6, d = r % 3;
+  // 2^k pi with pi rounded to float first, as torch multiplies a float tensor by a double scalar.
+  const float f = static_cast<float>(1 << k) * static_cast<float>(M_PI);
+  const float arg = v[d] * f;
+  float sine, cosine;
+  sincosf(arg, &sine, &cosine);
+  *axis = d;
+  if (r < 3) {
+    *slope = cosine * f * 2.0f;
+    return sine;
+  }
+  *slope = -sine * f * 2.0f;
+  return cosine;
+}
+
+// SDF input channel i of point n: the encoding, then the hash features.
+HISLAM_FIELD_HOST_DEVICE inline float SdfInput(const Args& a, int64_t n, const float v[3], int i,
+                                               float* slope, int* axis) {
+  if (i < a.encoding_dim) return EncodingChannel(a, v, i, slope, axis);
+  *slope = 0.0f;
+  *axis = 0;
+  return a.hash_features[n * a.hash_dim + (i - a.encoding_dim)];
+}
+
+// The layers below keep their output vector in registers (fully unrolled over it) and walk the input one
+// entry at a time (a loop that is not unrolled: unrolling both ways lets the compiler hoist a thousand
+// weight loads and spill). The input is read from a per-thread array, a few dozen local-memory reads.
+#if defined(__CUDA_ARCH__)
+#define HISLAM_FIELD_NO_UNROLL _Pragma("unroll 1")
+#else
+#define HISLAM_FIELD_NO_UNROLL
+#endif
+
+// y = W x + b for the kHidden x kHidden layer.
+HISLAM_FIELD_HOST_DEVICE inline void HiddenLayer(const float* w, const float* b, const float* x, float* y) {
+#pragma unroll
+  for (int j = 0; j < kHidden; ++j) y[j] = b != nullptr ? b[j] : 0.0f;
+  HISLAM_FIELD_NO_UNROLL
+  for (int i = 0; i < kHidden; ++i) {
+    const float xi = x[i];
+#pragma unroll
+    for (int j = 0; j < kHidden; ++j) y[j] += w[j * kHidden + i] * xi;
   }
 }
 
-// The forward of one point that both passes need.
-struct PointForward {
-  bool inside;
-  float u[3];
-  float z[kMaxInput];  // [gamma, hash]
-  float slope[kMaxEncoding];
-  int axis[kMaxEncoding];
-  float a1[kHidden], a2[kHidden], h1[kHidden], h2[kHidden];
-  float o[kMaxSdfOutput];
-  float colour_in[kMaxInput];  // [gamma, feature]
-  float c1[kHidden], c2[kHidden], k1[kHidden], k2[kHidden];
-  float rgb[3];
+// x_bar = W^T y_bar for the kHidden x kHidden layer.
+HISLAM_FIELD_HOST_DEVICE inline void HiddenLayerTransposed(const float* w, const float* y_bar, float* x_bar) {
+#pragma unroll
+  for (int i = 0; i < kHidden; ++i) x_bar[i] = 0.0f;
+  HISLAM_FIELD_NO_UNROLL
+  for (int j = 0; j < kHidden; ++j) {
+    const float yj = y_bar[j];
+#pragma unroll
+    for (int i = 0; i < kHidden; ++i) x_bar[i] += w[j * kHidden + i] * yj;
+  }
+}
+
+// o = W3 h + b3 for an output layer of `out` <= kMaxSdfOutput units (entries beyond `out` are 0).
+HISLAM_FIELD_HOST_DEVICE inline void OutputLayer(const Mlp& m, const float* h, float* o) {
+#pragma unroll
+  for (int j = 0; j < kMaxSdfOutput; ++j) o[j] = j < m.output_dim ? m.bias[2][j] : 0.0f;
+  HISLAM_FIELD_NO_UNROLL
+  for (int i = 0; i < kHidden; ++i) {
+    const float hi = h[i];
+#pragma unroll
+    for (int j = 0; j < kMaxSdfOutput; ++j) {
+      if (j < m.output_dim) o[j] += m.weight[2][j * kHidden + i] * hi;
+    }
+  }
+}
+
+// h_bar = W3^T o_bar.
+HISLAM_FIELD_HOST_DEVICE inline void OutputLayerTransposed(const Mlp& m, const float* o_bar, float* h_bar) {
+#pragma unroll
+  for (int i = 0; i < kHidden; ++i) h_bar[i] = 0.0f;
+  HISLAM_FIELD_NO_UNROLL
+  for (int j = 0; j < m.output_dim; ++j) {
+    const float oj = o_bar[j];
+#pragma unroll
+    for (int i = 0; i < kHidden; ++i) h_bar[i] += m.weight[2][j * kHidden + i] * oj;
+  }
+}
+
+// The SDF network's pre-activations and output at point n.
+struct SdfForward {
+  float a1[kHidden], a2[kHidden], o[kMaxSdfOutput];
 };
 
-HISLAM_FIELD_HOST_DEVICE inline void RunForward(const Args& a, int64_t n, PointForward* p) {
-  p->inside = a.inside[n];
-  for (int d = 0; d < 3; ++d) p->u[d] = a.unit_points[3 * n + d];
-  const int e = a.encoding_dim;
-  EncodePoint(a, p->u, p->z, p->slope, p->axis);
-  const float* hash = a.hash_features + n * a.hash_dim;
-  for (int m = 0; m < a.hash_dim; ++m) p->z[e + m] = hash[m];
+HISLAM_FIELD_HOST_DEVICE inline void RunSdf(const Args& a, int64_t n, const float v[3], SdfForward* f) {
   const Mlp& s = a.sdf;
-  Dense(s.weight[0], s.bias[0], s.input_dim, kHidden, p->z, p->a1);
-  for (int j = 0; j < kHidden; ++j) p->h1[j] = Activate(s, p->a1[j]);
-  Dense(s.weight[1], s.bias[1], kHidden, kHidden, p->h1, p->a2);
-  for (int j = 0; j < kHidden; ++j) p->h2[j] = Activate(s, p->a2[j]);
-  Dense(s.weight[2], s.bias[2], kHidden, s.output_dim, p->h2, p->o);
-  for (int i = 0; i < e; ++i) p->colour_in[i] = p->z[i];
-  for (int m = 0; m < a.feature_dim; ++m) p->colour_in[e + m] = p->o[1 + m];
+#pragma unroll
+  for (int j = 0; j < kHidden; ++j) f->a1[j] = s.bias[0][j];
+  for (int i = 0; i < s.input_dim; ++i) {
+    float slope;
+    int axis;
+    const float z = SdfInput(a, n, v, i, &slope, &axis);
+#pragma unroll
+    for (int j = 0; j < kHidden; ++j) f->a1[j] += s.weight[0][j * s.input_dim + i] * z;
+  }
+  float h[kHidden];
+#pragma unroll
+  for (int j = 0; j < kHidden; ++j) h[j] = Activate(s, f->a1[j]);
+  HiddenLayer(s.weight[1], s.bias[1], h, f->a2);
+#pragma unroll
+  for (int j = 0; j < kHidden; ++j) h[j] = Activate(s, f->a2[j]);
+  OutputLayer(s, h, f->o);
+}
+
+// The colour network's pre-activations and RGB at point n (input [gamma, feature = o_1..]).
+struct ColourForward {
+  float c1[kHidden], c2[kHidden], rgb[3];
+};
+
+HISLAM_FIELD_HOST_DEVICE inline void RunColour(const Args& a, const float v[3], const float* o,
+                                               ColourForward* f) {
   const Mlp& c = a.colour;
-  Dense(c.weight[0], c.bias[0], c.input_dim, kHidden, p->colour_in, p->c1);
-  for (int j = 0; j < kHidden; ++j) p->k1[j] = Activate(c, p->c1[j]);
-  Dense(c.weight[1], c.bias[1], kHidden, kHidden, p->k1, p->c2);
-  for (int j = 0; j < kHidden; ++j) p->k2[j] = Activate(c, p->c2[j]);
-  float logit[3];
-  Dense(c.weight[2], c.bias[2], kHidden, 3, p->k2, logit);
-  for (int j = 0; j < 3; ++j) p->rgb[j] = 1.0f / (1.0f + expf(-logit[j]));
+  const int e = a.encoding_dim;
+#pragma unroll
+  for (int j = 0; j < kHidden; ++j) f->c1[j] = c.bias[0][j];
+  for (int i = 0; i < e; ++i) {
+    float slope;
+    int axis;
+    const float x = EncodingChannel(a, v, i, &slope, &axis);
+#pragma unroll
+    for (int j = 0; j < kHidden; ++j) f->c1[j] += c.weight[0][j * c.input_dim + i] * x;
+  }
+#pragma unroll
+  for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
+    if (m < a.feature_dim) {
+#pragma unroll
+      for (int j = 0; j < kHidden; ++j) f->c1[j] += c.weight[0][j * c.input_dim + e + m] * o[1 + m];
+    }
+  }
+  float k[kHidden];
+#pragma unroll
+  for (int j = 0; j < kHidden; ++j) k[j] = Activate(c, f->c1[j]);
+  HiddenLayer(c.weight[1], c.bias[1], k, f->c2);
+#pragma unroll
+  for (int j = 0; j < kHidden; ++j) k[j] = Activate(c, f->c2[j]);
+#pragma unroll
+  for (int j = 0; j < 3; ++j) {
+    float s = c.bias[2][j];
+#pragma unroll
+    for (int i = 0; i < kHidden; ++i) s += c.weight[2][j * kHidden + i] * k[i];
+    f->rgb[j] = 1.0f / (1.0f + expf(-s));
+  }
+}
+
+HISLAM_FIELD_HOST_DEVICE inline void LoadPoint(const Args& a, int64_t n, float v[3]) {
+  for (int d = 0; d < 3; ++d) v[d] = a.unit_points[3 * n + d] * 2.0f - 1.0f;
 }
 
 HISLAM_FIELD_HOST_DEVICE inline void ForwardOne(const Args& a, int64_t n) {
-  PointForward p;
-  RunForward(a, n, &p);
-  a.sdf_out[n] = p.inside ? p.o[0] : a.outside_sdf;
-  for (int m = 0; m < a.feature_dim; ++m) a.feature_out[n * a.feature_dim + m] = p.o[1 + m];
-  for (int j = 0; j < 3; ++j) a.rgb_out[3 * n + j] = p.rgb[j];
+  float v[3];
+  LoadPoint(a, n, v);
+  const bool inside = a.inside[n];
+  SdfForward f;
+  RunSdf(a, n, v, &f);
+  a.sdf_out[n] = inside ? f.o[0] : a.outside_sdf;
+#pragma unroll
+  for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
+    if (m < a.feature_dim) a.feature_out[n * a.feature_dim + m] = f.o[1 + m];
+  }
+  ColourForward c;
+  RunColour(a, v, f.o, &c);
+  for (int j = 0; j < 3; ++j) a.rgb_out[3 * n + j] = c.rgb[j];
   if (a.gradient_out == nullptr) return;
   float* weights = a.hash_gradient_weights + n * a.hash_dim;
   float* gradient = a.gradient_out + 3 * n;
-  if (!p.inside) {  // the constant outside SDF has no gradient
+  if (!inside) {  // the constant outside SDF has no gradient
     for (int m = 0; m < a.hash_dim; ++m) weights[m] = 0.0f;
     for (int d = 0; d < 3; ++d) gradient[d] = 0.0f;
     return;
   }
   const Mlp& s = a.sdf;
   float d2[kHidden], d1[kHidden];
-  for (int j = 0; j < kHidden; ++j) d2[j] = ActivationSlope(s, p.a2[j]) * s.weight[2][j];
-  DenseTransposed(s.weight[1], kHidden, kHidden, d2, d1);
-  for (int j = 0; j < kHidden; ++j) d1[j] *= ActivationSlope(s, p.a1[j]);
-  float e0[kMaxInput];
-  DenseTransposed(s.weight[0], s.input_dim, kHidden, d1, e0);
+#pragma unroll
+  for (int j = 0; j < kHidden; ++j) d2[j] = ActivationSlope(s, f.a2[j]) * s.weight[2][j];
+  HiddenLayerTransposed(s.weight[1], d2, d1);
+#pragma unroll
+  for (int j = 0; j < kHidden; ++j) d1[j] *= ActivationSlope(s, f.a1[j]);
+  // e = W1^T d1 channel by channel: the encoding's part goes into the gradient, the hash part is written.
   float g[3] = {0.0f, 0.0f, 0.0f};
-  for (int i = 0; i < a.encoding_dim; ++i) g[p.axis[i]] += e0[i] * p.slope[i];
+  for (int i = 0; i < s.input_dim; ++i) {
+    float e = 0.0f;
+#pragma unroll
+    for (int j = 0; j < kHidden; ++j) e += s.weight[0][j * s.input_dim + i] * d1[j];
+    if (i < a.encoding_dim) {
+      float slope;
+      int axis;
+      EncodingChannel(a, v, i, &slope, &axis);
+      g[axis] += e * slope;
+    } else {
+      weights[i - a.encoding_dim] = e * a.inv_extent;
+    }
+  }
   for (int d = 0; d < 3; ++d) gradient[d] = g[d] * a.inv_extent;
-  for (int m = 0; m < a.hash_dim; ++m) weights[m] = e0[a.encoding_dim + m] * a.inv_extent;
 }
 
-// Writes row r of a layer: [input, bias_one] and its adjoint.
-HISLAM_FIELD_HOST_DEVICE inline void WriteRow(float* rows, float* adjoints, int64_t r, int in, int out,
-                                              const float* input, float bias_one, const float* adjoint) {
-  float* row = rows + r * (in + 1);
-  for (int i = 0; i < in; ++i) row[i] = input[i];
-  row[in] = bias_one;
-  float* adj = adjoints + r * out;
-  for (int j = 0; j < out; ++j) adj[j] = adjoint[j];
+// Rows and adjoints are stored transposed ([in + 1, R] and [out, R]): thread n writes entry (n, i) at
+// i * R + n, so that a warp's writes are contiguous.
+HISLAM_FIELD_HOST_DEVICE inline void Put(float* buffer, int64_t rows, int64_t r, int i, float value) {
+  buffer[static_cast<int64_t>(i) * rows + r] = value;
 }
 
 HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
-  PointForward p;
-  RunForward(a, n, &p);
+  float v[3];
+  LoadPoint(a, n, v);
+  const bool inside = a.inside[n];
   const int e = a.encoding_dim;
-  // Colour network (Eq. (3)): sigmoid, then the two hidden layers.
-  const Mlp& c = a.colour;
-  float logit_bar[3];
-  for (int j = 0; j < 3; ++j) logit_bar[j] = a.grad_rgb[3 * n + j] * p.rgb[j] * (1.0f - p.rgb[j]);
-  WriteRow(a.colour_rows[2], a.colour_adjoints[2], n, kHidden, 3, p.k2, 1.0f, logit_bar);
-  float c2_bar[kHidden], c1_bar[kHidden];
-  DenseTransposed(c.weight[2], kHidden, 3, logit_bar, c2_bar);
-  for (int j = 0; j < kHidden; ++j) c2_bar[j] *= ActivationSlope(c, p.c2[j]);
-  WriteRow(a.colour_rows[1], a.colour_adjoints[1], n, kHidden, kHidden, p.k1, 1.0f, c2_bar);
-  DenseTransposed(c.weight[1], kHidden, kHidden, c2_bar, c1_bar);
-  for (int j = 0; j < kHidden; ++j) c1_bar[j] *= ActivationSlope(c, p.c1[j]);
-  WriteRow(a.colour_rows[0], a.colour_adjoints[0], n, c.input_dim, kHidden, p.colour_in, 1.0f, c1_bar);
-  float colour_in_bar[kMaxInput];
-  DenseTransposed(c.weight[0], c.input_dim, kHidden, c1_bar, colour_in_bar);
+  const int64_t N = a.points;
+  const bool tangent = a.grad_gradient != nullptr;
+  const int64_t R = tangent ? 2 * N : N;  // SDF rows
+  SdfForward f;
+  RunSdf(a, n, v, &f);
+  float feature_bar[kMaxSdfOutput];
+  {
+    // Colour network (Eq. (3)): sigmoid, then the two hidden layers.
+    const Mlp& c = a.colour;
+    ColourForward cf;
+    RunColour(a, v, f.o, &cf);
+    float logit_bar[3];
+    for (int j = 0; j < 3; ++j) logit_bar[j] = a.grad_rgb[3 * n + j] * cf.rgb[j] * (1.0f - cf.rgb[j]);
+    float c2_bar[kHidden], c1_bar[kHidden];
+#pragma unroll
+    for (int i = 0; i < kHidden; ++i) {
+      float sum = 0.0f;
+      for (int j = 0; j < 3; ++j) sum += c.weight[2][j * kHidden + i] * logit_bar[j];
+      c2_bar[i] = sum * ActivationSlope(c, cf.c2[i]);
+      Put(a.colour_rows[2], N, n, i, Activate(c, cf.c2[i]));
+    }
+    Put(a.colour_rows[2], N, n, kHidden, 1.0f);
+    for (int j = 0; j < 3; ++j) Put(a.colour_adjoints[2], N, n, j, logit_bar[j]);
+    HiddenLayerTransposed(c.weight[1], c2_bar, c1_bar);
+#pragma unroll
+    for (int i = 0; i < kHidden; ++i) {
+      c1_bar[i] *= ActivationSlope(c, cf.c1[i]);
+      Put(a.colour_rows[1], N, n, i, Activate(c, cf.c1[i]));
+      Put(a.colour_adjoints[1], N, n, i, c2_bar[i]);
+      Put(a.colour_adjoints[0], N, n, i, c1_bar[i]);
+    }
+    Put(a.colour_rows[1], N, n, kHidden, 1.0f);
+    for (int i = 0; i < e; ++i) {
+      float slope;
+      int axis;
+      Put(a.colour_rows[0], N, n, i, EncodingChannel(a, v, i, &slope, &axis));
+    }
+#pragma unroll
+    for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
+      float sum = 0.0f;
+      if (m < a.feature_dim) {
+        Put(a.colour_rows[0], N, n, e + m, f.o[1 + m]);
+#pragma unroll
+        for (int j = 0; j < kHidden; ++j) sum += c.weight[0][j * c.input_dim + e + m] * c1_bar[j];
+      }
+      feature_bar[m] = sum;
+    }
+    Put(a.colour_rows[0], N, n, c.input_dim, 1.0f);
+  }
 
   // SDF network: the primal adjoint of its output.
   const Mlp& s = a.sdf;
   float o_bar[kMaxSdfOutput];
-  o_bar[0] = p.inside ? a.grad_sdf[n] : 0.0f;
-  for (int m = 0; m < a.feature_dim; ++m) {
+  o_bar[0] = inside ? a.grad_sdf[n] : 0.0f;
+#pragma unroll
+  for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
     o_bar[1 + m] =
-        colour_in_bar[e + m] + (a.grad_feature != nullptr ? a.grad_feature[n * a.feature_dim + m] : 0.0f);
+        m < a.feature_dim
+            ? feature_bar[m] + (a.grad_feature != nullptr ? a.grad_feature[n * a.feature_dim + m] : 0.0f)
+            : 0.0f;
   }
-  // The tangent along g_bar (zero outside, where the SDF is constant).
-  const bool tangent = a.grad_gradient != nullptr;
-  const bool active = tangent && p.inside;
-  float z_dot[kMaxInput], a1_dot[kHidden], h1_dot[kHidden], a2_dot[kHidden], h2_dot[kHidden];
-  if (active) {
-    const float* g_bar = a.grad_gradient + 3 * n;
-    for (int i = 0; i < e; ++i) z_dot[i] = p.slope[i] * g_bar[p.axis[i]] * a.inv_extent;
-    const float* hash_tangent = a.hash_tangent + n * a.hash_dim;
-    for (int m = 0; m < a.hash_dim; ++m) z_dot[e + m] = hash_tangent[m] * a.inv_extent;
-    Dense(s.weight[0], nullptr, s.input_dim, kHidden, z_dot, a1_dot);
-    for (int j = 0; j < kHidden; ++j) h1_dot[j] = ActivationSlope(s, p.a1[j]) * a1_dot[j];
-    Dense(s.weight[1], nullptr, kHidden, kHidden, h1_dot, a2_dot);
-    for (int j = 0; j < kHidden; ++j) h2_dot[j] = ActivationSlope(s, p.a2[j]) * a2_dot[j];
-  } else {
-    for (int i = 0; i < s.input_dim; ++i) z_dot[i] = 0.0f;
-    for (int j = 0; j < kHidden; ++j) a1_dot[j] = h1_dot[j] = a2_dot[j] = h2_dot[j] = 0.0f;
+  // Layer-1 rows (the input, and the tangent z' = dz/dx g_bar, zero outside where the SDF is constant)
+  // and the tangent's pre-activation a1' = W1 z'.
+  const bool active = tangent && inside;
+  const float* g_bar = tangent ? a.grad_gradient + 3 * n : nullptr;
+  float a1_dot[kHidden];
+#pragma unroll
+  for (int j = 0; j < kHidden; ++j) a1_dot[j] = 0.0f;
+  for (int i = 0; i < s.input_dim; ++i) {
+    float slope;
+    int axis;
+    const float z = SdfInput(a, n, v, i, &slope, &axis);
+    Put(a.sdf_rows[0], R, n, i, z);
+    if (tangent) {
+      float z_dot = 0.0f;
+      if (active) {
+        z_dot = i < e ? slope * g_bar[axis] * a.inv_extent
+                      : a.hash_tangent[n * a.hash_dim + (i - e)] * a.inv_extent;
+#pragma unroll
+        for (int j = 0; j < kHidden; ++j) a1_dot[j] += s.weight[0][j * s.input_dim + i] * z_dot;
+      }
+      Put(a.sdf_rows[0], R, N + n, i, z_dot);
+    }
   }
-  const int64_t tangent_row = a.points + n;
-  // Layer 3.
-  WriteRow(a.sdf_rows[2], a.sdf_adjoints[2], n, kHidden, s.output_dim, p.h2, 1.0f, o_bar);
-  if (tangent) {
-    float unit[kMaxSdfOutput];
-    for (int j = 0; j < s.output_dim; ++j) unit[j] = 0.0f;
-    unit[0] = active ? 1.0f : 0.0f;
-    WriteRow(a.sdf_rows[2], a.sdf_adjoints[2], tangent_row, kHidden, s.output_dim, h2_dot, 0.0f, unit);
+  Put(a.sdf_rows[0], R, n, s.input_dim, 1.0f);
+  if (tangent) Put(a.sdf_rows[0], R, N + n, s.input_dim, 0.0f);
+  float a2_dot[kHidden];
+  {
+    float h1_dot[kHidden];
+#pragma unroll
+    for (int j = 0; j < kHidden; ++j) {
+      h1_dot[j] = ActivationSlope(s, f.a1[j]) * a1_dot[j];
+      if (tangent) Put(a.sdf_rows[1], R, N + n, j, h1_dot[j]);
+    }
+    if (tangent) Put(a.sdf_rows[1], R, N + n, kHidden, 0.0f);
+    HiddenLayer(s.weight[1], nullptr, h1_dot, a2_dot);
+  }
+  // Layer 3: primal rows [h2, 1] with o_bar; tangent rows [h2', 0] with e_0.
+#pragma unroll
+  for (int i = 0; i < kHidden; ++i) {
+    Put(a.sdf_rows[2], R, n, i, Activate(s, f.a2[i]));
+    if (tangent) Put(a.sdf_rows[2], R, N + n, i, active ? ActivationSlope(s, f.a2[i]) * a2_dot[i] : 0.0f);
+  }
+  Put(a.sdf_rows[2], R, n, kHidden, 1.0f);
+  if (tangent) Put(a.sdf_rows[2], R, N + n, kHidden, 0.0f);
+#pragma unroll
+  for (int j = 0; j < kMaxSdfOutput; ++j) {
+    if (j < s.output_dim) {
+      Put(a.sdf_adjoints[2], R, n, j, o_bar[j]);
+      if (tangent) Put(a.sdf_adjoints[2], R, N + n, j, j == 0 && active ? 1.0f : 0.0f);
+    }
   }
   // Layer 2.
-  float h2_bar[kHidden], a2_bar[kHidden], d2[kHidden];
-  DenseTransposed(s.weight[2], kHidden, s.output_dim, o_bar, h2_bar);
+  float a2_bar[kHidden], d2[kHidden];
+  OutputLayerTransposed(s, o_bar, a2_bar);
+#pragma unroll
   for (int j = 0; j < kHidden; ++j) {
     const float w3 = s.weight[2][j];
-    a2_bar[j] = ActivationSlope(s, p.a2[j]) * h2_bar[j] +
-                (active ? ActivationCurvature(s, p.a2[j]) * a2_dot[j] * w3 : 0.0f);
-    d2[j] = active ? ActivationSlope(s, p.a2[j]) * w3 : 0.0f;
+    const float slope = ActivationSlope(s, f.a2[j]);
+    a2_bar[j] = slope * a2_bar[j] + (active ? ActivationCurvature(s, f.a2[j]) * a2_dot[j] * w3 : 0.0f);
+    d2[j] = active ? slope * w3 : 0.0f;
+    Put(a.sdf_rows[1], R, n, j, Activate(s, f.a1[j]));
+    Put(a.sdf_adjoints[1], R, n, j, a2_bar[j]);
+    if (tangent) Put(a.sdf_adjoints[1], R, N + n, j, d2[j]);
   }
-  WriteRow(a.sdf_rows[1], a.sdf_adjoints[1], n, kHidden, kHidden, p.h1, 1.0f, a2_bar);
-  if (tangent) WriteRow(a.sdf_rows[1], a.sdf_adjoints[1], tangent_row, kHidden, kHidden, h1_dot, 0.0f, d2);
+  Put(a.sdf_rows[1], R, n, kHidden, 1.0f);
   // Layer 1.
-  float h1_bar[kHidden], q1[kHidden], a1_bar[kHidden], d1[kHidden];
-  DenseTransposed(s.weight[1], kHidden, kHidden, a2_bar, h1_bar);
-  DenseTransposed(s.weight[1], kHidden, kHidden, d2, q1);
+  float a1_bar[kHidden], q1[kHidden];
+  HiddenLayerTransposed(s.weight[1], d2, q1);
+  HiddenLayerTransposed(s.weight[1], a2_bar, a1_bar);
+#pragma unroll
   for (int j = 0; j < kHidden; ++j) {
-    const float slope = ActivationSlope(s, p.a1[j]);
-    a1_bar[j] = slope * h1_bar[j] + (active ? ActivationCurvature(s, p.a1[j]) * a1_dot[j] * q1[j] : 0.0f);
-    d1[j] = slope * q1[j];
+    const float slope = ActivationSlope(s, f.a1[j]);
+    a1_bar[j] = slope * a1_bar[j] + (active ? ActivationCurvature(s, f.a1[j]) * a1_dot[j] * q1[j] : 0.0f);
+    Put(a.sdf_adjoints[0], R, n, j, a1_bar[j]);
+    if (tangent) Put(a.sdf_adjoints[0], R, N + n, j, slope * q1[j]);
   }
-  WriteRow(a.sdf_rows[0], a.sdf_adjoints[0], n, s.input_dim, kHidden, p.z, 1.0f, a1_bar);
-  if (tangent) WriteRow(a.sdf_rows[0], a.sdf_adjoints[0], tangent_row, s.input_dim, kHidden, z_dot, 0.0f, d1);
   // d loss / d hash features (the primal part of the table's gradient).
-  float z_bar[kMaxInput];
-  DenseTransposed(s.weight[0], s.input_dim, kHidden, a1_bar, z_bar);
   float* hash_adjoint = a.hash_adjoint + n * a.hash_dim;
-  for (int m = 0; m < a.hash_dim; ++m) hash_adjoint[m] = z_bar[e + m];
+  for (int m = 0; m < a.hash_dim; ++m) {
+    float sum = 0.0f;
+#pragma unroll
+    for (int j = 0; j < kHidden; ++j) sum += s.weight[0][j * s.input_dim + e + m] * a1_bar[j];
+    hash_adjoint[m] = sum;
+  }
 }
 
 template <Pass kPass>
