@@ -450,69 +450,89 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
   const torch::Tensor random_all = iterations > 0 ? torch::cat(draws, 1).to(device_) : torch::Tensor();
   const int64_t columns = iterations > 0 ? random_all.size(1) / iterations : 0;
 
-  MapIterationSummary summary;
-  std::vector<torch::Tensor> totals;
-  torch::Tensor last_terms;
-  for (int it = 0; it < iterations; ++it) {
-    const torch::Tensor drawn = random_all.narrow(1, it * columns, columns);
-    const torch::Tensor random = drawn.narrow(1, 0, 4);
-    const torch::Tensor jitter = columns > 4 ? drawn.narrow(1, 4, columns - 4) : torch::Tensor();
-    const int64_t uniform = rays - certain;
+  // Every iteration's rays at once: they depend on the random numbers and the keyframes only, not on the
+  // field, so the ray choice, the targets and the sample points (some sixty small ops) run once per call
+  // for all iterations instead of once per iteration. Rows are iteration-major ([iterations * rays]), the
+  // numbers the same as one iteration at a time.
+  const int64_t uniform = rays - certain;
+  const bool with_normals = stacked_.has_normals && options_.losses.normal_weight > 0.0;
+  torch::Tensor all_z, all_points, all_colour, all_depth, all_variance, all_prior_normal;
+  if (iterations > 0) {
+    // [iterations, rays, columns]: per iteration 4 columns for the ray choice, then the jitter.
+    const torch::Tensor per_iteration = random_all.view({rays, iterations, columns}).permute({1, 0, 2});
+    const torch::Tensor random = per_iteration.narrow(2, 0, 4);
+    const torch::Tensor jitter =
+        columns > 4 ? per_iteration.narrow(2, 4, columns - 4).reshape({iterations * rays, columns - 4})
+                    : torch::Tensor();
     // Uniform half: keyframe, then pixel centre.
-    torch::Tensor kf = (random.narrow(0, 0, uniform).select(1, 0) * k_count).floor().clamp_max(k_count - 1);
-    torch::Tensor px = (random.narrow(0, 0, uniform).select(1, 1) * width).floor().clamp_max(width - 1);
-    torch::Tensor py = (random.narrow(0, 0, uniform).select(1, 2) * height).floor().clamp_max(height - 1);
+    const torch::Tensor drawn_uniform = random.narrow(1, 0, uniform);  // [iterations, uniform, 4]
+    torch::Tensor kf = (drawn_uniform.select(2, 0) * k_count).floor().clamp_max(k_count - 1);
+    torch::Tensor px = (drawn_uniform.select(2, 1) * width).floor().clamp_max(width - 1);
+    torch::Tensor py = (drawn_uniform.select(2, 2) * height).floor().clamp_max(height - 1);
     if (certain > 0) {
       // Certainty half: a depth cell by inverse-CDF sampling of 1 / variance, then a pixel inside it.
-      const torch::Tensor r = random.narrow(0, uniform, certain);
+      const torch::Tensor r = random.narrow(1, uniform, certain);  // [iterations, certain, 4]
       const torch::Tensor cell =
-          torch::searchsorted(cdf, r.select(1, 0).contiguous()).clamp_max(k_count * h * w - 1);
+          torch::searchsorted(cdf, r.select(2, 0).contiguous()).clamp_max(k_count * h * w - 1);
       const torch::Tensor ck = cell.div(h * w, "floor");
       const torch::Tensor rest = cell - ck * h * w;
       const torch::Tensor cy = rest.div(w, "floor").to(torch::kFloat32),
                           cx = (rest - rest.div(w, "floor") * w).to(torch::kFloat32);
       const torch::Tensor x =
-          ((cx + r.select(1, 1)) * (static_cast<double>(width) / w)).floor().clamp(0, width - 1);
+          ((cx + r.select(2, 1)) * (static_cast<double>(width) / w)).floor().clamp(0, width - 1);
       const torch::Tensor y =
-          ((cy + r.select(1, 2)) * (static_cast<double>(height) / h)).floor().clamp(0, height - 1);
-      kf = torch::cat({kf, ck.to(torch::kFloat32)});
-      px = torch::cat({px, x});
-      py = torch::cat({py, y});
+          ((cy + r.select(2, 2)) * (static_cast<double>(height) / h)).floor().clamp(0, height - 1);
+      kf = torch::cat({kf, ck.to(torch::kFloat32)}, 1);
+      px = torch::cat({px, x}, 1);
+      py = torch::cat({py, y}, 1);
     }
+    kf = kf.reshape({-1});
+    px = px.reshape({-1});
+    py = py.reshape({-1});
     const torch::Tensor kl = kf.to(torch::kInt64), xl = px.to(torch::kInt64), yl = py.to(torch::kInt64);
     const torch::Tensor pixel_index = (kl * height + yl) * width + xl;
-    const torch::Tensor colour = stacked_.images.reshape({-1, 3}).index_select(0, pixel_index);
+    all_colour = stacked_.images.reshape({-1, 3}).index_select(0, pixel_index);
     // Depth grid coordinates of the pixel centre (pixel centres at integers on both grids).
     const torch::Tensor gx = (px + 0.5) * (static_cast<double>(w) / width) - 0.5;
     const torch::Tensor gy = (py + 0.5) * (static_cast<double>(h) / height) - 0.5;
-    const torch::Tensor depth = BilinearOverValid(stacked_.depths, kl, gx, gy);
+    all_depth = BilinearOverValid(stacked_.depths, kl, gx, gy);
     const torch::Tensor nearest = (kl * h + gy.round().clamp(0, h - 1).to(torch::kInt64)) * w +
                                   gx.round().clamp(0, w - 1).to(torch::kInt64);
-    torch::Tensor variance = stacked_.variances.reshape({-1}).index_select(0, nearest);
-    variance = torch::where(torch::isfinite(variance), variance, torch::ones_like(variance));
+    const torch::Tensor variance = stacked_.variances.reshape({-1}).index_select(0, nearest);
+    all_variance = torch::where(torch::isfinite(variance), variance, torch::ones_like(variance));
 
     // Rays in the world: direction with camera-z 1, so z along the ray is the depth-map quantity.
     const torch::Tensor camera_dir =
-        torch::stack({(px - k.cx) / k.fx, (py - k.cy) / k.fy, torch::ones_like(px)}, 1);  // [R, 3]
-    const torch::Tensor rotation = stacked_.rotations.index_select(0, kl);                // [R, 3, 3]
-    const torch::Tensor direction = (rotation * camera_dir.unsqueeze(1)).sum(-1);         // [R, 3]
+        torch::stack({(px - k.cx) / k.fx, (py - k.cy) / k.fy, torch::ones_like(px)}, 1);  // [n, 3]
+    const torch::Tensor rotation = stacked_.rotations.index_select(0, kl);                // [n, 3, 3]
+    const torch::Tensor direction = (rotation * camera_dir.unsqueeze(1)).sum(-1);         // [n, 3]
     const torch::Tensor origin = stacked_.translations.index_select(0, kl);
-
-    ASSIGN_OR_RETURN(torch::Tensor z, SampleDepthsAlongRaysWithJitter(sampling, depth, jitter));
-    const torch::Tensor points =
-        (origin.unsqueeze(1) + direction.unsqueeze(1) * z.unsqueeze(-1)).reshape({-1, 3});
-    // Eq. (13) needs the SDF gradient (rendered normals) only when some keyframe has a normal prior.
-    const bool with_normals = stacked_.has_normals && options_.losses.normal_weight > 0.0;
-    if (field_->FusedKernelsApply(points)) ++stats_.fused_field_iterations;
-    ASSIGN_OR_RETURN(FieldSamples field, field_->Query(points, /*need_gradient=*/with_normals));
-    const torch::Tensor sdf = field.sdf.view({rays, samples});
-    torch::Tensor prior_normal;
+    ASSIGN_OR_RETURN(all_z, SampleDepthsAlongRaysWithJitter(sampling, all_depth, jitter));
+    all_points = origin.unsqueeze(1) + direction.unsqueeze(1) * all_z.unsqueeze(-1);  // [n, S, 3]
     if (with_normals) {
       // The camera-frame prior turned into the world with the keyframe's current rotation.
       const torch::Tensor camera_normal =
-          stacked_.normals.index_select(0, pixel_index).to(torch::kFloat32) / 127.0f;  // [R, 3]
-      prior_normal = (rotation * camera_normal.unsqueeze(1)).sum(-1);
+          stacked_.normals.index_select(0, pixel_index).to(torch::kFloat32) / 127.0f;  // [n, 3]
+      all_prior_normal = (rotation * camera_normal.unsqueeze(1)).sum(-1);
     }
+  }
+
+  MapIterationSummary summary;
+  std::vector<torch::Tensor> totals;
+  torch::Tensor last_terms;
+  for (int it = 0; it < iterations; ++it) {
+    const int64_t first = it * rays;
+    const torch::Tensor z = all_z.narrow(0, first, rays);
+    const torch::Tensor points = all_points.narrow(0, first, rays).reshape({-1, 3});
+    const torch::Tensor colour = all_colour.narrow(0, first, rays);
+    const torch::Tensor depth = all_depth.narrow(0, first, rays);
+    const torch::Tensor variance = all_variance.narrow(0, first, rays);
+    // Eq. (13) needs the SDF gradient (rendered normals) only when some keyframe has a normal prior.
+    const torch::Tensor prior_normal =
+        with_normals ? all_prior_normal.narrow(0, first, rays) : torch::Tensor();
+    if (field_->FusedKernelsApply(points)) ++stats_.fused_field_iterations;
+    ASSIGN_OR_RETURN(FieldSamples field, field_->Query(points, /*need_gradient=*/with_normals));
+    const torch::Tensor sdf = field.sdf.view({rays, samples});
     FusedRenderingLossInputs fused;
     fused.z = z;
     fused.sdf = sdf;

@@ -3,7 +3,9 @@
 // depths, query the field with SDF gradients (normals), render, the five losses, backward, Adam step (the
 // mapper's FlatAdam, or torch::optim::Adam with --torch-adam, to compare).
 // Prints machine-readable `key value` lines; the timings are means over --iterations after --warmup.
-// forward_ms splits into query_ms (the field with its SDF gradient) and render_loss_ms. With
+// With --pipelined nothing synchronises inside the timed loop (the mapper's way) and only iteration_ms is
+// measured, from the first timed iteration's start to the device finishing the last. forward_ms splits
+// into query_ms (the field with its SDF gradient) and render_loss_ms. With
 // --profile-iterations N (builds with the pipeline library), N more iterations run under the operator
 // profiler and its tables follow (tools/bench/profile_print.h).
 #include <torch/cuda.h>
@@ -77,6 +79,10 @@ int main(int argc, char** argv) {
   app.add_flag("--tensor-losses", tensor_losses,
                "on CUDA, render and compute the losses through autograd instead of the fused kernels "
                "(VolumeRenderingOptions::cuda_kernels, default on)");
+  bool pipelined = false;
+  app.add_flag("--pipelined", pipelined,
+               "no device synchronisation inside the timed loop (as the mapper runs its iterations): only "
+               "iteration_ms is measured, over the whole loop; the loss is read once at the end");
   bool torch_adam = false;
   app.add_flag("--torch-adam", torch_adam,
                "step with torch::optim::Adam (one set of kernels per parameter tensor) instead of FlatAdam");
@@ -135,7 +141,17 @@ int main(int argc, char** argv) {
 
   double forward_ms = 0.0, query_ms = 0.0, backward_ms = 0.0, step_ms = 0.0, total_ms = 0.0;
   double last_loss = 0.0;
+  torch::Tensor last_total;
+  std::optional<Timer> loop_timer;
   for (int it = 0; it < warmup + iterations + profile_iterations; ++it) {
+    if (it == warmup) {
+      Sync(device);
+      loop_timer.emplace();
+    }
+    if (pipelined && it == warmup + iterations) {
+      Sync(device);
+      total_ms = loop_timer->ElapsedMilliseconds();
+    }
 #ifdef HISLAM_BENCH_PROFILE
     if (profile_iterations > 0 && it == warmup + iterations) {
       if (absl::Status s = StartOperatorProfile(device.is_cuda()); !s.ok()) {
@@ -144,12 +160,12 @@ int main(int argc, char** argv) {
       }
     }
 #endif
-    Sync(device);
+    if (!pipelined) Sync(device);
     Timer timer;
     const torch::Tensor z = OrDie(SampleDepthsAlongRays(sample_options, target_depth));
     const torch::Tensor points = (origin + direction * z.unsqueeze(-1)).reshape({-1, 3});
     const FieldSamples field_samples = OrDie(field->Query(points, /*need_gradient=*/true));
-    Sync(device);
+    if (!pipelined) Sync(device);
     const double t_query = timer.ElapsedMilliseconds();
     FusedRenderingLossInputs fused;
     fused.z = z;
@@ -176,7 +192,7 @@ int main(int argc, char** argv) {
       in.sample_sdf = fused.sdf;
       losses = OrDie(ComputeMappingLosses(loss_options, in));
     }
-    Sync(device);
+    if (!pipelined) Sync(device);
     const double t_forward = timer.ElapsedMilliseconds();
     if (adam != nullptr) {
       adam->zero_grad();
@@ -184,23 +200,31 @@ int main(int argc, char** argv) {
       flat_adam->ZeroGrad();
     }
     losses.total.backward();
-    Sync(device);
+    if (!pipelined) Sync(device);
     const double t_backward = timer.ElapsedMilliseconds();
     if (adam != nullptr) {
       adam->step();
     } else {
       flat_adam->Step();
     }
-    Sync(device);
+    if (!pipelined) Sync(device);
     const double t_total = timer.ElapsedMilliseconds();
-    if (it >= warmup && it < warmup + iterations) {
+    if (!pipelined && it >= warmup && it < warmup + iterations) {
       forward_ms += t_forward;
       query_ms += t_query;
       backward_ms += t_backward - t_forward;
       step_ms += t_total - t_backward;
       total_ms += t_total;
     }
-    last_loss = losses.total.item<double>();
+    if (!pipelined) last_loss = losses.total.item<double>();
+    last_total = losses.total.detach();
+  }
+  if (pipelined) {
+    if (profile_iterations == 0) {
+      Sync(device);
+      total_ms = loop_timer->ElapsedMilliseconds();
+    }
+    last_loss = last_total.item<double>();
   }
 #ifdef HISLAM_BENCH_PROFILE
   std::vector<ProfiledEvent> profile_events;
@@ -229,12 +253,18 @@ int main(int argc, char** argv) {
   std::printf("points %lld\n", static_cast<long long>(rays * samples));
   std::printf("parameters %lld\n", static_cast<long long>(parameters));
   std::printf("iterations %d\n", iterations);
-  std::printf("forward_ms %.3f\n", forward_ms / iterations);
-  std::printf("query_ms %.3f\n", query_ms / iterations);
-  std::printf("render_loss_ms %.3f\n", (forward_ms - query_ms) / iterations);
-  std::printf("backward_ms %.3f\n", backward_ms / iterations);
-  std::printf("adam_step_ms %.3f\n", step_ms / iterations);
+  std::printf("pipelined %d\n", pipelined ? 1 : 0);
+  if (!pipelined) std::printf("forward_ms %.3f\n", forward_ms / iterations);
+  if (!pipelined) {
+    std::printf("query_ms %.3f\n", query_ms / iterations);
+    std::printf("render_loss_ms %.3f\n", (forward_ms - query_ms) / iterations);
+  }
+  if (!pipelined) {
+    std::printf("backward_ms %.3f\n", backward_ms / iterations);
+    std::printf("adam_step_ms %.3f\n", step_ms / iterations);
+  }
   std::printf("iteration_ms %.3f\n", total_ms / iterations);
+  std::printf("ms_per_10_iterations %.2f\n", 10.0 * total_ms / iterations);
   std::printf("last_loss %.6g\n", last_loss);
 #ifdef HISLAM_BENCH_PROFILE
   if (profile_iterations > 0)
