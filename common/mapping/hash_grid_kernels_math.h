@@ -35,6 +35,17 @@ HISLAM_GRID_HOST_DEVICE inline void AddTo(float* target, float value) {
 #endif
 }
 
+// target[0] += a, target[1] += b (target 8-byte aligned): one vector atomic on sm_90 and later, where a
+// scatter of two-feature rows would otherwise issue twice the atomics.
+HISLAM_GRID_HOST_DEVICE inline void AddPairTo(float* target, float a, float b) {
+#if defined(__CUDA_ARCH__) && __CUDA_ARCH__ >= 900
+  atomicAdd(reinterpret_cast<float2*>(target), make_float2(a, b));
+#else
+  AddTo(target, a);
+  AddTo(target + 1, b);
+#endif
+}
+
 // The cell of point n on level l: its 8 corners' rows (within the level's table), weights, and the per-axis
 // factors (1 - t, t).
 struct Cell {
@@ -224,6 +235,11 @@ HISLAM_GRID_HOST_DEVICE inline void CombinedTableGradientOne(const Args& a, int6
       directional = v[0] * dw[0] + v[1] * dw[1] + v[2] * dw[2];
     }
     float* target = GradientRow(a, item.l, cell.row[c]);
+    if (a.features == 2) {  // the paper's two features per level
+      AddPairTo(target, cell.weight[c] * g[0] + (tangent != nullptr ? directional * tangent[0] : 0.0f),
+                cell.weight[c] * g[1] + (tangent != nullptr ? directional * tangent[1] : 0.0f));
+      continue;
+    }
     for (int f = 0; f < a.features; ++f) {
       const float value = cell.weight[c] * g[f] + (tangent != nullptr ? directional * tangent[f] : 0.0f);
       AddTo(target + f, value);

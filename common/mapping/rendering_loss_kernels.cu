@@ -9,7 +9,8 @@ namespace hislam {
 namespace rendering_loss_kernels {
 namespace {
 
-constexpr int kThreads = 64;
+// Small blocks: a mapping batch is only 2048 rays (threads), and 64-thread blocks left most SMs idle.
+constexpr int kThreads = 16;
 
 template <Pass kPass>
 __global__ void RayKernel(Args a) {
