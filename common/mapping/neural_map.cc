@@ -450,28 +450,32 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
   const torch::Tensor random_all = iterations > 0 ? torch::cat(draws, 1).to(device_) : torch::Tensor();
   const int64_t columns = iterations > 0 ? random_all.size(1) / iterations : 0;
 
-  // Every iteration's rays at once: they depend on the random numbers and the keyframes only, not on the
-  // field, so the ray choice, the targets and the sample points (some sixty small ops) run once per call
-  // for all iterations instead of once per iteration. Rows are iteration-major ([iterations * rays]), the
-  // numbers the same as one iteration at a time.
+  // The rays of kBatchIterations iterations at once: they depend on the random numbers and the keyframes
+  // only, not on the field, so the ray choice, the targets and the sample points (some sixty small ops) run
+  // once per batch instead of once per iteration. Rows are iteration-major ([count * rays]), the numbers the
+  // same as one iteration at a time. Batches are bounded so that a long call (the final iterations) does
+  // not hold every iteration's sample points at once (about 1 MB per iteration).
+  constexpr int kBatchIterations = 10;
   const int64_t uniform = rays - certain;
   const bool with_normals = stacked_.has_normals && options_.losses.normal_weight > 0.0;
   torch::Tensor all_z, all_points, all_colour, all_depth, all_variance, all_prior_normal;
-  if (iterations > 0) {
-    // [iterations, rays, columns]: per iteration 4 columns for the ray choice, then the jitter.
-    const torch::Tensor per_iteration = random_all.view({rays, iterations, columns}).permute({1, 0, 2});
+  auto pick_rays = [&](int first_iteration, int count) -> absl::Status {
+    // [count, rays, columns]: per iteration 4 columns for the ray choice, then the jitter.
+    const torch::Tensor per_iteration = random_all.narrow(1, first_iteration * columns, count * columns)
+                                            .reshape({rays, count, columns})
+                                            .permute({1, 0, 2});
     const torch::Tensor random = per_iteration.narrow(2, 0, 4);
     const torch::Tensor jitter =
-        columns > 4 ? per_iteration.narrow(2, 4, columns - 4).reshape({iterations * rays, columns - 4})
+        columns > 4 ? per_iteration.narrow(2, 4, columns - 4).reshape({count * rays, columns - 4})
                     : torch::Tensor();
     // Uniform half: keyframe, then pixel centre.
-    const torch::Tensor drawn_uniform = random.narrow(1, 0, uniform);  // [iterations, uniform, 4]
+    const torch::Tensor drawn_uniform = random.narrow(1, 0, uniform);  // [count, uniform, 4]
     torch::Tensor kf = (drawn_uniform.select(2, 0) * k_count).floor().clamp_max(k_count - 1);
     torch::Tensor px = (drawn_uniform.select(2, 1) * width).floor().clamp_max(width - 1);
     torch::Tensor py = (drawn_uniform.select(2, 2) * height).floor().clamp_max(height - 1);
     if (certain > 0) {
       // Certainty half: a depth cell by inverse-CDF sampling of 1 / variance, then a pixel inside it.
-      const torch::Tensor r = random.narrow(1, uniform, certain);  // [iterations, certain, 4]
+      const torch::Tensor r = random.narrow(1, uniform, certain);  // [count, certain, 4]
       const torch::Tensor cell =
           torch::searchsorted(cdf, r.select(2, 0).contiguous()).clamp_max(k_count * h * w - 1);
       const torch::Tensor ck = cell.div(h * w, "floor");
@@ -515,13 +519,16 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
           stacked_.normals.index_select(0, pixel_index).to(torch::kFloat32) / 127.0f;  // [n, 3]
       all_prior_normal = (rotation * camera_normal.unsqueeze(1)).sum(-1);
     }
-  }
+    return absl::OkStatus();
+  };
 
   MapIterationSummary summary;
   std::vector<torch::Tensor> totals;
   torch::Tensor last_terms;
   for (int it = 0; it < iterations; ++it) {
-    const int64_t first = it * rays;
+    if (it % kBatchIterations == 0)
+      RETURN_IF_ERROR(pick_rays(it, std::min(kBatchIterations, iterations - it)));
+    const int64_t first = (it % kBatchIterations) * rays;
     const torch::Tensor z = all_z.narrow(0, first, rays);
     const torch::Tensor points = all_points.narrow(0, first, rays).reshape({-1, 3});
     const torch::Tensor colour = all_colour.narrow(0, first, rays);
