@@ -1,5 +1,6 @@
 #include "common/mapping/field_kernels.h"
 
+#include <c10/core/GradMode.h>
 #include <c10/util/Exception.h>
 #include <torch/autograd.h>
 
@@ -170,6 +171,8 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
   }
 
   static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    TORCH_CHECK(!c10::GradMode::is_enabled(),
+                "FusedFieldQuery: its backward is not differentiable (create_graph)");
     const variable_list saved = ctx->get_saved_variables();
     const Config config = Config::Load(ctx);
     const torch::Tensor& unit_points = saved[0];

@@ -247,6 +247,8 @@ void RunHashGridPass(hash_grid_kernels::Pass pass, const std::vector<int64_t>& r
                                   t->device() == unit_points.device()),
                 "RunHashGridPass: contiguous float32 tensors on the points' device");
   }
+  TORCH_CHECK(!io.tangent_weights.defined() || io.grad_of_grad_points.defined(),
+              "RunHashGridPass: tangent_weights need grad_of_grad_points");
   args.features_out = MutableData(io.features_out);
   args.grad_features = ConstData(io.grad_features);
   args.grad_table = MutableData(io.grad_table);

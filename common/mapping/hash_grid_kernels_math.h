@@ -226,7 +226,7 @@ HISLAM_GRID_HOST_DEVICE inline void CombinedTableGradientOne(const Args& a, int6
   const Cell& cell = item.cell;
   const float* g = a.grad_features + item.slot;
   const float* tangent = a.tangent_weights != nullptr ? a.tangent_weights + item.slot : nullptr;
-  const float* v = a.grad_of_grad_points + 3 * item.n;
+  const float* v = tangent != nullptr ? a.grad_of_grad_points + 3 * item.n : nullptr;
   for (int c = 0; c < 8; ++c) {
     float directional = 0.0f;
     if (tangent != nullptr) {

@@ -133,6 +133,8 @@ bool MakeFusedParameters(const NeuralField& field, const torch::Tensor& x, Fused
   const NeuralFieldOptions& options = field.options();
   if (!x.defined() || x.requires_grad()) return false;
   if (x.is_cuda() ? !options.cuda_kernels : !options.fused_arithmetic_on_cpu) return false;
+  // The fused query runs the hash grid's kernels too: hash_grid.cuda_kernels off means the tensor code.
+  if (x.is_cuda() && !options.hash_grid.cuda_kernels) return false;
   const auto& sdf_layers = field.sdf_network()->layers();
   const auto& colour_layers = field.colour_network()->layers();
   if (sdf_layers.size() != 3 || colour_layers.size() != 3) return false;

@@ -41,8 +41,8 @@ struct NeuralFieldOptions {
   // CUDA builds on a CUDA device: the whole query (encoding, both networks, the SDF gradient) and its
   // backward, including the double backward of the normal loss, as fused kernels (field_kernels.h) instead
   // of some four hundred autograd ops per mapping iteration. Used where the networks have the paper's shape
-  // (two hidden layers of 32 units) and the points do not require a gradient; the tensor code (the CPU path
-  // and the reference) runs otherwise, or everywhere with false. Default true.
+  // (two hidden layers of 32 units), the points do not require a gradient and hash_grid.cuda_kernels is on;
+  // the tensor code (the CPU path and the reference) runs otherwise, or everywhere with false. Default true.
   bool cuda_kernels = true;
   // Tests only: run the fused kernels' arithmetic through host loops on CPU tensors. Default false.
   bool fused_arithmetic_on_cpu = false;

@@ -544,7 +544,7 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
     fused.z = z;
     fused.sdf = sdf;
     fused.rgb = field.rgb.view({rays, samples, 3});
-    if (with_normals) fused.gradient = field.gradient.view({rays, samples, 3});
+    if (with_normals) fused.gradient = field.gradient.reshape({rays, samples, 3});
     fused.target_colour = colour;
     fused.target_depth = depth;
     fused.depth_variance = variance;

@@ -1,5 +1,6 @@
 #include "common/mapping/rendering_loss_kernels.h"
 
+#include <c10/core/GradMode.h>
 #include <c10/util/Exception.h>
 #include <torch/autograd.h>
 
@@ -66,8 +67,9 @@ class RenderingLossFunction : public torch::autograd::Function<RenderingLossFunc
     const torch::Tensor sums = torch::zeros({kernels::kSums}, floats);
     a.sums = sums.data_ptr<float>();
     RunPass(kernels::Pass::kCount, a, sdf);
-    const torch::Tensor total = torch::empty({}, floats);
-    const torch::Tensor terms = torch::empty({kernels::kTerms}, floats);
+    // Zeros: ray 0's thread writes them, and a batch without rays has none (its losses are 0).
+    const torch::Tensor total = torch::zeros({}, floats);
+    const torch::Tensor terms = torch::zeros({kernels::kTerms}, floats);
     const torch::Tensor grad_sdf = torch::empty_like(sdf);
     const torch::Tensor grad_rgb = torch::empty_like(rgb);
     const bool normals = a.gradient != nullptr && a.prior_normal != nullptr;
@@ -86,6 +88,8 @@ class RenderingLossFunction : public torch::autograd::Function<RenderingLossFunc
   }
 
   static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    TORCH_CHECK(!c10::GradMode::is_enabled(),
+                "FusedRenderAndComputeLosses: its backward is not differentiable (create_graph)");
     const variable_list saved = ctx->get_saved_variables();
     variable_list out(9);
     if (grads[0].defined()) {

@@ -35,11 +35,14 @@ class FieldKernelsTest : public MappingDeviceTest {
     AxisAlignedBox box;
     box.min = Eigen::Vector3d(-0.6, -0.5, -0.4);
     box.max = Eigen::Vector3d(0.6, 0.5, 0.4);
+    // The reference is the tensor code throughout, also its hash grid on CUDA.
     options.cuda_kernels = false;
     options.fused_arithmetic_on_cpu = false;
+    options.hash_grid.cuda_kernels = false;
     auto reference = NeuralField::Create(options, box, device());
     options.cuda_kernels = true;
     options.fused_arithmetic_on_cpu = true;
+    options.hash_grid.cuda_kernels = true;
     auto fused = NeuralField::Create(options, box, device());
     ASSERT_TRUE(reference.ok() && fused.ok());
     reference_ = *reference;
@@ -150,6 +153,32 @@ TEST_P(FieldKernelsTest, QueryWithoutGradientAndChunkedQueriesMatch) {
   auto want_rgb = reference_->QueryColour(points), got_rgb = fused_->QueryColour(points);
   ASSERT_TRUE(want_rgb.ok() && got_rgb.ok());
   EXPECT_LT(RelativeError(*got_rgb, *want_rgb), 1e-5);
+}
+
+TEST_P(FieldKernelsTest, MatchWithoutTheSdfGradientAndWithUnusedOutputs) {
+  // The mapper without normal priors: no SDF gradient, a loss on the SDF and the colour only (the feature's
+  // and the gradient's incoming gradients are undefined).
+  MakeFields(SmallOptions());
+  if (IsSkipped()) return;
+  const torch::Tensor points = Points(250);
+  const torch::Tensor weights = torch::randn({250, 4}, Floats());
+  std::map<std::string, torch::Tensor> want, got;
+  for (const auto* field : {&reference_, &fused_}) {
+    auto samples = (*field)->Query(points, /*need_gradient=*/false);
+    ASSERT_TRUE(samples.ok()) << samples.status();
+    EXPECT_FALSE(samples->gradient.defined());
+    const torch::Tensor loss =
+        (samples->sdf * weights.select(1, 0)).sum() + (samples->rgb * weights.narrow(1, 1, 3)).sum();
+    (*field)->zero_grad();
+    loss.backward();
+    for (const auto& item : (*field)->named_parameters()) {
+      (field == &reference_ ? want : got)[item.key()] = item.value().grad();
+    }
+  }
+  for (const auto& [name, reference_gradient] : want) {
+    ASSERT_TRUE(reference_gradient.defined()) << name;
+    EXPECT_LT(RelativeError(got.at(name), reference_gradient), 2e-4) << name;
+  }
 }
 
 TEST_P(FieldKernelsTest, OtherShapesAndPointsThatRequireGradientsUseTheTensorCode) {

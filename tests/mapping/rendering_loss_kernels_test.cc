@@ -157,6 +157,22 @@ TEST_P(RenderingLossKernelsTest, ANonFiniteSampleMakesTheTotalNonFinite) {
   EXPECT_FALSE(std::isfinite(losses->total.item<double>()));
 }
 
+TEST_P(RenderingLossKernelsTest, ABatchWithoutRaysHasZeroLosses) {
+  FusedRenderingLossInputs in;
+  in.z = torch::zeros({0, 43}, Floats());
+  in.sdf = torch::zeros({0, 43}, Floats());
+  in.rgb = torch::zeros({0, 43, 3}, Floats());
+  in.target_colour = torch::zeros({0, 3}, Floats());
+  in.target_depth = torch::zeros({0}, Floats());
+  VolumeRenderingOptions rendering;
+  rendering.fused_arithmetic_on_cpu = true;
+  auto losses = FusedRenderAndComputeLosses(rendering, MappingLossOptions(), in);
+  ASSERT_TRUE(losses.ok()) << losses.status();
+  EXPECT_EQ(losses->total.item<double>(), 0.0);
+  EXPECT_EQ(losses->colour.item<double>(), 0.0);
+  EXPECT_EQ(losses->free_space.item<double>(), 0.0);
+}
+
 TEST_P(RenderingLossKernelsTest, RefusesWhatItDoesNotServe) {
   VolumeRenderingOptions rendering;
   rendering.fused_arithmetic_on_cpu = true;
