@@ -8,11 +8,7 @@
 
 #include "common/mapping/field_kernels_math.h"
 #include "common/mapping/hash_grid_kernels.h"
-
-#ifdef HISLAM_WITH_CUDA
-#include <c10/cuda/CUDAGuard.h>
-#include <c10/cuda/CUDAStream.h>
-#endif
+#include "common/mapping/kernel_launch.h"
 
 namespace hislam {
 namespace {
@@ -104,13 +100,10 @@ void HostLoop(const kernels::Args& a) {
 void RunFieldPass(kernels::Pass pass, const kernels::Args& args, const torch::Tensor& like) {
   if (like.is_cuda()) {
 #ifdef HISLAM_WITH_CUDA
-    const c10::cuda::CUDAGuard guard(like.device());
-    const std::string error = kernels::LaunchPass(
-        pass, args, static_cast<void*>(c10::cuda::getCurrentCUDAStream(like.device().index()).stream()));
-    TORCH_CHECK(error.empty(), "FusedFieldQuery: ", error);
-    return;
+    return LaunchOnCurrentStream(like, "FusedFieldQuery",
+                                 [&](void* stream) { return kernels::LaunchPass(pass, args, stream); });
 #else
-    TORCH_CHECK(false, "FusedFieldQuery: this build has no CUDA kernels (HISLAM_WITH_CUDA off)");
+    return LaunchOnCurrentStream(like, "FusedFieldQuery", nullptr);  // fails: no kernels in this build
 #endif
   }
   if (pass == kernels::Pass::kForward) {
@@ -262,11 +255,7 @@ bool Float32On(const torch::Tensor& t, const torch::Device& device) {
 
 }  // namespace
 
-#ifdef HISLAM_WITH_CUDA
-bool FieldKernelsBuilt() { return true; }
-#else
-bool FieldKernelsBuilt() { return false; }
-#endif
+bool FieldKernelsBuilt() { return MappingKernelsBuilt(); }
 
 bool FusedFieldApplies(const FusedFieldParameters& p, const torch::Tensor& unit_points, bool cuda_kernels,
                        bool on_cpu) {

@@ -6,11 +6,7 @@
 #include <string>
 
 #include "common/mapping/hash_grid_kernels_math.h"
-
-#ifdef HISLAM_WITH_CUDA
-#include <c10/cuda/CUDAGuard.h>
-#include <c10/cuda/CUDAStream.h>
-#endif
+#include "common/mapping/kernel_launch.h"
 
 namespace hislam {
 namespace {
@@ -70,13 +66,10 @@ void HostLoop(const kernels::Args& args) {
 void Run(Pass pass, const kernels::Args& args, const torch::Tensor& like) {
   if (like.is_cuda()) {
 #ifdef HISLAM_WITH_CUDA
-    const c10::cuda::CUDAGuard guard(like.device());
-    const std::string error = kernels::LaunchPass(
-        pass, args, static_cast<void*>(c10::cuda::getCurrentCUDAStream(like.device().index()).stream()));
-    TORCH_CHECK(error.empty(), "FusedHashGridEncode: ", error);
-    return;
+    return LaunchOnCurrentStream(like, "FusedHashGridEncode",
+                                 [&](void* stream) { return kernels::LaunchPass(pass, args, stream); });
 #else
-    TORCH_CHECK(false, "FusedHashGridEncode: this build has no CUDA kernels (HISLAM_WITH_CUDA off)");
+    return LaunchOnCurrentStream(like, "FusedHashGridEncode", nullptr);  // fails: no kernels in this build
 #endif
   }
   switch (pass) {
@@ -211,11 +204,7 @@ variable_list TableGradientFunction::backward(AutogradContext* ctx, variable_lis
 
 }  // namespace
 
-#ifdef HISLAM_WITH_CUDA
-bool HashGridKernelsBuilt() { return true; }
-#else
-bool HashGridKernelsBuilt() { return false; }
-#endif
+bool HashGridKernelsBuilt() { return MappingKernelsBuilt(); }
 
 bool FusedHashGridApplies(const torch::Tensor& unit_points, const torch::Tensor& table,
                           const HashGridOptions& options) {

@@ -8,12 +8,8 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "common/mapping/kernel_launch.h"
 #include "common/mapping/rendering_loss_kernels_math.h"
-
-#ifdef HISLAM_WITH_CUDA
-#include <c10/cuda/CUDAGuard.h>
-#include <c10/cuda/CUDAStream.h>
-#endif
 
 namespace hislam {
 namespace {
@@ -28,13 +24,11 @@ const float* DataOrNull(const torch::Tensor& t) { return t.numel() > 0 ? t.data_
 void RunPass(kernels::Pass pass, const kernels::Args& args, const torch::Tensor& like) {
   if (like.is_cuda()) {
 #ifdef HISLAM_WITH_CUDA
-    const c10::cuda::CUDAGuard guard(like.device());
-    const std::string error = kernels::LaunchPass(
-        pass, args, static_cast<void*>(c10::cuda::getCurrentCUDAStream(like.device().index()).stream()));
-    TORCH_CHECK(error.empty(), "FusedRenderAndComputeLosses: ", error);
-    return;
+    return LaunchOnCurrentStream(like, "FusedRenderAndComputeLosses",
+                                 [&](void* stream) { return kernels::LaunchPass(pass, args, stream); });
 #else
-    TORCH_CHECK(false, "FusedRenderAndComputeLosses: this build has no CUDA kernels (HISLAM_WITH_CUDA off)");
+    return LaunchOnCurrentStream(like, "FusedRenderAndComputeLosses",
+                                 nullptr);  // fails: no kernels in this build
 #endif
   }
   for (int64_t r = 0; r < args.rays; ++r) kernels::RayOne(args, r, pass);
@@ -109,11 +103,7 @@ bool Float32(const torch::Tensor& t, const torch::Device& device, std::initializ
 
 }  // namespace
 
-#ifdef HISLAM_WITH_CUDA
-bool RenderingLossKernelsBuilt() { return true; }
-#else
-bool RenderingLossKernelsBuilt() { return false; }
-#endif
+bool RenderingLossKernelsBuilt() { return MappingKernelsBuilt(); }
 
 bool FusedRenderingLossApplies(const VolumeRenderingOptions& rendering, const FusedRenderingLossInputs& in) {
   if (!in.z.defined() || in.z.dim() != 2) return false;

@@ -8,6 +8,8 @@
 
 #include <string>
 
+#include "common/mapping/hash_grid.h"
+
 namespace hislam {
 namespace testing_util {
 
@@ -25,6 +27,14 @@ class MappingDeviceTest : public ::testing::TestWithParam<torch::DeviceType> {
     return torch::TensorOptions().dtype(torch::kFloat64).device(device());
   }
 };
+
+// The box [-0.5, 0.5]^3 of the field tests.
+inline AxisAlignedBox UnitBox() {
+  AxisAlignedBox box;
+  box.min = Eigen::Vector3d(-0.5, -0.5, -0.5);
+  box.max = Eigen::Vector3d(0.5, 0.5, 0.5);
+  return box;
+}
 
 inline std::string DeviceName(const ::testing::TestParamInfo<torch::DeviceType>& info) {
   return info.param == torch::kCUDA ? "Cuda" : "Cpu";

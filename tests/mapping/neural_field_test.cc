@@ -16,12 +16,7 @@ namespace {
 
 using testing_util::MappingDeviceTest;
 
-AxisAlignedBox UnitBox() {
-  AxisAlignedBox box;
-  box.min = Eigen::Vector3d(-0.5, -0.5, -0.5);
-  box.max = Eigen::Vector3d(0.5, 0.5, 0.5);
-  return box;
-}
+using testing_util::UnitBox;
 
 // A field small enough to train on two CPU cores in a few seconds.
 NeuralFieldOptions SmallFieldOptions() {
