@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include "common/camera/image_tensor.h"
 #include "common/eval/mesh_metrics.h"
@@ -186,6 +187,32 @@ TEST(NeuralMapTest, IsReproducibleForAGivenSeedOnTheCpu) {
   const torch::Tensor a = train(5), b = train(5), other = train(6);
   EXPECT_TRUE(torch::equal(a, b)) << "max difference " << (a - b).abs().max().item<float>();
   EXPECT_GT((a - other).abs().max().item<float>(), 1e-4);
+}
+
+TEST(NeuralMapTest, OneCallAndOneCallPerIterationGiveTheSameField) {
+  // Optimize picks the rays of up to ten iterations in one batch; the batching must not change what an
+  // iteration sees: 13 iterations in one call (batches of 10 and 3) and in 13 calls (batches of 1) give the
+  // same field on the CPU, where the arithmetic is deterministic.
+  torch::manual_seed(12);
+  const CameraCalibration c = SmallCamera();
+  const MapKeyframe first = PlaneKeyframe(0, c, 1.5);
+  const MapKeyframe second = PlaneKeyframe(1, c, 1.7, Se3d(So3d(), Eigen::Vector3d(0.1, 0.05, 0.0)));
+  auto train = [&](const std::vector<int>& calls) -> torch::Tensor {
+    auto map = NeuralMap::Create(SmallOptions(), c);
+    EXPECT_TRUE(map.ok()) << map.status();
+    EXPECT_TRUE((*map)->UpsertKeyframe(first).ok());
+    EXPECT_TRUE((*map)->UpsertKeyframe(second).ok());
+    for (const int iterations : calls) EXPECT_TRUE((*map)->Optimize(iterations).ok());
+    auto sdf = (*map)->field()->QuerySdf(torch::linspace(-0.5, 1.8, 1500).view({500, 3}));
+    EXPECT_TRUE(sdf.ok()) << sdf.status();
+    return *sdf;
+  };
+  const torch::Tensor one_call = train({13});
+  const torch::Tensor per_iteration = train(std::vector<int>(13, 1));
+  const torch::Tensor fewer = train({12});
+  EXPECT_TRUE(torch::equal(one_call, per_iteration))
+      << "max difference " << (one_call - per_iteration).abs().max().item<float>();
+  EXPECT_GT((one_call - fewer).abs().max().item<float>(), 0.0f) << "the check can fail";
 }
 
 TEST(NeuralMapTest, KeyframeReFedWithoutItsImageKeepsItsImageAndNormals) {
