@@ -142,8 +142,8 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
       a.gradient_out = gradient.data_ptr<float>();
       a.hash_gradient_weights = hash_weights.data_ptr<float>();
     } else {
-      gradient = torch::zeros({n, 3}, floats);
-      hash_weights = torch::zeros({0}, floats);
+      gradient = torch::empty({0, 3}, floats);
+      hash_weights = torch::empty({0}, floats);
     }
     a.sdf_out = sdf.data_ptr<float>();
     a.feature_out = feature.data_ptr<float>();
@@ -159,7 +159,6 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
     saved.insert(saved.end(), w.begin(), w.end());
     ctx->save_for_backward(saved);
     config.Save(ctx);
-    ctx->mark_non_differentiable({});
     return {sdf, feature, rgb, gradient};
   }
 

@@ -35,7 +35,7 @@ struct FusedFieldOutputs {
   torch::Tensor sdf;       // [N] (outside_sdf_m outside)
   torch::Tensor feature;   // [N, feature_dim]
   torch::Tensor rgb;       // [N, 3]
-  torch::Tensor gradient;  // [N, 3] world d sdf / d x (zero outside); zeros without need_gradient
+  torch::Tensor gradient;  // [N, 3] world d sdf / d x (zero outside); empty [0, 3] without need_gradient
 };
 
 // Whether this build has the CUDA kernels.

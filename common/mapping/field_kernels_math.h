@@ -28,6 +28,15 @@
 #else
 #define HISLAM_FIELD_HOST_DEVICE
 #endif
+// Loop unrolling for the device compiler (the host compiler does not know the pragma). See the comment above
+// HiddenLayer for which loops are unrolled.
+#if defined(__CUDA_ARCH__)
+#define HISLAM_FIELD_UNROLL _Pragma("unroll")
+#define HISLAM_FIELD_NO_UNROLL _Pragma("unroll 1")
+#else
+#define HISLAM_FIELD_UNROLL
+#define HISLAM_FIELD_NO_UNROLL
+#endif
 
 namespace hislam {
 namespace field_kernels {
@@ -97,44 +106,39 @@ HISLAM_FIELD_HOST_DEVICE inline float SdfInput(const Args& a, int64_t n, const f
 // The layers below keep their output vector in registers (fully unrolled over it) and walk the input one
 // entry at a time (a loop that is not unrolled: unrolling both ways lets the compiler hoist a thousand
 // weight loads and spill). The input is read from a per-thread array, a few dozen local-memory reads.
-#if defined(__CUDA_ARCH__)
-#define HISLAM_FIELD_NO_UNROLL _Pragma("unroll 1")
-#else
-#define HISLAM_FIELD_NO_UNROLL
-#endif
 
 // y = W x + b for the kHidden x kHidden layer.
 HISLAM_FIELD_HOST_DEVICE inline void HiddenLayer(const float* w, const float* b, const float* x, float* y) {
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) y[j] = b != nullptr ? b[j] : 0.0f;
   HISLAM_FIELD_NO_UNROLL
   for (int i = 0; i < kHidden; ++i) {
     const float xi = x[i];
-#pragma unroll
+    HISLAM_FIELD_UNROLL
     for (int j = 0; j < kHidden; ++j) y[j] += w[j * kHidden + i] * xi;
   }
 }
 
 // x_bar = W^T y_bar for the kHidden x kHidden layer.
 HISLAM_FIELD_HOST_DEVICE inline void HiddenLayerTransposed(const float* w, const float* y_bar, float* x_bar) {
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int i = 0; i < kHidden; ++i) x_bar[i] = 0.0f;
   HISLAM_FIELD_NO_UNROLL
   for (int j = 0; j < kHidden; ++j) {
     const float yj = y_bar[j];
-#pragma unroll
+    HISLAM_FIELD_UNROLL
     for (int i = 0; i < kHidden; ++i) x_bar[i] += w[j * kHidden + i] * yj;
   }
 }
 
 // o = W3 h + b3 for an output layer of `out` <= kMaxSdfOutput units (entries beyond `out` are 0).
 HISLAM_FIELD_HOST_DEVICE inline void OutputLayer(const Mlp& m, const float* h, float* o) {
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kMaxSdfOutput; ++j) o[j] = j < m.output_dim ? m.bias[2][j] : 0.0f;
   HISLAM_FIELD_NO_UNROLL
   for (int i = 0; i < kHidden; ++i) {
     const float hi = h[i];
-#pragma unroll
+    HISLAM_FIELD_UNROLL
     for (int j = 0; j < kMaxSdfOutput; ++j) {
       if (j < m.output_dim) o[j] += m.weight[2][j * kHidden + i] * hi;
     }
@@ -143,12 +147,12 @@ HISLAM_FIELD_HOST_DEVICE inline void OutputLayer(const Mlp& m, const float* h, f
 
 // h_bar = W3^T o_bar.
 HISLAM_FIELD_HOST_DEVICE inline void OutputLayerTransposed(const Mlp& m, const float* o_bar, float* h_bar) {
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int i = 0; i < kHidden; ++i) h_bar[i] = 0.0f;
   HISLAM_FIELD_NO_UNROLL
   for (int j = 0; j < m.output_dim; ++j) {
     const float oj = o_bar[j];
-#pragma unroll
+    HISLAM_FIELD_UNROLL
     for (int i = 0; i < kHidden; ++i) h_bar[i] += m.weight[2][j * kHidden + i] * oj;
   }
 }
@@ -160,20 +164,20 @@ struct SdfForward {
 
 HISLAM_FIELD_HOST_DEVICE inline void RunSdf(const Args& a, int64_t n, const float v[3], SdfForward* f) {
   const Mlp& s = a.sdf;
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) f->a1[j] = s.bias[0][j];
   for (int i = 0; i < s.input_dim; ++i) {
     float slope;
     int axis;
     const float z = SdfInput(a, n, v, i, &slope, &axis);
-#pragma unroll
+    HISLAM_FIELD_UNROLL
     for (int j = 0; j < kHidden; ++j) f->a1[j] += s.weight[0][j * s.input_dim + i] * z;
   }
   float h[kHidden];
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) h[j] = Activate(s, f->a1[j]);
   HiddenLayer(s.weight[1], s.bias[1], h, f->a2);
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) h[j] = Activate(s, f->a2[j]);
   OutputLayer(s, h, f->o);
 }
@@ -187,32 +191,32 @@ HISLAM_FIELD_HOST_DEVICE inline void RunColour(const Args& a, const float v[3], 
                                                ColourForward* f) {
   const Mlp& c = a.colour;
   const int e = a.encoding_dim;
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) f->c1[j] = c.bias[0][j];
   for (int i = 0; i < e; ++i) {
     float slope;
     int axis;
     const float x = EncodingChannel(a, v, i, &slope, &axis);
-#pragma unroll
+    HISLAM_FIELD_UNROLL
     for (int j = 0; j < kHidden; ++j) f->c1[j] += c.weight[0][j * c.input_dim + i] * x;
   }
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
     if (m < a.feature_dim) {
-#pragma unroll
+      HISLAM_FIELD_UNROLL
       for (int j = 0; j < kHidden; ++j) f->c1[j] += c.weight[0][j * c.input_dim + e + m] * o[1 + m];
     }
   }
   float k[kHidden];
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) k[j] = Activate(c, f->c1[j]);
   HiddenLayer(c.weight[1], c.bias[1], k, f->c2);
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) k[j] = Activate(c, f->c2[j]);
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < 3; ++j) {
     float s = c.bias[2][j];
-#pragma unroll
+    HISLAM_FIELD_UNROLL
     for (int i = 0; i < kHidden; ++i) s += c.weight[2][j * kHidden + i] * k[i];
     f->rgb[j] = 1.0f / (1.0f + expf(-s));
   }
@@ -229,7 +233,7 @@ HISLAM_FIELD_HOST_DEVICE inline void ForwardOne(const Args& a, int64_t n) {
   SdfForward f;
   RunSdf(a, n, v, &f);
   a.sdf_out[n] = inside ? f.o[0] : a.outside_sdf;
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
     if (m < a.feature_dim) a.feature_out[n * a.feature_dim + m] = f.o[1 + m];
   }
@@ -246,16 +250,16 @@ HISLAM_FIELD_HOST_DEVICE inline void ForwardOne(const Args& a, int64_t n) {
   }
   const Mlp& s = a.sdf;
   float d2[kHidden], d1[kHidden];
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) d2[j] = ActivationSlope(s, f.a2[j]) * s.weight[2][j];
   HiddenLayerTransposed(s.weight[1], d2, d1);
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) d1[j] *= ActivationSlope(s, f.a1[j]);
   // e = W1^T d1 channel by channel: the encoding's part goes into the gradient, the hash part is written.
   float g[3] = {0.0f, 0.0f, 0.0f};
   for (int i = 0; i < s.input_dim; ++i) {
     float e = 0.0f;
-#pragma unroll
+    HISLAM_FIELD_UNROLL
     for (int j = 0; j < kHidden; ++j) e += s.weight[0][j * s.input_dim + i] * d1[j];
     if (i < a.encoding_dim) {
       float slope;
@@ -294,7 +298,7 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
     float logit_bar[3];
     for (int j = 0; j < 3; ++j) logit_bar[j] = a.grad_rgb[3 * n + j] * cf.rgb[j] * (1.0f - cf.rgb[j]);
     float c2_bar[kHidden], c1_bar[kHidden];
-#pragma unroll
+    HISLAM_FIELD_UNROLL
     for (int i = 0; i < kHidden; ++i) {
       float sum = 0.0f;
       for (int j = 0; j < 3; ++j) sum += c.weight[2][j * kHidden + i] * logit_bar[j];
@@ -304,7 +308,7 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
     Put(a.colour_rows[2], N, n, kHidden, 1.0f);
     for (int j = 0; j < 3; ++j) Put(a.colour_adjoints[2], N, n, j, logit_bar[j]);
     HiddenLayerTransposed(c.weight[1], c2_bar, c1_bar);
-#pragma unroll
+    HISLAM_FIELD_UNROLL
     for (int i = 0; i < kHidden; ++i) {
       c1_bar[i] *= ActivationSlope(c, cf.c1[i]);
       Put(a.colour_rows[1], N, n, i, Activate(c, cf.c1[i]));
@@ -317,12 +321,12 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
       int axis;
       Put(a.colour_rows[0], N, n, i, EncodingChannel(a, v, i, &slope, &axis));
     }
-#pragma unroll
+    HISLAM_FIELD_UNROLL
     for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
       float sum = 0.0f;
       if (m < a.feature_dim) {
         Put(a.colour_rows[0], N, n, e + m, f.o[1 + m]);
-#pragma unroll
+        HISLAM_FIELD_UNROLL
         for (int j = 0; j < kHidden; ++j) sum += c.weight[0][j * c.input_dim + e + m] * c1_bar[j];
       }
       feature_bar[m] = sum;
@@ -334,7 +338,7 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
   const Mlp& s = a.sdf;
   float o_bar[kMaxSdfOutput];
   o_bar[0] = inside ? a.grad_sdf[n] : 0.0f;
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
     o_bar[1 + m] =
         m < a.feature_dim
@@ -346,7 +350,7 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
   const bool active = tangent && inside;
   const float* g_bar = tangent ? a.grad_gradient + 3 * n : nullptr;
   float a1_dot[kHidden];
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) a1_dot[j] = 0.0f;
   for (int i = 0; i < s.input_dim; ++i) {
     float slope;
@@ -358,7 +362,7 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
       if (active) {
         z_dot = i < e ? slope * g_bar[axis] * a.inv_extent
                       : a.hash_tangent[n * a.hash_dim + (i - e)] * a.inv_extent;
-#pragma unroll
+        HISLAM_FIELD_UNROLL
         for (int j = 0; j < kHidden; ++j) a1_dot[j] += s.weight[0][j * s.input_dim + i] * z_dot;
       }
       Put(a.sdf_rows[0], R, N + n, i, z_dot);
@@ -369,7 +373,7 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
   float a2_dot[kHidden];
   {
     float h1_dot[kHidden];
-#pragma unroll
+    HISLAM_FIELD_UNROLL
     for (int j = 0; j < kHidden; ++j) {
       h1_dot[j] = ActivationSlope(s, f.a1[j]) * a1_dot[j];
       if (tangent) Put(a.sdf_rows[1], R, N + n, j, h1_dot[j]);
@@ -378,14 +382,14 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
     HiddenLayer(s.weight[1], nullptr, h1_dot, a2_dot);
   }
   // Layer 3: primal rows [h2, 1] with o_bar; tangent rows [h2', 0] with e_0.
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int i = 0; i < kHidden; ++i) {
     Put(a.sdf_rows[2], R, n, i, Activate(s, f.a2[i]));
     if (tangent) Put(a.sdf_rows[2], R, N + n, i, active ? ActivationSlope(s, f.a2[i]) * a2_dot[i] : 0.0f);
   }
   Put(a.sdf_rows[2], R, n, kHidden, 1.0f);
   if (tangent) Put(a.sdf_rows[2], R, N + n, kHidden, 0.0f);
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kMaxSdfOutput; ++j) {
     if (j < s.output_dim) {
       Put(a.sdf_adjoints[2], R, n, j, o_bar[j]);
@@ -395,7 +399,7 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
   // Layer 2.
   float a2_bar[kHidden], d2[kHidden];
   OutputLayerTransposed(s, o_bar, a2_bar);
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) {
     const float w3 = s.weight[2][j];
     const float slope = ActivationSlope(s, f.a2[j]);
@@ -410,7 +414,7 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
   float a1_bar[kHidden], q1[kHidden];
   HiddenLayerTransposed(s.weight[1], d2, q1);
   HiddenLayerTransposed(s.weight[1], a2_bar, a1_bar);
-#pragma unroll
+  HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) {
     const float slope = ActivationSlope(s, f.a1[j]);
     a1_bar[j] = slope * a1_bar[j] + (active ? ActivationCurvature(s, f.a1[j]) * a1_dot[j] * q1[j] : 0.0f);
@@ -421,7 +425,7 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
   float* hash_adjoint = a.hash_adjoint + n * a.hash_dim;
   for (int m = 0; m < a.hash_dim; ++m) {
     float sum = 0.0f;
-#pragma unroll
+    HISLAM_FIELD_UNROLL
     for (int j = 0; j < kHidden; ++j) sum += s.weight[0][j * s.input_dim + e + m] * a1_bar[j];
     hash_adjoint[m] = sum;
   }

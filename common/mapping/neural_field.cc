@@ -177,6 +177,7 @@ bool NeuralField::EvaluateFused(const torch::Tensor& x, bool need_gradient, Fiel
   samples->feature = std::move(out.feature);
   samples->rgb = std::move(out.rgb);
   if (need_gradient) samples->gradient = std::move(out.gradient);
+  samples->fused = true;
   return true;
 }
 

@@ -56,6 +56,7 @@ struct FieldSamples {
   torch::Tensor rgb;       // [N, 3] in [0, 1]
   torch::Tensor gradient;  // [N, 3] d sdf / d x (world), only when asked for; zero outside the box
   torch::Tensor inside;    // [N] bool
+  bool fused = false;      // computed by the fused kernels (NeuralFieldOptions::cuda_kernels)
 };
 
 // Unit normals from SDF gradients [..., 3]: g / max(|g|, eps). Zero gradients give zero normals.

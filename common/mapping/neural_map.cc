@@ -537,39 +537,22 @@ absl::StatusOr<MapIterationSummary> NeuralMap::OptimizeImpl(int iterations) {
     // Eq. (13) needs the SDF gradient (rendered normals) only when some keyframe has a normal prior.
     const torch::Tensor prior_normal =
         with_normals ? all_prior_normal.narrow(0, first, rays) : torch::Tensor();
-    if (field_->FusedKernelsApply(points)) ++stats_.fused_field_iterations;
     ASSIGN_OR_RETURN(FieldSamples field, field_->Query(points, /*need_gradient=*/with_normals));
+    if (field.fused) ++stats_.fused_field_iterations;
     const torch::Tensor sdf = field.sdf.view({rays, samples});
-    FusedRenderingLossInputs fused;
-    fused.z = z;
-    fused.sdf = sdf;
-    fused.rgb = field.rgb.view({rays, samples, 3});
-    if (with_normals) fused.gradient = field.gradient.reshape({rays, samples, 3});
-    fused.target_colour = colour;
-    fused.target_depth = depth;
-    fused.depth_variance = variance;
-    fused.prior_normal = prior_normal;
-    MappingLosses losses;
-    if (FusedRenderingLossApplies(options_.rendering, fused)) {
-      ++stats_.fused_loss_iterations;
-      ASSIGN_OR_RETURN(losses, FusedRenderAndComputeLosses(options_.rendering, options_.losses, fused));
-    } else {
-      ASSIGN_OR_RETURN(RenderedRays rendered,
-                       RenderRays(options_.rendering, z, sdf, fused.rgb,
-                                  with_normals ? SdfNormals(fused.gradient) : torch::Tensor()));
-      MappingLossInputs in;
-      in.prior_normal = prior_normal;
-      in.rendered_normal = rendered.normal;
-      in.rendered_colour = rendered.colour;
-      in.target_colour = colour;
-      in.rendered_depth = rendered.depth;
-      in.target_depth = depth;
-      in.depth_variance = variance;
-      in.ray_valid = rendered.valid;
-      in.sample_depths = z;
-      in.sample_sdf = sdf;
-      ASSIGN_OR_RETURN(losses, ComputeMappingLosses(options_.losses, in));
-    }
+    FusedRenderingLossInputs in;
+    in.z = z;
+    in.sdf = sdf;
+    in.rgb = field.rgb.view({rays, samples, 3});
+    if (with_normals) in.gradient = field.gradient.reshape({rays, samples, 3});
+    in.target_colour = colour;
+    in.target_depth = depth;
+    in.depth_variance = variance;
+    in.prior_normal = prior_normal;
+    bool fused_losses = false;
+    ASSIGN_OR_RETURN(MappingLosses losses,
+                     RenderAndComputeLosses(options_.rendering, options_.losses, in, &fused_losses));
+    if (fused_losses) ++stats_.fused_loss_iterations;
     optimizer_->ZeroGrad();
     losses.total.backward();
     // A non-finite loss must not reach the field. Reading the loss here would wait for the device every

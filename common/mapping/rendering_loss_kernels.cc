@@ -8,7 +8,9 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "common/core/status_macros.h"
 #include "common/mapping/kernel_launch.h"
+#include "common/mapping/neural_field.h"
 #include "common/mapping/rendering_loss_kernels_math.h"
 
 namespace hislam {
@@ -34,19 +36,14 @@ void RunPass(kernels::Pass pass, const kernels::Args& args, const torch::Tensor&
   for (int64_t r = 0; r < args.rays; ++r) kernels::RayOne(args, r, pass);
 }
 
-// The options (the pointers are set in forward).
-struct Config {
-  kernels::Args args;  // options; pointers set in forward
-};
-
 class RenderingLossFunction : public torch::autograd::Function<RenderingLossFunction> {
  public:
   // Returns {total [], terms [5]}; the gradients of the total are computed here (the second pass) and saved.
   static variable_list forward(AutogradContext* ctx, torch::Tensor sdf, torch::Tensor rgb,
                                torch::Tensor gradient, torch::Tensor z, torch::Tensor target_colour,
                                torch::Tensor target_depth, torch::Tensor depth_variance,
-                               torch::Tensor prior_normal, Config config) {
-    kernels::Args a = config.args;
+                               torch::Tensor prior_normal, kernels::Args a) {
+    // `a` carries the options; the arrays are set here.
     a.rays = z.size(0);
     a.samples = static_cast<int>(z.size(1));
     a.z = z.data_ptr<float>();
@@ -136,8 +133,7 @@ absl::StatusOr<MappingLosses> FusedRenderAndComputeLosses(const VolumeRenderingO
   if (!FusedRenderingLossApplies(rendering, in)) {
     return absl::InvalidArgumentError("FusedRenderAndComputeLosses: inputs the kernels do not take");
   }
-  Config config;
-  kernels::Args& a = config.args;
+  kernels::Args a;
   a.bell_width = static_cast<float>(rendering.bell_width_m);
   a.mask_beyond_first_surface = rendering.mask_beyond_first_surface;
   a.first_surface_margin = static_cast<float>(rendering.first_surface_margin_m);
@@ -154,7 +150,7 @@ absl::StatusOr<MappingLosses> FusedRenderAndComputeLosses(const VolumeRenderingO
     const variable_list out = RenderingLossFunction::apply(
         contiguous(in.sdf), contiguous(in.rgb), contiguous(in.gradient), contiguous(in.z),
         contiguous(in.target_colour), contiguous(in.target_depth), contiguous(in.depth_variance),
-        contiguous(in.prior_normal), config);
+        contiguous(in.prior_normal), a);
     MappingLosses result;
     result.total = out[0];
     result.colour = out[1].select(0, 0);
@@ -166,6 +162,28 @@ absl::StatusOr<MappingLosses> FusedRenderAndComputeLosses(const VolumeRenderingO
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("FusedRenderAndComputeLosses: ", e.what_without_backtrace()));
   }
+}
+
+absl::StatusOr<MappingLosses> RenderAndComputeLosses(const VolumeRenderingOptions& rendering,
+                                                     const MappingLossOptions& losses,
+                                                     const FusedRenderingLossInputs& in, bool* used_kernels) {
+  const bool fused = FusedRenderingLossApplies(rendering, in);
+  if (used_kernels != nullptr) *used_kernels = fused;
+  if (fused) return FusedRenderAndComputeLosses(rendering, losses, in);
+  const torch::Tensor normals = in.gradient.defined() ? SdfNormals(in.gradient) : torch::Tensor();
+  ASSIGN_OR_RETURN(RenderedRays rendered, RenderRays(rendering, in.z, in.sdf, in.rgb, normals));
+  MappingLossInputs li;
+  li.rendered_colour = rendered.colour;
+  li.target_colour = in.target_colour;
+  li.rendered_depth = rendered.depth;
+  li.target_depth = in.target_depth;
+  li.depth_variance = in.depth_variance;
+  li.rendered_normal = rendered.normal;
+  li.prior_normal = in.prior_normal;
+  li.ray_valid = rendered.valid;
+  li.sample_depths = in.z;
+  li.sample_sdf = in.sdf;
+  return ComputeMappingLosses(losses, li);
 }
 
 }  // namespace hislam

@@ -40,4 +40,12 @@ absl::StatusOr<MappingLosses> FusedRenderAndComputeLosses(const VolumeRenderingO
                                                           const MappingLossOptions& losses,
                                                           const FusedRenderingLossInputs& in);
 
+// The same losses through the fused kernels where FusedRenderingLossApplies, else through RenderRays +
+// ComputeMappingLosses (every term differentiable there). `used_kernels` (if not null) says which ran.
+// InvalidArgument for bad options or inputs.
+absl::StatusOr<MappingLosses> RenderAndComputeLosses(const VolumeRenderingOptions& rendering,
+                                                     const MappingLossOptions& losses,
+                                                     const FusedRenderingLossInputs& in,
+                                                     bool* used_kernels = nullptr);
+
 }  // namespace hislam

@@ -133,11 +133,11 @@ int main(int argc, char** argv) {
   const torch::Tensor origin = torch::tensor({4.0f, 3.0f, 1.5f}, floats).view({1, 1, 3});
   const torch::Tensor direction = SdfNormals(torch::randn({rays, 3}, floats)).unsqueeze(1);
   const torch::Tensor target_depth = torch::rand({rays}, floats) * 2.0 + 0.5;
-  MappingLossInputs in;
-  in.target_colour = torch::rand({rays, 3}, floats);
-  in.target_depth = target_depth;
-  in.depth_variance = torch::rand({rays}, floats) * 1e-2 + 1e-3;
-  in.prior_normal = SdfNormals(torch::randn({rays, 3}, floats));
+  FusedRenderingLossInputs targets;
+  targets.target_colour = torch::rand({rays, 3}, floats);
+  targets.target_depth = target_depth;
+  targets.depth_variance = torch::rand({rays}, floats) * 1e-2 + 1e-3;
+  targets.prior_normal = SdfNormals(torch::randn({rays, 3}, floats));
 
   double forward_ms = 0.0, query_ms = 0.0, backward_ms = 0.0, step_ms = 0.0, total_ms = 0.0;
   double last_loss = 0.0;
@@ -167,31 +167,13 @@ int main(int argc, char** argv) {
     const FieldSamples field_samples = OrDie(field->Query(points, /*need_gradient=*/true));
     if (!pipelined) Sync(device);
     const double t_query = timer.ElapsedMilliseconds();
-    FusedRenderingLossInputs fused;
-    fused.z = z;
-    fused.sdf = field_samples.sdf.view({rays, samples});
-    fused.rgb = field_samples.rgb.view({rays, samples, 3});
-    fused.gradient = field_samples.gradient.view({rays, samples, 3});
-    fused.target_colour = in.target_colour;
-    fused.target_depth = in.target_depth;
-    fused.depth_variance = in.depth_variance;
-    fused.prior_normal = in.prior_normal;
-    fused_losses = FusedRenderingLossApplies(render_options, fused);
-    MappingLosses losses;
-    if (fused_losses) {
-      losses = OrDie(FusedRenderAndComputeLosses(render_options, loss_options, fused));
-    } else {
-      const RenderedRays rendered =
-          OrDie(RenderRays(render_options, z, fused.sdf, fused.rgb,
-                           SdfNormals(field_samples.gradient).view({rays, samples, 3})));
-      in.rendered_colour = rendered.colour;
-      in.rendered_depth = rendered.depth;
-      in.rendered_normal = rendered.normal;
-      in.ray_valid = rendered.valid;
-      in.sample_depths = z;
-      in.sample_sdf = fused.sdf;
-      losses = OrDie(ComputeMappingLosses(loss_options, in));
-    }
+    FusedRenderingLossInputs in = targets;
+    in.z = z;
+    in.sdf = field_samples.sdf.view({rays, samples});
+    in.rgb = field_samples.rgb.view({rays, samples, 3});
+    in.gradient = field_samples.gradient.view({rays, samples, 3});
+    const MappingLosses losses =
+        OrDie(RenderAndComputeLosses(render_options, loss_options, in, &fused_losses));
     if (!pipelined) Sync(device);
     const double t_forward = timer.ElapsedMilliseconds();
     if (adam != nullptr) {
