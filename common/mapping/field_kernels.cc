@@ -106,10 +106,13 @@ void RunFieldPass(kernels::Pass pass, const kernels::Args& args, const torch::Te
     return LaunchOnCurrentStream(like, "FusedFieldQuery", nullptr);  // fails: no kernels in this build
 #endif
   }
-  if (pass == kernels::Pass::kForward) {
-    HostLoop<kernels::Pass::kForward>(args);
-  } else {
-    HostLoop<kernels::Pass::kBackward>(args);
+  switch (pass) {
+    case kernels::Pass::kForward:
+      return HostLoop<kernels::Pass::kForward>(args);
+    case kernels::Pass::kColourBackward:
+      return HostLoop<kernels::Pass::kColourBackward>(args);
+    case kernels::Pass::kSdfBackward:
+      return HostLoop<kernels::Pass::kSdfBackward>(args);
   }
 }
 
@@ -155,7 +158,7 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
       point_gradient.grad_points = gradient;  // adds the hash grid's part to the encoding's
       RunHashGridPass(HashPass::kPointGradient, config.resolutions, unit_points, table, point_gradient);
     }
-    std::vector<torch::Tensor> saved = {unit_points, inside, table, hash, hash_weights};
+    std::vector<torch::Tensor> saved = {unit_points, inside, table, hash, hash_weights, feature};
     saved.insert(saved.end(), w.begin(), w.end());
     ctx->save_for_backward(saved);
     config.Save(ctx);
@@ -172,8 +175,9 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
     const torch::Tensor& table = saved[2];
     const torch::Tensor& hash = saved[3];
     const torch::Tensor& hash_weights = saved[4];
+    const torch::Tensor& feature = saved[5];
     Weights w;
-    for (int i = 0; i < 12; ++i) w[i] = saved[5 + i];
+    for (int i = 0; i < 12; ++i) w[i] = saved[6 + i];
     const int64_t n = unit_points.size(0);
     const auto floats = unit_points.options();
     kernels::Args a = MakeArgs(config, w, unit_points, inside, hash);
@@ -197,9 +201,8 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
       RunHashGridPass(HashPass::kPointGradientBackward, config.resolutions, unit_points, table, pass);
       a.grad_gradient = grad_gradient.data_ptr<float>();
       a.hash_tangent = hash_tangent.data_ptr<float>();
-      a.saved_hash_gradient_weights = hash_weights.data_ptr<float>();
     }
-    // The GEMM rows of each layer (see field_kernels_launch.h).
+    // The rows and adjoints of each layer (see field_kernels_launch.h).
     std::array<torch::Tensor, 3> sdf_rows, sdf_adjoints, colour_rows, colour_adjoints;
     const int64_t sdf_count = tangent ? 2 * n : n;
     for (int layer = 0; layer < 3; ++layer) {
@@ -218,7 +221,11 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
     }
     const torch::Tensor hash_adjoint = torch::empty({n, a.hash_dim}, floats);
     a.hash_adjoint = hash_adjoint.data_ptr<float>();
-    RunFieldPass(kernels::Pass::kBackward, a, unit_points);
+    const torch::Tensor feature_adjoint = torch::empty({n, a.feature_dim}, floats);
+    a.saved_feature = feature.data_ptr<float>();
+    a.feature_adjoint = feature_adjoint.data_ptr<float>();
+    RunFieldPass(kernels::Pass::kColourBackward, a, unit_points);
+    RunFieldPass(kernels::Pass::kSdfBackward, a, unit_points);
 
     const torch::Tensor grad_table = torch::zeros_like(table);
     HashGridPassTensors scatter;
@@ -235,7 +242,7 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
     auto layer_gradients = [&](const std::array<torch::Tensor, 3>& rows,
                                const std::array<torch::Tensor, 3>& adjoints, int first) {
       for (int layer = 0; layer < 3; ++layer) {
-        const torch::Tensor g = adjoints[layer].mm(rows[layer].t());  // [out, in + 1]
+        const torch::Tensor g = SumOfOuterProducts(adjoints[layer], rows[layer]);  // [out, in + 1]
         const int64_t in = rows[layer].size(0) - 1;
         out[first + 2 * layer] = g.narrow(1, 0, in);
         out[first + 2 * layer + 1] = g.select(1, in);
@@ -255,6 +262,30 @@ bool Float32On(const torch::Tensor& t, const torch::Device& device) {
 }  // namespace
 
 bool FieldKernelsBuilt() { return MappingKernelsBuilt(); }
+
+torch::Tensor SumOfOuterProducts(const torch::Tensor& adjoints, const torch::Tensor& rows) {
+  TORCH_CHECK(adjoints.dim() == 2 && rows.dim() == 2 && adjoints.size(1) == rows.size(1) &&
+                  adjoints.device() == rows.device(),
+              "SumOfOuterProducts: adjoints [out, R] and rows [in, R] on one device");
+#ifdef HISLAM_WITH_CUDA
+  if (adjoints.is_cuda() && adjoints.scalar_type() == torch::kFloat32 &&
+      rows.scalar_type() == torch::kFloat32 && adjoints.is_contiguous() && rows.is_contiguous() &&
+      adjoints.size(0) <= kernels::kOuterProductMaxOut && rows.size(0) <= kernels::kOuterProductMaxIn) {
+    kernels::OuterProductArgs args;
+    args.adjoints = adjoints.data_ptr<float>();
+    args.rows = rows.data_ptr<float>();
+    args.out = static_cast<int>(adjoints.size(0));
+    args.in = static_cast<int>(rows.size(0));
+    args.count = adjoints.size(1);
+    const torch::Tensor result = torch::zeros({args.out, args.in}, adjoints.options());
+    args.result = result.data_ptr<float>();
+    LaunchOnCurrentStream(adjoints, "FusedFieldQuery",
+                          [&](void* stream) { return kernels::LaunchOuterProductSum(args, stream); });
+    return result;
+  }
+#endif
+  return adjoints.mm(rows.t());
+}
 
 bool FusedFieldApplies(const FusedFieldParameters& p, const torch::Tensor& unit_points, bool cuda_kernels,
                        bool on_cpu) {

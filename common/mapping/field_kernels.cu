@@ -1,10 +1,11 @@
 // CUDA fast path of the neural field after the hash-grid encoding (neural_field.cc and sdf_network.cc are
 // the reference): one thread per point runs the positional encoding and both networks, and the backward
-// pass writes the per-point GEMM rows of every weight gradient. Why: through autograd the field's query with
+// passes write the per-point rows of every weight gradient. Why: through autograd the field's query with
 // its SDF gradient and the double backward of the normal loss are some four hundred small kernels per
-// iteration, each launched by the host; here they are two launches besides the hash grid's passes and one
-// GEMM per layer. The weights of both networks (about 7,000 floats at the paper's sizes) are staged in
-// shared memory once per block: every thread reads the same weight at the same time (a broadcast).
+// iteration, each launched by the host; here they are three launches besides the hash grid's passes and one
+// outer-product sum per layer. The weights of both networks (about 7,000 floats at the paper's sizes) are
+// staged in shared memory once per block: every thread reads the same weight at the same time (a broadcast).
+#include <cuda_pipeline.h>
 #include <cuda_runtime.h>
 
 #include "common/mapping/field_kernels_math.h"
@@ -14,18 +15,34 @@ namespace field_kernels {
 namespace {
 
 constexpr int kThreads = 128;
+// Blocks of kThreads an SM must hold (__launch_bounds__), i.e. a register cap of 128 for the forward and 168
+// for the backward passes. Left alone, the compiler took 220 registers for the SDF backward and 200 for the
+// colour's; capped, they spill a few hundred bytes but run with more warps. 88,064 points on an H100
+// (2026-12-22, against no cap): forward 0.300 -> 0.244 ms, colour backward 0.250 -> 0.222 ms, SDF backward
+// 0.574 -> 0.437 ms. Blocks of 64 or 256 threads and caps of 128 registers for the backward were slower.
+template <Pass kPass>
+constexpr int MinBlocks() {
+  return kPass == Pass::kForward ? 4 : 3;
+}
 
 __host__ __device__ inline int LayerIn(const Mlp& m, int layer) { return layer == 0 ? m.input_dim : kHidden; }
 __host__ __device__ inline int LayerOut(const Mlp& m, int layer) {
   return layer == 2 ? m.output_dim : kHidden;
 }
 
-int SharedFloats(const Args& a) {
+// The networks a pass reads: the forward both, each backward pass its own (shared memory bounds how many
+// blocks an SM holds, so a pass stages no more than it uses).
+__host__ __device__ inline bool StagesSdf(Pass pass) { return pass != Pass::kColourBackward; }
+__host__ __device__ inline bool StagesColour(Pass pass) { return pass != Pass::kSdfBackward; }
+
+int NetworkFloats(const Mlp& m) {
   int total = 0;
-  for (const Mlp* m : {&a.sdf, &a.colour}) {
-    for (int layer = 0; layer < 3; ++layer) total += LayerOut(*m, layer) * (LayerIn(*m, layer) + 1);
-  }
+  for (int layer = 0; layer < 3; ++layer) total += LayerOut(m, layer) * (LayerIn(m, layer) + 1);
   return total;
+}
+
+int SharedFloats(Pass pass, const Args& a) {
+  return (StagesSdf(pass) ? NetworkFloats(a.sdf) : 0) + (StagesColour(pass) ? NetworkFloats(a.colour) : 0);
 }
 
 // Copies one network's weights into shared memory and points `staged` at them.
@@ -45,22 +62,111 @@ __device__ float* Stage(const Mlp& global, Mlp* staged, float* shared) {
 }
 
 template <Pass kPass>
-__global__ void FieldKernel(Args a) {
+__global__ void __launch_bounds__(kThreads, MinBlocks<kPass>()) FieldKernel(Args a) {
   extern __shared__ float shared[];
   Args local = a;
-  float* next = Stage(a.sdf, &local.sdf, shared);
-  Stage(a.colour, &local.colour, next);
+  float* next = shared;
+  if (StagesSdf(kPass)) next = Stage(a.sdf, &local.sdf, next);
+  if (StagesColour(kPass)) Stage(a.colour, &local.colour, next);
   __syncthreads();
   const int64_t n = static_cast<int64_t>(blockIdx.x) * blockDim.x + threadIdx.x;
   if (n < a.points) RunOne<kPass>(local, n);
 }
 
+// OuterProductKernel: one block per chunk of rows. Per stage of kTileK rows the block copies both operands
+// into shared memory, transposed (row-minor: [t][o], [t][i]), and each thread accumulates one 4 x 4 tile of
+// the [out, in] product with two float4 reads per 16 multiply-adds. The copies are asynchronous
+// (cp.async) into a second buffer while the block multiplies the first: loading and then multiplying each
+// stage in turn left it latency-bound (60 us per layer, slower than cuBLAS). The chunk's sums are added to
+// the result with atomics.
+constexpr int kTileK = 32;
+constexpr int kMicro = 4;
+constexpr int kPaddedOut = (kOuterProductMaxOut + kMicro - 1) / kMicro * kMicro;
+constexpr int kPaddedIn = (kOuterProductMaxIn + kMicro - 1) / kMicro * kMicro;
+constexpr int kOuterThreads = (kPaddedOut / kMicro) * (kPaddedIn / kMicro);  // one tile per thread
+
+__global__ void __launch_bounds__(kOuterThreads) OuterProductKernel(OuterProductArgs a) {
+  // +kMicro per row: the transposing copies hit 8 banks instead of one; rows stay 16-byte aligned.
+  __shared__ __align__(16) float adjoints[2][kTileK][kPaddedOut + kMicro];
+  __shared__ __align__(16) float rows[2][kTileK][kPaddedIn + kMicro];
+  const int tiles_in = (a.in + kMicro - 1) / kMicro;
+  const int tiles = (a.out + kMicro - 1) / kMicro * tiles_in;
+  const int adjoint_entries = (a.out + kMicro - 1) / kMicro * kMicro * kTileK;
+  const int entries = adjoint_entries + tiles_in * kMicro * kTileK;
+  const int64_t begin = static_cast<int64_t>(blockIdx.x) * kOuterProductChunk;
+  const int64_t end = begin + kOuterProductChunk < a.count ? begin + kOuterProductChunk : a.count;
+  // Queues the copies of the stage at row `first` into buffer b (zeros beyond the operands).
+  auto issue = [&](int b, int64_t first) {
+    for (int e = threadIdx.x; e < entries; e += kOuterThreads) {
+      const bool adjoint = e < adjoint_entries;
+      const int f = adjoint ? e : e - adjoint_entries;
+      const int j = f / kTileK, t = f % kTileK;
+      const int64_t r = first + t;
+      float* target = adjoint ? &adjoints[b][t][j] : &rows[b][t][j];
+      if (r < end && j < (adjoint ? a.out : a.in)) {
+        __pipeline_memcpy_async(target, (adjoint ? a.adjoints : a.rows) + j * a.count + r, sizeof(float));
+      } else {
+        *target = 0.0f;
+      }
+    }
+    __pipeline_commit();
+  };
+  const bool active = static_cast<int>(threadIdx.x) < tiles;
+  const int o0 = active ? threadIdx.x / tiles_in * kMicro : 0;
+  const int i0 = active ? threadIdx.x % tiles_in * kMicro : 0;
+  float sum[kMicro][kMicro] = {};
+  issue(0, begin);
+  int b = 0;
+  for (int64_t first = begin; first < end; first += kTileK, b ^= 1) {
+    if (first + kTileK < end) {
+      issue(b ^ 1, first + kTileK);
+      __pipeline_wait_prior(1);
+    } else {
+      __pipeline_wait_prior(0);
+    }
+    __syncthreads();
+    if (active) {
+#pragma unroll 8
+      for (int t = 0; t < kTileK; ++t) {
+        const float4 x = *reinterpret_cast<const float4*>(&adjoints[b][t][o0]);
+        const float4 y = *reinterpret_cast<const float4*>(&rows[b][t][i0]);
+        const float xs[kMicro] = {x.x, x.y, x.z, x.w}, ys[kMicro] = {y.x, y.y, y.z, y.w};
+#pragma unroll
+        for (int u = 0; u < kMicro; ++u) {
+#pragma unroll
+          for (int w = 0; w < kMicro; ++w) sum[u][w] += xs[u] * ys[w];
+        }
+      }
+    }
+    __syncthreads();  // before the next stage's copies overwrite this buffer
+  }
+  if (!active) return;
+#pragma unroll
+  for (int u = 0; u < kMicro; ++u) {
+#pragma unroll
+    for (int w = 0; w < kMicro; ++w) {
+      if (o0 + u < a.out && i0 + w < a.in) atomicAdd(&a.result[(o0 + u) * a.in + i0 + w], sum[u][w]);
+    }
+  }
+}
+
 }  // namespace
+
+std::string LaunchOuterProductSum(const OuterProductArgs& args, void* stream) {
+  if (args.count == 0) return {};
+  if (args.out < 1 || args.out > kOuterProductMaxOut || args.in < 1 || args.in > kOuterProductMaxIn) {
+    return "LaunchOuterProductSum: layer size out of range";
+  }
+  const int blocks = static_cast<int>((args.count + kOuterProductChunk - 1) / kOuterProductChunk);
+  OuterProductKernel<<<blocks, kOuterThreads, 0, static_cast<cudaStream_t>(stream)>>>(args);
+  const cudaError_t error = cudaGetLastError();
+  return error == cudaSuccess ? std::string() : std::string(cudaGetErrorString(error));
+}
 
 std::string LaunchPass(Pass pass, const Args& args, void* stream) {
   if (args.points == 0) return {};
   const int blocks = static_cast<int>((args.points + kThreads - 1) / kThreads);
-  const size_t shared_bytes = static_cast<size_t>(SharedFloats(args)) * sizeof(float);
+  const size_t shared_bytes = static_cast<size_t>(SharedFloats(pass, args)) * sizeof(float);
   const cudaStream_t cuda_stream = static_cast<cudaStream_t>(stream);
   auto launch = [&](auto kernel) -> cudaError_t {
     if (shared_bytes > 48 * 1024) {
@@ -71,8 +177,18 @@ std::string LaunchPass(Pass pass, const Args& args, void* stream) {
     kernel<<<blocks, kThreads, shared_bytes, cuda_stream>>>(args);
     return cudaGetLastError();
   };
-  const cudaError_t error =
-      pass == Pass::kForward ? launch(FieldKernel<Pass::kForward>) : launch(FieldKernel<Pass::kBackward>);
+  cudaError_t error = cudaSuccess;
+  switch (pass) {
+    case Pass::kForward:
+      error = launch(FieldKernel<Pass::kForward>);
+      break;
+    case Pass::kColourBackward:
+      error = launch(FieldKernel<Pass::kColourBackward>);
+      break;
+    case Pass::kSdfBackward:
+      error = launch(FieldKernel<Pass::kSdfBackward>);
+      break;
+  }
   return error == cudaSuccess ? std::string() : std::string(cudaGetErrorString(error));
 }
 

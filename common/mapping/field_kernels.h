@@ -41,6 +41,12 @@ struct FusedFieldOutputs {
 // Whether this build has the CUDA kernels.
 bool FieldKernelsBuilt();
 
+// sum_r adjoints[:, r] rows[:, r]^T for adjoints [out, R] and rows [in, R]: a layer's weight gradient from
+// the rows the fused backward writes. On CUDA float32 contiguous tensors of out <= field_kernels::kHidden
+// and in <= kMaxInput + 1 a kernel (field_kernels::LaunchOuterProductSum says why; its order of additions
+// varies from run to run), else one GEMM.
+torch::Tensor SumOfOuterProducts(const torch::Tensor& adjoints, const torch::Tensor& rows);
+
 // Whether the kernels serve these parameters and points: float32 on one device (CUDA with cuda_kernels in
 // a build with the kernels, or the CPU with on_cpu), networks of two hidden layers of
 // field_kernels::kHidden units, encoding + hash features <= kMaxInput, a hash grid FusedHashGridApplies

@@ -2,7 +2,7 @@
 // the kernels compile with nvcc alone. One thread per point evaluates everything of NeuralField::Query after
 // the hash-grid encoding: the positional encoding, the SDF network of Eq. (2) with the analytic SDF gradient
 // w.r.t. the point, and the colour network of Eq. (3); the backward pass forms, per point, the rows whose
-// products give every weight gradient (the caller multiplies them with one GEMM per layer), including the
+// products give every weight gradient (the caller sums them per layer: LaunchOuterProductSum), including the
 // double-backward rows of the normal loss. Arrays are contiguous float32 on the device; "stream" is a
 // cudaStream_t.
 #pragma once
@@ -64,7 +64,10 @@ struct Args {
   const float* grad_rgb = nullptr;
   const float* grad_gradient = nullptr;
   const float* hash_tangent = nullptr;
-  const float* saved_hash_gradient_weights = nullptr;  // the forward's hash_gradient_weights
+  const float* saved_feature = nullptr;  // the forward's feature_out (the colour network's input)
+  // d loss / d feature [N, feature_dim] through the colour network plus grad_feature: the colour backward
+  // writes it, the SDF backward reads it.
+  float* feature_adjoint = nullptr;
   // Backward outputs. Per layer i, rows [in_i + 1, R] (per point the layer's input and a 1 for the bias)
   // and adjoints [out_i, R] (d loss / d the layer's pre-activation), so that adjoints rows^T = [d W_i, d
   // b_i]; stored point-minor so that a warp's writes are contiguous. The SDF network has R = 2N when
@@ -77,10 +80,33 @@ struct Args {
   float* hash_adjoint = nullptr;  // [N, hash_dim] d loss / d hash features (for the table scatter)
 };
 
-enum class Pass : int { kForward, kBackward };
+// The backward is two passes, the colour network's and then the SDF network's (they share only
+// feature_adjoint).
+enum class Pass : int { kForward, kColourBackward, kSdfBackward };
 
 // Launches a pass on the stream; an empty string on success, else CUDA's error message.
 std::string LaunchPass(Pass pass, const Args& args, void* stream);
+
+// A layer's weight gradient from the backward's rows: result += sum over rows r of adjoints[:, r] rows[:,
+// r]^T
+// ([out, in]; the caller zeroes it), in chunks of kOuterProductChunk rows whose sums are added with atomics
+// (so the order of the additions, and the last bits, vary from run to run, as in the table scatter). Why
+// not one GEMM: with out <= 32, in <= 129 and 10^5 rows a GEMM has one or two output tiles and a long K, and
+// cuBLAS took longer over the six layers than the SDF backward kernel.
+inline constexpr int kOuterProductChunk = 256;
+inline constexpr int kOuterProductMaxOut = kHidden;
+inline constexpr int kOuterProductMaxIn = kMaxInput + 1;
+
+struct OuterProductArgs {
+  const float* adjoints = nullptr;  // [out, count]
+  const float* rows = nullptr;      // [in, count]
+  int out = 0;                      // <= kOuterProductMaxOut
+  int in = 0;                       // <= kOuterProductMaxIn
+  int64_t count = 0;
+  float* result = nullptr;  // [out, in]
+};
+
+std::string LaunchOuterProductSum(const OuterProductArgs& args, void* stream);
 
 }  // namespace field_kernels
 }  // namespace hislam

@@ -15,7 +15,8 @@
 //   dW3 = o_bar h2^T + e_0 h2'^T,  dW2 = a2_bar h1^T + d2 h1'^T,  dW1 = a1_bar z^T + d1 z'^T,
 //   z_bar = W1^T a1_bar (into the table with the trilinear weights), and the tangent's table term
 //   (d w_c / d u . g_bar) (W1^T d1)_hash, where W1^T d1 is the forward's gradient weight e.
-// Each sum over points of an outer product is one GEMM of the rows the backward pass writes.
+// Each sum over points of an outer product is formed from the rows the backward passes write
+// (SumOfOuterProducts in field_kernels.h).
 #pragma once
 
 #include <cmath>
@@ -65,42 +66,33 @@ HISLAM_FIELD_HOST_DEVICE inline float ActivationCurvature(const Mlp& m, float x)
   return m.beta * e / ((e + 1.0f) * (e + 1.0f));
 }
 
-// Channel i of gamma(u) (the layout of positional_encoding.cc: 2u - 1 if include_input, then per frequency k
-// the sines of the three axes and their cosines) and its derivative w.r.t. the one axis it depends on. The
-// kernels compute channels when they use them instead of keeping arrays: per-thread arrays indexed at run
-// time live in local memory, and that traffic, not the arithmetic, bounded the first version.
-HISLAM_FIELD_HOST_DEVICE inline float EncodingChannel(const Args& a, const float v[3], int i, float* slope,
-                                                      int* axis) {
+// Calls visit(i, channel, slope, axis) for every channel i of gamma(u) (the layout of
+// positional_encoding.cc: 2u - 1 if include_input, then per frequency k the sines of the three axes and their
+// cosines), with its derivative `slope` w.r.t. the one axis it depends on. One sincosf serves a frequency and
+// axis's sine and cosine channel: walking the channels one at a time computed every sincosf twice, a sizeable
+// part of the kernels' arithmetic. The channels are computed when used instead of kept in arrays: per-thread
+// arrays indexed at run time live in local memory, and that traffic, not the arithmetic, bounded the first
+// version. 2^k pi has pi rounded to float first, as torch multiplies a float tensor by a double scalar.
+template <typename Visit>
+HISLAM_FIELD_HOST_DEVICE inline void ForEachEncodingChannel(const Args& a, const float v[3], Visit&& visit) {
+  int i = 0;
   if (a.include_input) {
-    if (i < 3) {
-      *axis = i;
-      *slope = 2.0f;
-      return v[i];
+    HISLAM_FIELD_UNROLL
+    for (int d = 0; d < 3; ++d) visit(i + d, v[d], 2.0f, d);
+    i += 3;
+  }
+  HISLAM_FIELD_NO_UNROLL
+  for (int k = 0; k < a.num_frequencies; ++k) {
+    const float f = static_cast<float>(1 << k) * static_cast<float>(M_PI);
+    HISLAM_FIELD_NO_UNROLL
+    for (int d = 0; d < 3; ++d) {
+      float sine, cosine;
+      sincosf(v[d] * f, &sine, &cosine);
+      visit(i + d, sine, cosine * f * 2.0f, d);
+      visit(i + 3 + d, cosine, -sine * f * 2.0f, d);
     }
-    i -= 3;
+    i += 6;
   }
-  const int k = i / 6, r = i % 6, d = r % 3;
-  // 2^k pi with pi rounded to float first, as torch multiplies a float tensor by a double scalar.
-  const float f = static_cast<float>(1 << k) * static_cast<float>(M_PI);
-  const float arg = v[d] * f;
-  float sine, cosine;
-  sincosf(arg, &sine, &cosine);
-  *axis = d;
-  if (r < 3) {
-    *slope = cosine * f * 2.0f;
-    return sine;
-  }
-  *slope = -sine * f * 2.0f;
-  return cosine;
-}
-
-// SDF input channel i of point n: the encoding, then the hash features.
-HISLAM_FIELD_HOST_DEVICE inline float SdfInput(const Args& a, int64_t n, const float v[3], int i,
-                                               float* slope, int* axis) {
-  if (i < a.encoding_dim) return EncodingChannel(a, v, i, slope, axis);
-  *slope = 0.0f;
-  *axis = 0;
-  return a.hash_features[n * a.hash_dim + (i - a.encoding_dim)];
 }
 
 // The layers below keep their output vector in registers (fully unrolled over it) and walk the input one
@@ -166,13 +158,14 @@ HISLAM_FIELD_HOST_DEVICE inline void RunSdf(const Args& a, int64_t n, const floa
   const Mlp& s = a.sdf;
   HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) f->a1[j] = s.bias[0][j];
-  for (int i = 0; i < s.input_dim; ++i) {
-    float slope;
-    int axis;
-    const float z = SdfInput(a, n, v, i, &slope, &axis);
+  auto add_input = [&](int i, float z) {
     HISLAM_FIELD_UNROLL
     for (int j = 0; j < kHidden; ++j) f->a1[j] += s.weight[0][j * s.input_dim + i] * z;
-  }
+  };
+  ForEachEncodingChannel(a, v, [&](int i, float z, float, int) { add_input(i, z); });
+  const float* hash = a.hash_features + n * a.hash_dim;
+  HISLAM_FIELD_NO_UNROLL
+  for (int m = 0; m < a.hash_dim; ++m) add_input(a.encoding_dim + m, hash[m]);
   float h[kHidden];
   HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) h[j] = Activate(s, f->a1[j]);
@@ -193,13 +186,10 @@ HISLAM_FIELD_HOST_DEVICE inline void RunColour(const Args& a, const float v[3], 
   const int e = a.encoding_dim;
   HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) f->c1[j] = c.bias[0][j];
-  for (int i = 0; i < e; ++i) {
-    float slope;
-    int axis;
-    const float x = EncodingChannel(a, v, i, &slope, &axis);
+  ForEachEncodingChannel(a, v, [&](int i, float x, float, int) {
     HISLAM_FIELD_UNROLL
     for (int j = 0; j < kHidden; ++j) f->c1[j] += c.weight[0][j * c.input_dim + i] * x;
-  }
+  });
   HISLAM_FIELD_UNROLL
   for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
     if (m < a.feature_dim) {
@@ -256,20 +246,17 @@ HISLAM_FIELD_HOST_DEVICE inline void ForwardOne(const Args& a, int64_t n) {
   HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) d1[j] *= ActivationSlope(s, f.a1[j]);
   // e = W1^T d1 channel by channel: the encoding's part goes into the gradient, the hash part is written.
-  float g[3] = {0.0f, 0.0f, 0.0f};
-  for (int i = 0; i < s.input_dim; ++i) {
+  auto gradient_weight = [&](int i) {
     float e = 0.0f;
     HISLAM_FIELD_UNROLL
     for (int j = 0; j < kHidden; ++j) e += s.weight[0][j * s.input_dim + i] * d1[j];
-    if (i < a.encoding_dim) {
-      float slope;
-      int axis;
-      EncodingChannel(a, v, i, &slope, &axis);
-      g[axis] += e * slope;
-    } else {
-      weights[i - a.encoding_dim] = e * a.inv_extent;
-    }
-  }
+    return e;
+  };
+  float g[3] = {0.0f, 0.0f, 0.0f};
+  ForEachEncodingChannel(a, v,
+                         [&](int i, float, float slope, int axis) { g[axis] += gradient_weight(i) * slope; });
+  HISLAM_FIELD_NO_UNROLL
+  for (int m = 0; m < a.hash_dim; ++m) weights[m] = gradient_weight(a.encoding_dim + m) * a.inv_extent;
   for (int d = 0; d < 3; ++d) gradient[d] = g[d] * a.inv_extent;
 }
 
@@ -279,7 +266,61 @@ HISLAM_FIELD_HOST_DEVICE inline void Put(float* buffer, int64_t rows, int64_t r,
   buffer[static_cast<int64_t>(i) * rows + r] = value;
 }
 
-HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
+// Backward of the colour network (Eq. (3)): its rows and adjoints, and d loss / d feature (plus the
+// feature's own grad_feature) for the SDF network's backward. A pass of its own: with both networks in one
+// thread the backward needed all 255 registers and spilled, and ran at a quarter of the forward's occupancy;
+// its input is the forward's feature output, so nothing of the SDF network is recomputed here.
+HISLAM_FIELD_HOST_DEVICE inline void ColourBackwardOne(const Args& a, int64_t n) {
+  float v[3];
+  LoadPoint(a, n, v);
+  const int e = a.encoding_dim;
+  const int64_t N = a.points;
+  const Mlp& c = a.colour;
+  float o[kMaxSdfOutput];
+  o[0] = 0.0f;
+  HISLAM_FIELD_UNROLL
+  for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
+    o[1 + m] = m < a.feature_dim ? a.saved_feature[n * a.feature_dim + m] : 0.0f;
+  }
+  ColourForward cf;
+  RunColour(a, v, o, &cf);
+  float logit_bar[3];
+  for (int j = 0; j < 3; ++j) logit_bar[j] = a.grad_rgb[3 * n + j] * cf.rgb[j] * (1.0f - cf.rgb[j]);
+  float c2_bar[kHidden], c1_bar[kHidden];
+  HISLAM_FIELD_UNROLL
+  for (int i = 0; i < kHidden; ++i) {
+    float sum = 0.0f;
+    for (int j = 0; j < 3; ++j) sum += c.weight[2][j * kHidden + i] * logit_bar[j];
+    c2_bar[i] = sum * ActivationSlope(c, cf.c2[i]);
+    Put(a.colour_rows[2], N, n, i, Activate(c, cf.c2[i]));
+  }
+  Put(a.colour_rows[2], N, n, kHidden, 1.0f);
+  for (int j = 0; j < 3; ++j) Put(a.colour_adjoints[2], N, n, j, logit_bar[j]);
+  HiddenLayerTransposed(c.weight[1], c2_bar, c1_bar);
+  HISLAM_FIELD_UNROLL
+  for (int i = 0; i < kHidden; ++i) {
+    c1_bar[i] *= ActivationSlope(c, cf.c1[i]);
+    Put(a.colour_rows[1], N, n, i, Activate(c, cf.c1[i]));
+    Put(a.colour_adjoints[1], N, n, i, c2_bar[i]);
+    Put(a.colour_adjoints[0], N, n, i, c1_bar[i]);
+  }
+  Put(a.colour_rows[1], N, n, kHidden, 1.0f);
+  ForEachEncodingChannel(a, v, [&](int i, float x, float, int) { Put(a.colour_rows[0], N, n, i, x); });
+  HISLAM_FIELD_UNROLL
+  for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
+    if (m < a.feature_dim) {
+      Put(a.colour_rows[0], N, n, e + m, o[1 + m]);
+      float sum = a.grad_feature != nullptr ? a.grad_feature[n * a.feature_dim + m] : 0.0f;
+      HISLAM_FIELD_UNROLL
+      for (int j = 0; j < kHidden; ++j) sum += c.weight[0][j * c.input_dim + e + m] * c1_bar[j];
+      a.feature_adjoint[n * a.feature_dim + m] = sum;
+    }
+  }
+  Put(a.colour_rows[0], N, n, c.input_dim, 1.0f);
+}
+
+// Backward of the SDF network after ColourBackwardOne (which wrote feature_adjoint).
+HISLAM_FIELD_HOST_DEVICE inline void SdfBackwardOne(const Args& a, int64_t n) {
   float v[3];
   LoadPoint(a, n, v);
   const bool inside = a.inside[n];
@@ -289,61 +330,14 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
   const int64_t R = tangent ? 2 * N : N;  // SDF rows
   SdfForward f;
   RunSdf(a, n, v, &f);
-  float feature_bar[kMaxSdfOutput];
-  {
-    // Colour network (Eq. (3)): sigmoid, then the two hidden layers.
-    const Mlp& c = a.colour;
-    ColourForward cf;
-    RunColour(a, v, f.o, &cf);
-    float logit_bar[3];
-    for (int j = 0; j < 3; ++j) logit_bar[j] = a.grad_rgb[3 * n + j] * cf.rgb[j] * (1.0f - cf.rgb[j]);
-    float c2_bar[kHidden], c1_bar[kHidden];
-    HISLAM_FIELD_UNROLL
-    for (int i = 0; i < kHidden; ++i) {
-      float sum = 0.0f;
-      for (int j = 0; j < 3; ++j) sum += c.weight[2][j * kHidden + i] * logit_bar[j];
-      c2_bar[i] = sum * ActivationSlope(c, cf.c2[i]);
-      Put(a.colour_rows[2], N, n, i, Activate(c, cf.c2[i]));
-    }
-    Put(a.colour_rows[2], N, n, kHidden, 1.0f);
-    for (int j = 0; j < 3; ++j) Put(a.colour_adjoints[2], N, n, j, logit_bar[j]);
-    HiddenLayerTransposed(c.weight[1], c2_bar, c1_bar);
-    HISLAM_FIELD_UNROLL
-    for (int i = 0; i < kHidden; ++i) {
-      c1_bar[i] *= ActivationSlope(c, cf.c1[i]);
-      Put(a.colour_rows[1], N, n, i, Activate(c, cf.c1[i]));
-      Put(a.colour_adjoints[1], N, n, i, c2_bar[i]);
-      Put(a.colour_adjoints[0], N, n, i, c1_bar[i]);
-    }
-    Put(a.colour_rows[1], N, n, kHidden, 1.0f);
-    for (int i = 0; i < e; ++i) {
-      float slope;
-      int axis;
-      Put(a.colour_rows[0], N, n, i, EncodingChannel(a, v, i, &slope, &axis));
-    }
-    HISLAM_FIELD_UNROLL
-    for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
-      float sum = 0.0f;
-      if (m < a.feature_dim) {
-        Put(a.colour_rows[0], N, n, e + m, f.o[1 + m]);
-        HISLAM_FIELD_UNROLL
-        for (int j = 0; j < kHidden; ++j) sum += c.weight[0][j * c.input_dim + e + m] * c1_bar[j];
-      }
-      feature_bar[m] = sum;
-    }
-    Put(a.colour_rows[0], N, n, c.input_dim, 1.0f);
-  }
 
-  // SDF network: the primal adjoint of its output.
+  // The primal adjoint of the output.
   const Mlp& s = a.sdf;
   float o_bar[kMaxSdfOutput];
   o_bar[0] = inside ? a.grad_sdf[n] : 0.0f;
   HISLAM_FIELD_UNROLL
   for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
-    o_bar[1 + m] =
-        m < a.feature_dim
-            ? feature_bar[m] + (a.grad_feature != nullptr ? a.grad_feature[n * a.feature_dim + m] : 0.0f)
-            : 0.0f;
+    o_bar[1 + m] = m < a.feature_dim ? a.feature_adjoint[n * a.feature_dim + m] : 0.0f;
   }
   // Layer-1 rows (the input, and the tangent z' = dz/dx g_bar, zero outside where the SDF is constant)
   // and the tangent's pre-activation a1' = W1 z'.
@@ -352,21 +346,24 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
   float a1_dot[kHidden];
   HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) a1_dot[j] = 0.0f;
-  for (int i = 0; i < s.input_dim; ++i) {
-    float slope;
-    int axis;
-    const float z = SdfInput(a, n, v, i, &slope, &axis);
+  auto put_input = [&](int i, float z, float z_dot) {
     Put(a.sdf_rows[0], R, n, i, z);
     if (tangent) {
-      float z_dot = 0.0f;
       if (active) {
-        z_dot = i < e ? slope * g_bar[axis] * a.inv_extent
-                      : a.hash_tangent[n * a.hash_dim + (i - e)] * a.inv_extent;
         HISLAM_FIELD_UNROLL
         for (int j = 0; j < kHidden; ++j) a1_dot[j] += s.weight[0][j * s.input_dim + i] * z_dot;
       }
       Put(a.sdf_rows[0], R, N + n, i, z_dot);
     }
+  };
+  ForEachEncodingChannel(a, v, [&](int i, float z, float slope, int axis) {
+    put_input(i, z, active ? slope * g_bar[axis] * a.inv_extent : 0.0f);
+  });
+  const float* hash = a.hash_features + n * a.hash_dim;
+  const float* hash_tangent = a.hash_tangent + n * a.hash_dim;
+  HISLAM_FIELD_NO_UNROLL
+  for (int m = 0; m < a.hash_dim; ++m) {
+    put_input(e + m, hash[m], active ? hash_tangent[m] * a.inv_extent : 0.0f);
   }
   Put(a.sdf_rows[0], R, n, s.input_dim, 1.0f);
   if (tangent) Put(a.sdf_rows[0], R, N + n, s.input_dim, 0.0f);
@@ -423,6 +420,7 @@ HISLAM_FIELD_HOST_DEVICE inline void BackwardOne(const Args& a, int64_t n) {
   }
   // d loss / d hash features (the primal part of the table's gradient).
   float* hash_adjoint = a.hash_adjoint + n * a.hash_dim;
+  HISLAM_FIELD_NO_UNROLL
   for (int m = 0; m < a.hash_dim; ++m) {
     float sum = 0.0f;
     HISLAM_FIELD_UNROLL
@@ -435,8 +433,10 @@ template <Pass kPass>
 HISLAM_FIELD_HOST_DEVICE inline void RunOne(const Args& a, int64_t n) {
   if constexpr (kPass == Pass::kForward) {
     ForwardOne(a, n);
+  } else if constexpr (kPass == Pass::kColourBackward) {
+    ColourBackwardOne(a, n);
   } else {
-    BackwardOne(a, n);
+    SdfBackwardOne(a, n);
   }
 }
 

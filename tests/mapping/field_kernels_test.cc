@@ -7,9 +7,12 @@
 #include <torch/types.h>
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <memory>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "common/mapping/neural_field.h"
 #include "tests/mapping/mapping_test_util.h"
@@ -122,6 +125,15 @@ TEST_P(FieldKernelsTest, MatchTheTensorCodeUpToTheDoubleBackward) {
   ExpectMatch(300);
 }
 
+TEST_P(FieldKernelsTest, MatchWithEnoughPointsForChunkedWeightGradients) {
+  // On CUDA the weight gradients are sums of partial sums over chunks of 512 rows: 9001 points give the
+  // colour network 18 chunks and the SDF network's 18002 rows (with the normal loss's tangents) 36, the last
+  // of 82 rows (not a multiple of the kernel's 32-row stages).
+  MakeFields(SmallOptions());
+  if (IsSkipped()) return;
+  ExpectMatch(9001);
+}
+
 TEST_P(FieldKernelsTest, MatchWithASmoothSoftplusAndASoftplusColourNetwork) {
   // beta 5: the softplus curvature is large everywhere (beta 100 makes it nearly ReLU).
   NeuralFieldOptions options = SmallOptions();
@@ -196,6 +208,30 @@ TEST_P(FieldKernelsTest, OtherShapesAndPointsThatRequireGradientsUseTheTensorCod
 }
 
 HISLAM_INSTANTIATE_DEVICE_TESTS(FieldKernelsTest);
+
+class OuterProductSumTest : public MappingDeviceTest {};
+
+TEST_P(OuterProductSumTest, MatchesADoubleGemmForTheLayerShapes) {
+  // The layers of the paper's networks (out x in + 1) and the largest the kernel takes, with row counts
+  // below one chunk, not a multiple of the 32-row stages, and of several chunks.
+  const std::vector<std::pair<int64_t, int64_t>> shapes = {{32, 72}, {32, 33}, {16, 33}, {32, 55},
+                                                           {3, 33},  {1, 1},   {32, 129}};
+  for (const auto& [out, in] : shapes) {
+    for (const int64_t count : {int64_t{0}, int64_t{5}, int64_t{256}, int64_t{1000}, int64_t{4133}}) {
+      const torch::Tensor adjoints = torch::randn({out, count}, Floats());
+      const torch::Tensor rows = torch::randn({in, count}, Floats());
+      const torch::Tensor got = SumOfOuterProducts(adjoints, rows);
+      ASSERT_EQ(got.sizes(), (std::vector<int64_t>{out, in}));
+      const torch::Tensor want = adjoints.to(torch::kFloat64).mm(rows.to(torch::kFloat64).t());
+      const double error = (got.to(torch::kFloat64) - want).abs().max().item<double>();
+      // float32 sums of `count` products of unit normals: error ~ sqrt(count) * 2^-24 * |terms|.
+      EXPECT_LT(error, 4e-5 * std::sqrt(static_cast<double>(count + 1)))
+          << out << " x " << in << " over " << count << " rows";
+    }
+  }
+}
+
+HISLAM_INSTANTIATE_DEVICE_TESTS(OuterProductSumTest);
 
 }  // namespace
 }  // namespace hislam
