@@ -4,6 +4,7 @@
 #include <c10/util/Exception.h>
 #include <torch/autograd.h>
 
+#include <cstdint>
 #include <string>
 
 #include "common/mapping/field_kernels_math.h"
@@ -205,14 +206,20 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
     // The rows and adjoints of each layer (see field_kernels_launch.h).
     std::array<torch::Tensor, 3> sdf_rows, sdf_adjoints, colour_rows, colour_adjoints;
     const int64_t sdf_count = tangent ? 2 * n : n;
+    // Rows a multiple of 4 floats apart (16-byte aligned rows for the outer-product kernel's copies); the
+    // buffers are the first `count` columns.
+    auto pitch = [](int64_t count) { return (count + 3) / 4 * 4; };
+    a.sdf_pitch = pitch(sdf_count);
+    a.colour_pitch = pitch(n);
     for (int layer = 0; layer < 3; ++layer) {
       const kernels::Mlp* mlps[2] = {&a.sdf, &a.colour};
       for (int k = 0; k < 2; ++k) {
         const int in = layer == 0 ? mlps[k]->input_dim : kernels::kHidden;
         const int out = layer == 2 ? mlps[k]->output_dim : kernels::kHidden;
         const int64_t count = k == 0 ? sdf_count : n;
-        torch::Tensor rows = torch::empty({in + 1, count}, floats);
-        torch::Tensor adjoints = torch::empty({out, count}, floats);
+        const int64_t row_pitch = k == 0 ? a.sdf_pitch : a.colour_pitch;
+        const torch::Tensor rows = torch::empty({in + 1, row_pitch}, floats).narrow(1, 0, count);
+        const torch::Tensor adjoints = torch::empty({out, row_pitch}, floats).narrow(1, 0, count);
         (k == 0 ? sdf_rows : colour_rows)[layer] = rows;
         (k == 0 ? sdf_adjoints : colour_adjoints)[layer] = adjoints;
         (k == 0 ? a.sdf_rows : a.colour_rows)[layer] = rows.data_ptr<float>();
@@ -268,12 +275,18 @@ torch::Tensor SumOfOuterProducts(const torch::Tensor& adjoints, const torch::Ten
                   adjoints.device() == rows.device(),
               "SumOfOuterProducts: adjoints [out, R] and rows [in, R] on one device");
 #ifdef HISLAM_WITH_CUDA
-  if (adjoints.is_cuda() && adjoints.scalar_type() == torch::kFloat32 &&
-      rows.scalar_type() == torch::kFloat32 && adjoints.is_contiguous() && rows.is_contiguous() &&
+  // The kernel's 16-byte copies want rows that start 16-byte aligned.
+  auto aligned_rows = [](const torch::Tensor& t) {
+    return t.scalar_type() == torch::kFloat32 && t.stride(1) == 1 && t.stride(0) % 4 == 0 &&
+           reinterpret_cast<uintptr_t>(t.data_ptr()) % 16 == 0;
+  };
+  if (adjoints.is_cuda() && aligned_rows(adjoints) && aligned_rows(rows) &&
       adjoints.size(0) <= kernels::kOuterProductMaxOut && rows.size(0) <= kernels::kOuterProductMaxIn) {
     kernels::OuterProductArgs args;
     args.adjoints = adjoints.data_ptr<float>();
     args.rows = rows.data_ptr<float>();
+    args.adjoint_pitch = adjoints.stride(0);
+    args.row_pitch = rows.stride(0);
     args.out = static_cast<int>(adjoints.size(0));
     args.in = static_cast<int>(rows.size(0));
     args.count = adjoints.size(1);

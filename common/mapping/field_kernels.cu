@@ -74,46 +74,53 @@ __global__ void __launch_bounds__(kThreads, MinBlocks<kPass>()) FieldKernel(Args
 }
 
 // OuterProductKernel: one block per chunk of rows. Per stage of kTileK rows the block copies both operands
-// into shared memory, transposed (row-minor: [t][o], [t][i]), and each thread accumulates one 4 x 4 tile of
-// the [out, in] product with two float4 reads per 16 multiply-adds. The copies are asynchronous
-// (cp.async) into a second buffer while the block multiplies the first: loading and then multiplying each
-// stage in turn left it latency-bound (60 us per layer, slower than cuBLAS). The chunk's sums are added to
-// the result with atomics.
+// into shared memory as they lie ([o][t], [i][t]) with 16-byte asynchronous copies (cp.async) into one
+// buffer while it multiplies the other: loading and then multiplying each stage in turn left it
+// latency-bound (60 us per layer, slower than cuBLAS). Each thread accumulates a 4 x 4 tile of the [out, in]
+// product whose outputs and inputs are strided (o0 + u * tiles_out, i0 + w * tiles_in), so that the threads
+// of a warp read consecutive shared-memory rows: with rows kTileK + 4 floats apart (an odd number of
+// 16-byte units) those float4 reads are free of bank conflicts. Per four rows r a thread reads eight float4
+// for 64 multiply-adds. The chunk's sums are added to the result with atomics.
 constexpr int kTileK = 32;
+constexpr int kStride = kTileK + 4;
 constexpr int kMicro = 4;
 constexpr int kPaddedOut = (kOuterProductMaxOut + kMicro - 1) / kMicro * kMicro;
 constexpr int kPaddedIn = (kOuterProductMaxIn + kMicro - 1) / kMicro * kMicro;
 constexpr int kOuterThreads = (kPaddedOut / kMicro) * (kPaddedIn / kMicro);  // one tile per thread
+static_assert(kOuterProductChunk % kTileK == 0, "stages must start 16-byte aligned");
+static_assert((kStride / 4) % 2 == 1, "an odd number of 16-byte units per shared-memory row");
 
 __global__ void __launch_bounds__(kOuterThreads) OuterProductKernel(OuterProductArgs a) {
-  // +kMicro per row: the transposing copies hit 8 banks instead of one; rows stay 16-byte aligned.
-  __shared__ __align__(16) float adjoints[2][kTileK][kPaddedOut + kMicro];
-  __shared__ __align__(16) float rows[2][kTileK][kPaddedIn + kMicro];
+  __shared__ __align__(16) float adjoints[2][kPaddedOut][kStride];
+  __shared__ __align__(16) float rows[2][kPaddedIn][kStride];
+  const int tiles_out = (a.out + kMicro - 1) / kMicro;
   const int tiles_in = (a.in + kMicro - 1) / kMicro;
-  const int tiles = (a.out + kMicro - 1) / kMicro * tiles_in;
-  const int adjoint_entries = (a.out + kMicro - 1) / kMicro * kMicro * kTileK;
-  const int entries = adjoint_entries + tiles_in * kMicro * kTileK;
+  const int adjoint_rows = tiles_out * kMicro, all_rows = adjoint_rows + tiles_in * kMicro;
+  constexpr int kQuads = kTileK / 4;  // 16-byte units per row and stage
   const int64_t begin = static_cast<int64_t>(blockIdx.x) * kOuterProductChunk;
   const int64_t end = begin + kOuterProductChunk < a.count ? begin + kOuterProductChunk : a.count;
-  // Queues the copies of the stage at row `first` into buffer b (zeros beyond the operands).
+  // Queues the copies of the stage at row `first` into buffer b; zeros beyond the operands' ends.
   auto issue = [&](int b, int64_t first) {
-    for (int e = threadIdx.x; e < entries; e += kOuterThreads) {
-      const bool adjoint = e < adjoint_entries;
-      const int f = adjoint ? e : e - adjoint_entries;
-      const int j = f / kTileK, t = f % kTileK;
-      const int64_t r = first + t;
-      float* target = adjoint ? &adjoints[b][t][j] : &rows[b][t][j];
-      if (r < end && j < (adjoint ? a.out : a.in)) {
-        __pipeline_memcpy_async(target, (adjoint ? a.adjoints : a.rows) + j * a.count + r, sizeof(float));
+    for (int e = threadIdx.x; e < all_rows * kQuads; e += kOuterThreads) {
+      const int j = e / kQuads, q = e % kQuads;
+      const bool adjoint = j < adjoint_rows;
+      const int row = adjoint ? j : j - adjoint_rows;
+      float* target = adjoint ? &adjoints[b][row][4 * q] : &rows[b][row][4 * q];
+      const int64_t r = first + 4 * q;
+      const int64_t valid = row < (adjoint ? a.out : a.in) && r < end ? (end - r < 4 ? end - r : 4) : 0;
+      if (valid > 0) {
+        const float* source =
+            adjoint ? a.adjoints + row * a.adjoint_pitch + r : a.rows + row * a.row_pitch + r;
+        __pipeline_memcpy_async(target, source, 16, static_cast<size_t>(4 * (4 - valid)));
       } else {
-        *target = 0.0f;
+        *reinterpret_cast<float4*>(target) = make_float4(0.0f, 0.0f, 0.0f, 0.0f);
       }
     }
     __pipeline_commit();
   };
-  const bool active = static_cast<int>(threadIdx.x) < tiles;
-  const int o0 = active ? threadIdx.x / tiles_in * kMicro : 0;
-  const int i0 = active ? threadIdx.x % tiles_in * kMicro : 0;
+  const bool active = static_cast<int>(threadIdx.x) < tiles_out * tiles_in;
+  const int o0 = active ? threadIdx.x / tiles_in : 0;
+  const int i0 = active ? threadIdx.x % tiles_in : 0;
   float sum[kMicro][kMicro] = {};
   issue(0, begin);
   int b = 0;
@@ -126,15 +133,20 @@ __global__ void __launch_bounds__(kOuterThreads) OuterProductKernel(OuterProduct
     }
     __syncthreads();
     if (active) {
-#pragma unroll 8
-      for (int t = 0; t < kTileK; ++t) {
-        const float4 x = *reinterpret_cast<const float4*>(&adjoints[b][t][o0]);
-        const float4 y = *reinterpret_cast<const float4*>(&rows[b][t][i0]);
-        const float xs[kMicro] = {x.x, x.y, x.z, x.w}, ys[kMicro] = {y.x, y.y, y.z, y.w};
+#pragma unroll 2
+      for (int q = 0; q < kQuads; ++q) {
+        float4 x[kMicro], y[kMicro];
+#pragma unroll
+        for (int u = 0; u < kMicro; ++u) {
+          x[u] = *reinterpret_cast<const float4*>(&adjoints[b][o0 + u * tiles_out][4 * q]);
+          y[u] = *reinterpret_cast<const float4*>(&rows[b][i0 + u * tiles_in][4 * q]);
+        }
 #pragma unroll
         for (int u = 0; u < kMicro; ++u) {
 #pragma unroll
-          for (int w = 0; w < kMicro; ++w) sum[u][w] += xs[u] * ys[w];
+          for (int w = 0; w < kMicro; ++w) {
+            sum[u][w] += x[u].x * y[w].x + x[u].y * y[w].y + x[u].z * y[w].z + x[u].w * y[w].w;
+          }
         }
       }
     }
@@ -145,7 +157,8 @@ __global__ void __launch_bounds__(kOuterThreads) OuterProductKernel(OuterProduct
   for (int u = 0; u < kMicro; ++u) {
 #pragma unroll
     for (int w = 0; w < kMicro; ++w) {
-      if (o0 + u < a.out && i0 + w < a.in) atomicAdd(&a.result[(o0 + u) * a.in + i0 + w], sum[u][w]);
+      const int o = o0 + u * tiles_out, i = i0 + w * tiles_in;
+      if (o < a.out && i < a.in) atomicAdd(&a.result[o * a.in + i], sum[u][w]);
     }
   }
 }

@@ -42,9 +42,10 @@ struct FusedFieldOutputs {
 bool FieldKernelsBuilt();
 
 // sum_r adjoints[:, r] rows[:, r]^T for adjoints [out, R] and rows [in, R]: a layer's weight gradient from
-// the rows the fused backward writes. On CUDA float32 contiguous tensors of out <= field_kernels::kHidden
-// and in <= kMaxInput + 1 a kernel (field_kernels::LaunchOuterProductSum says why; its order of additions
-// varies from run to run), else one GEMM.
+// the rows the fused backward writes. On CUDA float32 tensors of out <= field_kernels::kHidden and in <=
+// kMaxInput + 1 whose rows are contiguous, 16-byte aligned and a multiple of 4 floats apart, a kernel
+// (field_kernels::LaunchOuterProductSum says why; its order of additions varies from run to run), else one
+// GEMM.
 torch::Tensor SumOfOuterProducts(const torch::Tensor& adjoints, const torch::Tensor& rows);
 
 // Whether the kernels serve these parameters and points: float32 on one device (CUDA with cuda_kernels in

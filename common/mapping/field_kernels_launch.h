@@ -77,6 +77,10 @@ struct Args {
   float* sdf_adjoints[3] = {};
   float* colour_rows[3] = {};
   float* colour_adjoints[3] = {};
+  // Distance between the buffers' rows (>= R; a multiple of 4 keeps every row 16-byte aligned for
+  // LaunchOuterProductSum).
+  int64_t sdf_pitch = 0;
+  int64_t colour_pitch = 0;
   float* hash_adjoint = nullptr;  // [N, hash_dim] d loss / d hash features (for the table scatter)
 };
 
@@ -98,8 +102,11 @@ inline constexpr int kOuterProductMaxOut = kHidden;
 inline constexpr int kOuterProductMaxIn = kMaxInput + 1;
 
 struct OuterProductArgs {
-  const float* adjoints = nullptr;  // [out, count]
-  const float* rows = nullptr;      // [in, count]
+  const float* adjoints = nullptr;  // [out, count], rows adjoint_pitch apart
+  const float* rows = nullptr;      // [in, count], rows row_pitch apart
+  // Multiples of 4, and both arrays 16-byte aligned: every row starts 16-byte aligned.
+  int64_t adjoint_pitch = 0;
+  int64_t row_pitch = 0;
   int out = 0;                      // <= kOuterProductMaxOut
   int in = 0;                       // <= kOuterProductMaxIn
   int64_t count = 0;

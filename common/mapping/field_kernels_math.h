@@ -260,10 +260,10 @@ HISLAM_FIELD_HOST_DEVICE inline void ForwardOne(const Args& a, int64_t n) {
   for (int d = 0; d < 3; ++d) gradient[d] = g[d] * a.inv_extent;
 }
 
-// Rows and adjoints are stored transposed ([in + 1, R] and [out, R]): thread n writes entry (n, i) at
-// i * R + n, so that a warp's writes are contiguous.
-HISLAM_FIELD_HOST_DEVICE inline void Put(float* buffer, int64_t rows, int64_t r, int i, float value) {
-  buffer[static_cast<int64_t>(i) * rows + r] = value;
+// Rows and adjoints are stored transposed ([in + 1, R] and [out, R], rows `pitch` apart): thread n writes
+// entry (n, i) at i * pitch + n, so that a warp's writes are contiguous.
+HISLAM_FIELD_HOST_DEVICE inline void Put(float* buffer, int64_t pitch, int64_t r, int i, float value) {
+  buffer[static_cast<int64_t>(i) * pitch + r] = value;
 }
 
 // Backward of the colour network (Eq. (3)): its rows and adjoints, and d loss / d feature (plus the
@@ -274,7 +274,6 @@ HISLAM_FIELD_HOST_DEVICE inline void ColourBackwardOne(const Args& a, int64_t n)
   float v[3];
   LoadPoint(a, n, v);
   const int e = a.encoding_dim;
-  const int64_t N = a.points;
   const Mlp& c = a.colour;
   float o[kMaxSdfOutput];
   o[0] = 0.0f;
@@ -292,31 +291,32 @@ HISLAM_FIELD_HOST_DEVICE inline void ColourBackwardOne(const Args& a, int64_t n)
     float sum = 0.0f;
     for (int j = 0; j < 3; ++j) sum += c.weight[2][j * kHidden + i] * logit_bar[j];
     c2_bar[i] = sum * ActivationSlope(c, cf.c2[i]);
-    Put(a.colour_rows[2], N, n, i, Activate(c, cf.c2[i]));
+    Put(a.colour_rows[2], a.colour_pitch, n, i, Activate(c, cf.c2[i]));
   }
-  Put(a.colour_rows[2], N, n, kHidden, 1.0f);
-  for (int j = 0; j < 3; ++j) Put(a.colour_adjoints[2], N, n, j, logit_bar[j]);
+  Put(a.colour_rows[2], a.colour_pitch, n, kHidden, 1.0f);
+  for (int j = 0; j < 3; ++j) Put(a.colour_adjoints[2], a.colour_pitch, n, j, logit_bar[j]);
   HiddenLayerTransposed(c.weight[1], c2_bar, c1_bar);
   HISLAM_FIELD_UNROLL
   for (int i = 0; i < kHidden; ++i) {
     c1_bar[i] *= ActivationSlope(c, cf.c1[i]);
-    Put(a.colour_rows[1], N, n, i, Activate(c, cf.c1[i]));
-    Put(a.colour_adjoints[1], N, n, i, c2_bar[i]);
-    Put(a.colour_adjoints[0], N, n, i, c1_bar[i]);
+    Put(a.colour_rows[1], a.colour_pitch, n, i, Activate(c, cf.c1[i]));
+    Put(a.colour_adjoints[1], a.colour_pitch, n, i, c2_bar[i]);
+    Put(a.colour_adjoints[0], a.colour_pitch, n, i, c1_bar[i]);
   }
-  Put(a.colour_rows[1], N, n, kHidden, 1.0f);
-  ForEachEncodingChannel(a, v, [&](int i, float x, float, int) { Put(a.colour_rows[0], N, n, i, x); });
+  Put(a.colour_rows[1], a.colour_pitch, n, kHidden, 1.0f);
+  ForEachEncodingChannel(a, v,
+                         [&](int i, float x, float, int) { Put(a.colour_rows[0], a.colour_pitch, n, i, x); });
   HISLAM_FIELD_UNROLL
   for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
     if (m < a.feature_dim) {
-      Put(a.colour_rows[0], N, n, e + m, o[1 + m]);
+      Put(a.colour_rows[0], a.colour_pitch, n, e + m, o[1 + m]);
       float sum = a.grad_feature != nullptr ? a.grad_feature[n * a.feature_dim + m] : 0.0f;
       HISLAM_FIELD_UNROLL
       for (int j = 0; j < kHidden; ++j) sum += c.weight[0][j * c.input_dim + e + m] * c1_bar[j];
       a.feature_adjoint[n * a.feature_dim + m] = sum;
     }
   }
-  Put(a.colour_rows[0], N, n, c.input_dim, 1.0f);
+  Put(a.colour_rows[0], a.colour_pitch, n, c.input_dim, 1.0f);
 }
 
 // Backward of the SDF network after ColourBackwardOne (which wrote feature_adjoint).
@@ -326,8 +326,7 @@ HISLAM_FIELD_HOST_DEVICE inline void SdfBackwardOne(const Args& a, int64_t n) {
   const bool inside = a.inside[n];
   const int e = a.encoding_dim;
   const int64_t N = a.points;
-  const bool tangent = a.grad_gradient != nullptr;
-  const int64_t R = tangent ? 2 * N : N;  // SDF rows
+  const bool tangent = a.grad_gradient != nullptr;  // then rows N + n hold point n's tangent terms
   SdfForward f;
   RunSdf(a, n, v, &f);
 
@@ -347,13 +346,13 @@ HISLAM_FIELD_HOST_DEVICE inline void SdfBackwardOne(const Args& a, int64_t n) {
   HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) a1_dot[j] = 0.0f;
   auto put_input = [&](int i, float z, float z_dot) {
-    Put(a.sdf_rows[0], R, n, i, z);
+    Put(a.sdf_rows[0], a.sdf_pitch, n, i, z);
     if (tangent) {
       if (active) {
         HISLAM_FIELD_UNROLL
         for (int j = 0; j < kHidden; ++j) a1_dot[j] += s.weight[0][j * s.input_dim + i] * z_dot;
       }
-      Put(a.sdf_rows[0], R, N + n, i, z_dot);
+      Put(a.sdf_rows[0], a.sdf_pitch, N + n, i, z_dot);
     }
   };
   ForEachEncodingChannel(a, v, [&](int i, float z, float slope, int axis) {
@@ -365,32 +364,33 @@ HISLAM_FIELD_HOST_DEVICE inline void SdfBackwardOne(const Args& a, int64_t n) {
   for (int m = 0; m < a.hash_dim; ++m) {
     put_input(e + m, hash[m], active ? hash_tangent[m] * a.inv_extent : 0.0f);
   }
-  Put(a.sdf_rows[0], R, n, s.input_dim, 1.0f);
-  if (tangent) Put(a.sdf_rows[0], R, N + n, s.input_dim, 0.0f);
+  Put(a.sdf_rows[0], a.sdf_pitch, n, s.input_dim, 1.0f);
+  if (tangent) Put(a.sdf_rows[0], a.sdf_pitch, N + n, s.input_dim, 0.0f);
   float a2_dot[kHidden];
   {
     float h1_dot[kHidden];
     HISLAM_FIELD_UNROLL
     for (int j = 0; j < kHidden; ++j) {
       h1_dot[j] = ActivationSlope(s, f.a1[j]) * a1_dot[j];
-      if (tangent) Put(a.sdf_rows[1], R, N + n, j, h1_dot[j]);
+      if (tangent) Put(a.sdf_rows[1], a.sdf_pitch, N + n, j, h1_dot[j]);
     }
-    if (tangent) Put(a.sdf_rows[1], R, N + n, kHidden, 0.0f);
+    if (tangent) Put(a.sdf_rows[1], a.sdf_pitch, N + n, kHidden, 0.0f);
     HiddenLayer(s.weight[1], nullptr, h1_dot, a2_dot);
   }
   // Layer 3: primal rows [h2, 1] with o_bar; tangent rows [h2', 0] with e_0.
   HISLAM_FIELD_UNROLL
   for (int i = 0; i < kHidden; ++i) {
-    Put(a.sdf_rows[2], R, n, i, Activate(s, f.a2[i]));
-    if (tangent) Put(a.sdf_rows[2], R, N + n, i, active ? ActivationSlope(s, f.a2[i]) * a2_dot[i] : 0.0f);
+    Put(a.sdf_rows[2], a.sdf_pitch, n, i, Activate(s, f.a2[i]));
+    if (tangent)
+      Put(a.sdf_rows[2], a.sdf_pitch, N + n, i, active ? ActivationSlope(s, f.a2[i]) * a2_dot[i] : 0.0f);
   }
-  Put(a.sdf_rows[2], R, n, kHidden, 1.0f);
-  if (tangent) Put(a.sdf_rows[2], R, N + n, kHidden, 0.0f);
+  Put(a.sdf_rows[2], a.sdf_pitch, n, kHidden, 1.0f);
+  if (tangent) Put(a.sdf_rows[2], a.sdf_pitch, N + n, kHidden, 0.0f);
   HISLAM_FIELD_UNROLL
   for (int j = 0; j < kMaxSdfOutput; ++j) {
     if (j < s.output_dim) {
-      Put(a.sdf_adjoints[2], R, n, j, o_bar[j]);
-      if (tangent) Put(a.sdf_adjoints[2], R, N + n, j, j == 0 && active ? 1.0f : 0.0f);
+      Put(a.sdf_adjoints[2], a.sdf_pitch, n, j, o_bar[j]);
+      if (tangent) Put(a.sdf_adjoints[2], a.sdf_pitch, N + n, j, j == 0 && active ? 1.0f : 0.0f);
     }
   }
   // Layer 2.
@@ -402,11 +402,11 @@ HISLAM_FIELD_HOST_DEVICE inline void SdfBackwardOne(const Args& a, int64_t n) {
     const float slope = ActivationSlope(s, f.a2[j]);
     a2_bar[j] = slope * a2_bar[j] + (active ? ActivationCurvature(s, f.a2[j]) * a2_dot[j] * w3 : 0.0f);
     d2[j] = active ? slope * w3 : 0.0f;
-    Put(a.sdf_rows[1], R, n, j, Activate(s, f.a1[j]));
-    Put(a.sdf_adjoints[1], R, n, j, a2_bar[j]);
-    if (tangent) Put(a.sdf_adjoints[1], R, N + n, j, d2[j]);
+    Put(a.sdf_rows[1], a.sdf_pitch, n, j, Activate(s, f.a1[j]));
+    Put(a.sdf_adjoints[1], a.sdf_pitch, n, j, a2_bar[j]);
+    if (tangent) Put(a.sdf_adjoints[1], a.sdf_pitch, N + n, j, d2[j]);
   }
-  Put(a.sdf_rows[1], R, n, kHidden, 1.0f);
+  Put(a.sdf_rows[1], a.sdf_pitch, n, kHidden, 1.0f);
   // Layer 1.
   float a1_bar[kHidden], q1[kHidden];
   HiddenLayerTransposed(s.weight[1], d2, q1);
@@ -415,8 +415,8 @@ HISLAM_FIELD_HOST_DEVICE inline void SdfBackwardOne(const Args& a, int64_t n) {
   for (int j = 0; j < kHidden; ++j) {
     const float slope = ActivationSlope(s, f.a1[j]);
     a1_bar[j] = slope * a1_bar[j] + (active ? ActivationCurvature(s, f.a1[j]) * a1_dot[j] * q1[j] : 0.0f);
-    Put(a.sdf_adjoints[0], R, n, j, a1_bar[j]);
-    if (tangent) Put(a.sdf_adjoints[0], R, N + n, j, slope * q1[j]);
+    Put(a.sdf_adjoints[0], a.sdf_pitch, n, j, a1_bar[j]);
+    if (tangent) Put(a.sdf_adjoints[0], a.sdf_pitch, N + n, j, slope * q1[j]);
   }
   // d loss / d hash features (the primal part of the table's gradient).
   float* hash_adjoint = a.hash_adjoint + n * a.hash_dim;

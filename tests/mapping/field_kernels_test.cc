@@ -217,9 +217,14 @@ TEST_P(OuterProductSumTest, MatchesADoubleGemmForTheLayerShapes) {
   const std::vector<std::pair<int64_t, int64_t>> shapes = {{32, 72}, {32, 33}, {16, 33}, {32, 55},
                                                            {3, 33},  {1, 1},   {32, 129}};
   for (const auto& [out, in] : shapes) {
-    for (const int64_t count : {int64_t{0}, int64_t{5}, int64_t{256}, int64_t{1000}, int64_t{4133}}) {
-      const torch::Tensor adjoints = torch::randn({out, count}, Floats());
-      const torch::Tensor rows = torch::randn({in, count}, Floats());
+    for (const int64_t count :
+         {int64_t{0}, int64_t{5}, int64_t{6}, int64_t{256}, int64_t{1000}, int64_t{4133}}) {
+      // Rows a multiple of 4 apart, as the fused backward writes them (the kernel on CUDA), or contiguous
+      // (the GEMM when count is not a multiple of 4).
+      const bool pitched = count % 2 == 1;
+      const int64_t pitch = pitched ? (count + 3) / 4 * 4 : count;
+      const torch::Tensor adjoints = torch::randn({out, pitch}, Floats()).narrow(1, 0, count);
+      const torch::Tensor rows = torch::randn({in, pitch}, Floats()).narrow(1, 0, count);
       const torch::Tensor got = SumOfOuterProducts(adjoints, rows);
       ASSERT_EQ(got.sizes(), (std::vector<int64_t>{out, in}));
       const torch::Tensor want = adjoints.to(torch::kFloat64).mm(rows.to(torch::kFloat64).t());
