@@ -32,12 +32,16 @@ struct Config {
   kernels::Activation colour_activation = kernels::Activation::kRelu;
   double sdf_beta = 1.0, colour_beta = 1.0, inv_extent = 1.0, outside_sdf_m = 0.0;
   bool need_gradient = false;
+  bool save_preactivations = false;  // the backward may run: keep what it reads
 
   void Save(AutogradContext* ctx) const {
     ctx->saved_data["resolutions"] = resolutions;
-    ctx->saved_data["integers"] =
-        std::vector<int64_t>{num_frequencies, include_input ? 1 : 0, static_cast<int64_t>(sdf_activation),
-                             static_cast<int64_t>(colour_activation), need_gradient ? 1 : 0};
+    ctx->saved_data["integers"] = std::vector<int64_t>{num_frequencies,
+                                                       include_input ? 1 : 0,
+                                                       static_cast<int64_t>(sdf_activation),
+                                                       static_cast<int64_t>(colour_activation),
+                                                       need_gradient ? 1 : 0,
+                                                       save_preactivations ? 1 : 0};
     ctx->saved_data["reals"] = std::vector<double>{sdf_beta, colour_beta, inv_extent, outside_sdf_m};
   }
   static Config Load(AutogradContext* ctx) {
@@ -50,6 +54,7 @@ struct Config {
     c.sdf_activation = static_cast<kernels::Activation>(i[2]);
     c.colour_activation = static_cast<kernels::Activation>(i[3]);
     c.need_gradient = i[4] != 0;
+    c.save_preactivations = i[5] != 0;
     c.sdf_beta = r[0];
     c.colour_beta = r[1];
     c.inv_extent = r[2];
@@ -152,6 +157,9 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
     a.sdf_out = sdf.data_ptr<float>();
     a.feature_out = feature.data_ptr<float>();
     a.rgb_out = rgb.data_ptr<float>();
+    const torch::Tensor preactivations =
+        torch::empty({config.save_preactivations ? 4 * kernels::kHidden : 0, n}, floats);
+    if (config.save_preactivations) a.preactivations = preactivations.data_ptr<float>();
     RunFieldPass(kernels::Pass::kForward, a, unit_points);
     if (config.need_gradient) {
       HashGridPassTensors point_gradient;
@@ -159,7 +167,8 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
       point_gradient.grad_points = gradient;  // adds the hash grid's part to the encoding's
       RunHashGridPass(HashPass::kPointGradient, config.resolutions, unit_points, table, point_gradient);
     }
-    std::vector<torch::Tensor> saved = {unit_points, inside, table, hash, hash_weights, feature};
+    std::vector<torch::Tensor> saved = {unit_points,  inside,  table, hash,
+                                        hash_weights, feature, rgb,   preactivations};
     saved.insert(saved.end(), w.begin(), w.end());
     ctx->save_for_backward(saved);
     config.Save(ctx);
@@ -177,8 +186,12 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
     const torch::Tensor& hash = saved[3];
     const torch::Tensor& hash_weights = saved[4];
     const torch::Tensor& feature = saved[5];
+    const torch::Tensor& rgb = saved[6];
+    const torch::Tensor& preactivations = saved[7];
+    TORCH_CHECK(config.save_preactivations && preactivations.size(0) > 0,
+                "FusedFieldQuery: backward of a forward that kept no pre-activations");
     Weights w;
-    for (int i = 0; i < 12; ++i) w[i] = saved[6 + i];
+    for (int i = 0; i < 12; ++i) w[i] = saved[8 + i];
     const int64_t n = unit_points.size(0);
     const auto floats = unit_points.options();
     kernels::Args a = MakeArgs(config, w, unit_points, inside, hash);
@@ -230,6 +243,8 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
     a.hash_adjoint = hash_adjoint.data_ptr<float>();
     const torch::Tensor feature_adjoint = torch::empty({n, a.feature_dim}, floats);
     a.saved_feature = feature.data_ptr<float>();
+    a.saved_rgb = rgb.data_ptr<float>();
+    a.preactivations = preactivations.data_ptr<float>();
     a.feature_adjoint = feature_adjoint.data_ptr<float>();
     RunFieldPass(kernels::Pass::kColourBackward, a, unit_points);
     RunFieldPass(kernels::Pass::kSdfBackward, a, unit_points);
@@ -357,6 +372,15 @@ FusedFieldOutputs FusedFieldQuery(const FusedFieldParameters& p, const torch::Te
   config.inv_extent = p.inv_extent;
   config.outside_sdf_m = p.outside_sdf_m;
   config.need_gradient = need_gradient;
+  // Autograd records the function (so its backward may run) only then.
+  bool any_requires_grad = p.table.requires_grad();
+  for (int layer = 0; layer < 3; ++layer) {
+    for (const torch::Tensor* t :
+         {&p.sdf_weight[layer], &p.sdf_bias[layer], &p.colour_weight[layer], &p.colour_bias[layer]}) {
+      any_requires_grad = any_requires_grad || t->requires_grad();
+    }
+  }
+  config.save_preactivations = c10::GradMode::is_enabled() && any_requires_grad;
   const variable_list out = FieldFunction::apply(
       unit_points.contiguous(), inside.to(torch::kBool).contiguous(), p.table, p.sdf_weight[0], p.sdf_bias[0],
       p.sdf_weight[1], p.sdf_bias[1], p.sdf_weight[2], p.sdf_bias[2], p.colour_weight[0], p.colour_bias[0],

@@ -15,14 +15,14 @@ namespace field_kernels {
 namespace {
 
 constexpr int kThreads = 128;
-// Blocks of kThreads an SM must hold (__launch_bounds__), i.e. a register cap of 128 for the forward and 168
-// for the backward passes. Left alone, the compiler took 220 registers for the SDF backward and 200 for the
-// colour's; capped, they spill a few hundred bytes but run with more warps. 88,064 points on an H100
-// (2026-12-22, against no cap): forward 0.300 -> 0.244 ms, colour backward 0.250 -> 0.222 ms, SDF backward
-// 0.574 -> 0.437 ms. Blocks of 64 or 256 threads and caps of 128 registers for the backward were slower.
+// Blocks of kThreads an SM must hold (__launch_bounds__), i.e. a register cap of 128 for the forward and the
+// colour backward and 168 for the SDF backward. Left alone, the compiler took 220 registers for the SDF
+// backward; capped, it spills about 150 bytes but runs with more warps (88,064 points on an H100, 2026-12-22,
+// with both networks recomputed in the backward: SDF backward 0.574 -> 0.437 ms, forward 0.300 -> 0.244 ms).
+// At a cap of 128 the SDF backward spilled a kilobyte and was slower; blocks of 64 or 256 threads were too.
 template <Pass kPass>
 constexpr int MinBlocks() {
-  return kPass == Pass::kForward ? 4 : 3;
+  return kPass == Pass::kSdfBackward ? 3 : 4;
 }
 
 __host__ __device__ inline int LayerIn(const Mlp& m, int layer) { return layer == 0 ? m.input_dim : kHidden; }

@@ -56,6 +56,10 @@ struct Args {
   float* rgb_out = nullptr;      // [N, 3]
   float* gradient_out = nullptr;
   float* hash_gradient_weights = nullptr;
+  // [4 * kHidden, N] (point-minor): the pre-activations a1, a2 of the SDF network and c1, c2 of the colour
+  // network. The forward writes them when not null; the backward passes read them instead of recomputing
+  // both networks (which was a third of their arithmetic).
+  float* preactivations = nullptr;
   // Backward inputs: d loss / d outputs (grad_feature and grad_gradient may be null: zero), and, with
   // grad_gradient, hash_tangent [N, hash_dim] = d hash features / d u . grad_gradient (the hash grid's
   // point-gradient-backward pass).
@@ -65,6 +69,7 @@ struct Args {
   const float* grad_gradient = nullptr;
   const float* hash_tangent = nullptr;
   const float* saved_feature = nullptr;  // the forward's feature_out (the colour network's input)
+  const float* saved_rgb = nullptr;      // the forward's rgb_out
   // d loss / d feature [N, feature_dim] through the colour network plus grad_feature: the colour backward
   // writes it, the SDF backward reads it.
   float* feature_adjoint = nullptr;

@@ -149,7 +149,18 @@ HISLAM_FIELD_HOST_DEVICE inline void OutputLayerTransposed(const Mlp& m, const f
   }
 }
 
-// The SDF network's pre-activations and output at point n.
+// Rows and adjoints are stored transposed ([in + 1, R] and [out, R], rows `pitch` apart): thread n writes
+// entry (n, i) at i * pitch + n, so that a warp's writes are contiguous.
+HISLAM_FIELD_HOST_DEVICE inline void Put(float* buffer, int64_t pitch, int64_t r, int i, float value) {
+  buffer[static_cast<int64_t>(i) * pitch + r] = value;
+}
+
+HISLAM_FIELD_HOST_DEVICE inline float Get(const float* buffer, int64_t pitch, int64_t r, int i) {
+  return buffer[static_cast<int64_t>(i) * pitch + r];
+}
+
+// The SDF network's pre-activations and output at point n (the pre-activations also to a.preactivations
+// when set).
 struct SdfForward {
   float a1[kHidden], a2[kHidden], o[kMaxSdfOutput];
 };
@@ -173,14 +184,22 @@ HISLAM_FIELD_HOST_DEVICE inline void RunSdf(const Args& a, int64_t n, const floa
   HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) h[j] = Activate(s, f->a2[j]);
   OutputLayer(s, h, f->o);
+  if (a.preactivations != nullptr) {
+    HISLAM_FIELD_UNROLL
+    for (int j = 0; j < kHidden; ++j) {
+      Put(a.preactivations, a.points, n, j, f->a1[j]);
+      Put(a.preactivations, a.points, n, kHidden + j, f->a2[j]);
+    }
+  }
 }
 
-// The colour network's pre-activations and RGB at point n (input [gamma, feature = o_1..]).
+// The colour network's pre-activations and RGB at point n (input [gamma, feature = o_1..]; the
+// pre-activations also to a.preactivations when set).
 struct ColourForward {
   float c1[kHidden], c2[kHidden], rgb[3];
 };
 
-HISLAM_FIELD_HOST_DEVICE inline void RunColour(const Args& a, const float v[3], const float* o,
+HISLAM_FIELD_HOST_DEVICE inline void RunColour(const Args& a, int64_t n, const float v[3], const float* o,
                                                ColourForward* f) {
   const Mlp& c = a.colour;
   const int e = a.encoding_dim;
@@ -197,12 +216,20 @@ HISLAM_FIELD_HOST_DEVICE inline void RunColour(const Args& a, const float v[3], 
       for (int j = 0; j < kHidden; ++j) f->c1[j] += c.weight[0][j * c.input_dim + e + m] * o[1 + m];
     }
   }
+  // The pre-activations are written as soon as they exist: kept for the end they spilled.
+  const bool save = a.preactivations != nullptr;
   float k[kHidden];
   HISLAM_FIELD_UNROLL
-  for (int j = 0; j < kHidden; ++j) k[j] = Activate(c, f->c1[j]);
+  for (int j = 0; j < kHidden; ++j) {
+    k[j] = Activate(c, f->c1[j]);
+    if (save) Put(a.preactivations, a.points, n, 2 * kHidden + j, f->c1[j]);
+  }
   HiddenLayer(c.weight[1], c.bias[1], k, f->c2);
   HISLAM_FIELD_UNROLL
-  for (int j = 0; j < kHidden; ++j) k[j] = Activate(c, f->c2[j]);
+  for (int j = 0; j < kHidden; ++j) {
+    k[j] = Activate(c, f->c2[j]);
+    if (save) Put(a.preactivations, a.points, n, 3 * kHidden + j, f->c2[j]);
+  }
   HISLAM_FIELD_UNROLL
   for (int j = 0; j < 3; ++j) {
     float s = c.bias[2][j];
@@ -228,7 +255,7 @@ HISLAM_FIELD_HOST_DEVICE inline void ForwardOne(const Args& a, int64_t n) {
     if (m < a.feature_dim) a.feature_out[n * a.feature_dim + m] = f.o[1 + m];
   }
   ColourForward c;
-  RunColour(a, v, f.o, &c);
+  RunColour(a, n, v, f.o, &c);
   for (int j = 0; j < 3; ++j) a.rgb_out[3 * n + j] = c.rgb[j];
   if (a.gradient_out == nullptr) return;
   float* weights = a.hash_gradient_weights + n * a.hash_dim;
@@ -260,29 +287,22 @@ HISLAM_FIELD_HOST_DEVICE inline void ForwardOne(const Args& a, int64_t n) {
   for (int d = 0; d < 3; ++d) gradient[d] = g[d] * a.inv_extent;
 }
 
-// Rows and adjoints are stored transposed ([in + 1, R] and [out, R], rows `pitch` apart): thread n writes
-// entry (n, i) at i * pitch + n, so that a warp's writes are contiguous.
-HISLAM_FIELD_HOST_DEVICE inline void Put(float* buffer, int64_t pitch, int64_t r, int i, float value) {
-  buffer[static_cast<int64_t>(i) * pitch + r] = value;
-}
-
 // Backward of the colour network (Eq. (3)): its rows and adjoints, and d loss / d feature (plus the
 // feature's own grad_feature) for the SDF network's backward. A pass of its own: with both networks in one
 // thread the backward needed all 255 registers and spilled, and ran at a quarter of the forward's occupancy;
-// its input is the forward's feature output, so nothing of the SDF network is recomputed here.
+// it reads the forward's pre-activations, colour and feature instead of recomputing either network.
 HISLAM_FIELD_HOST_DEVICE inline void ColourBackwardOne(const Args& a, int64_t n) {
   float v[3];
   LoadPoint(a, n, v);
   const int e = a.encoding_dim;
   const Mlp& c = a.colour;
-  float o[kMaxSdfOutput];
-  o[0] = 0.0f;
-  HISLAM_FIELD_UNROLL
-  for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
-    o[1 + m] = m < a.feature_dim ? a.saved_feature[n * a.feature_dim + m] : 0.0f;
-  }
   ColourForward cf;
-  RunColour(a, v, o, &cf);
+  HISLAM_FIELD_UNROLL
+  for (int j = 0; j < kHidden; ++j) {
+    cf.c1[j] = Get(a.preactivations, a.points, n, 2 * kHidden + j);
+    cf.c2[j] = Get(a.preactivations, a.points, n, 3 * kHidden + j);
+  }
+  for (int j = 0; j < 3; ++j) cf.rgb[j] = a.saved_rgb[3 * n + j];
   float logit_bar[3];
   for (int j = 0; j < 3; ++j) logit_bar[j] = a.grad_rgb[3 * n + j] * cf.rgb[j] * (1.0f - cf.rgb[j]);
   float c2_bar[kHidden], c1_bar[kHidden];
@@ -309,7 +329,7 @@ HISLAM_FIELD_HOST_DEVICE inline void ColourBackwardOne(const Args& a, int64_t n)
   HISLAM_FIELD_UNROLL
   for (int m = 0; m + 1 < kMaxSdfOutput; ++m) {
     if (m < a.feature_dim) {
-      Put(a.colour_rows[0], a.colour_pitch, n, e + m, o[1 + m]);
+      Put(a.colour_rows[0], a.colour_pitch, n, e + m, a.saved_feature[n * a.feature_dim + m]);
       float sum = a.grad_feature != nullptr ? a.grad_feature[n * a.feature_dim + m] : 0.0f;
       HISLAM_FIELD_UNROLL
       for (int j = 0; j < kHidden; ++j) sum += c.weight[0][j * c.input_dim + e + m] * c1_bar[j];
@@ -319,7 +339,8 @@ HISLAM_FIELD_HOST_DEVICE inline void ColourBackwardOne(const Args& a, int64_t n)
   Put(a.colour_rows[0], a.colour_pitch, n, c.input_dim, 1.0f);
 }
 
-// Backward of the SDF network after ColourBackwardOne (which wrote feature_adjoint).
+// Backward of the SDF network after ColourBackwardOne (which wrote feature_adjoint), from the forward's
+// pre-activations.
 HISLAM_FIELD_HOST_DEVICE inline void SdfBackwardOne(const Args& a, int64_t n) {
   float v[3];
   LoadPoint(a, n, v);
@@ -327,8 +348,12 @@ HISLAM_FIELD_HOST_DEVICE inline void SdfBackwardOne(const Args& a, int64_t n) {
   const int e = a.encoding_dim;
   const int64_t N = a.points;
   const bool tangent = a.grad_gradient != nullptr;  // then rows N + n hold point n's tangent terms
-  SdfForward f;
-  RunSdf(a, n, v, &f);
+  SdfForward f;                                     // the pre-activations (the output is not needed)
+  HISLAM_FIELD_UNROLL
+  for (int j = 0; j < kHidden; ++j) {
+    f.a1[j] = Get(a.preactivations, a.points, n, j);
+    f.a2[j] = Get(a.preactivations, a.points, n, kHidden + j);
+  }
 
   // The primal adjoint of the output.
   const Mlp& s = a.sdf;
