@@ -5,9 +5,9 @@
 # Builds only what it runs, then prints the CUDA test summary and the `key value` lines of
 # hislam_bench_pipeline with the default kernels (matcher, reprojection, BA, hash grid) and with none (the
 # tensor code; one lap, same machine, so the rows compare), the two-lap run with loop closure and mesh
-# metrics, the first 60 frames (the CPU ratio's command), and the field (kernels, tensor hash grid) and PGBA
-# benchmarks. Logs go to $OUT (the device tool's folder) or ./gpu-bench-logs, packed into gpu-bench.tgz
-# there (the device tool fetches only a few files).
+# metrics, the first 60 frames (the CPU ratio's command), and the field (kernels pipelined and per phase,
+# tensor hash grid) and PGBA benchmarks. Logs go to $OUT (the device tool's folder) or ./gpu-bench-logs,
+# packed into gpu-bench.tgz there (the device tool fetches only a few files).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 build_dir=build-gpu
@@ -56,9 +56,11 @@ run all_kernels --frames "$frames" --frame-log "$logs/all_kernels_frames.txt"
 run no_kernels --frames "$frames" --config "$config" --config "$logs/no_kernels.yaml"
 run two_laps --mesh-metrics --frame-log "$logs/two_laps_frames.txt"
 run frames60 --frames 60
-for flag in "" --tensor-hash-grid; do
-  echo "--- hislam_bench_field --device cuda $flag"
-  timeout 60 "$build_dir/tools/bench/hislam_bench_field" --device cuda $flag | grep -E "kernels|_ms" | tr '\n' ' '
+# The mapping goal's figure first (no synchronisation inside the timed loop, as the mapper runs), then a
+# synchronisation per phase (per-phase times), then the tensor hash grid.
+for flags in "--iterations 100 --warmup 10 --pipelined" "" --tensor-hash-grid; do
+  echo "--- hislam_bench_field --device cuda $flags"
+  timeout 60 "$build_dir/tools/bench/hislam_bench_field" --device cuda $flags | grep -E "kernels|_ms" | tr '\n' ' '
   echo
 done
 timeout 120 "$build_dir/tools/bench/hislam_bench_pgba" --device cuda | grep -E "_ms " | tr '\n' ' '
