@@ -365,37 +365,72 @@ void NeuralMap::RestackPoses() {
   poses_dirty_ = false;
 }
 
+namespace {
+
+// The first `count` rows of *storage ([capacity, row_shape...]), which is replaced by storage for twice
+// `count` rows (its contents dropped) when it has fewer rows or another shape or type.
+torch::Tensor Rows(torch::Tensor* storage, int64_t count, const std::vector<int64_t>& row_shape,
+                   const torch::TensorOptions& options) {
+  const bool fits = storage->defined() && storage->size(0) >= count && storage->dtype() == options.dtype() &&
+                    storage->device() == options.device() && storage->sizes().slice(1).vec() == row_shape;
+  if (!fits) {
+    std::vector<int64_t> shape = {std::max<int64_t>(2 * count, 8)};
+    shape.insert(shape.end(), row_shape.begin(), row_shape.end());
+    *storage = torch::empty(shape, options);
+  }
+  return storage->narrow(0, 0, count);
+}
+
+}  // namespace
+
 void NeuralMap::Restack() {
+  // The stacked tensors are rewritten in place in storage that doubles when it runs out. Stacking them anew
+  // after every new keyframe asked the CUDA caching allocator for blocks one keyframe larger each time
+  // (about 8 MB per keyframe with the temporaries at 512 x 384), and the allocator keeps every block it has
+  // made: up to K^2 / 2 keyframes' worth reserved. That is the likely cause of the 12 GB peak of two laps
+  // with the mapper on a stream of its own (hislam_bench_pipeline --mapper-stream own, 2026-12-22; not
+  // measured again since this change).
   stacked_.ids = keyframe_ids();
-  std::vector<torch::Tensor> images, depths, variances, normals;
+  TORCH_CHECK(!stacked_.ids.empty(), "NeuralMap::Restack: no keyframes");  // Optimize checks first
+  const int64_t count = static_cast<int64_t>(stacked_.ids.size());
+  const int64_t height = calibration_.height, width = calibration_.width;
+  const auto on_device = torch::TensorOptions().device(device_);
   bool with_variance = true;
   stacked_.has_normals = false;
   for (const int64_t id : stacked_.ids) {
     const Entry& e = keyframes_[id];
-    images.push_back(e.image);
-    depths.push_back(e.depth);
     with_variance = with_variance && e.variance.defined();
-    if (e.variance.defined()) variances.push_back(e.variance);
     stacked_.has_normals = stacked_.has_normals || e.normals.defined();
   }
-  if (stacked_.has_normals) {
-    for (const int64_t id : stacked_.ids) {
-      const Entry& e = keyframes_[id];
-      normals.push_back(e.normals.defined()
-                            ? e.normals
-                            : torch::zeros({calibration_.height, calibration_.width, 3},
-                                           torch::TensorOptions().dtype(torch::kInt8).device(device_)));
+  const Entry& first = keyframes_[stacked_.ids.front()];
+  const std::vector<int64_t> grid = {first.depth.size(0), first.depth.size(1)};
+  stacked_.images =
+      Rows(&stacked_.image_storage, count, {height, width, 3}, on_device.dtype(torch::kFloat32));
+  stacked_.depths = Rows(&stacked_.depth_storage, count, grid, on_device.dtype(torch::kFloat32));
+  const torch::Tensor raw =
+      with_variance ? Rows(&stacked_.raw_variance_storage, count, grid, on_device.dtype(torch::kFloat32))
+                    : torch::Tensor();
+  torch::Tensor normals = stacked_.has_normals ? Rows(&stacked_.normal_storage, count, {height, width, 3},
+                                                      on_device.dtype(torch::kInt8))
+                                               : torch::Tensor();
+  for (int64_t k = 0; k < count; ++k) {
+    const Entry& e = keyframes_[stacked_.ids[k]];
+    stacked_.images[k].copy_(e.image.permute({1, 2, 0}));  // uint8 [3, H, W] -> float [H, W, 3]
+    stacked_.depths[k].copy_(e.depth);
+    if (with_variance) raw[k].copy_(e.variance);
+    if (stacked_.has_normals) {
+      if (e.normals.defined()) {
+        normals[k].copy_(e.normals);
+      } else {
+        normals[k].zero_();
+      }
     }
-    stacked_.normals = torch::stack(normals).reshape({-1, 3});
-  } else {
-    stacked_.normals = torch::Tensor();
   }
-  stacked_.images = torch::stack(images).permute({0, 2, 3, 1}).to(torch::kFloat32).div(255.0).contiguous();
-  stacked_.depths = torch::stack(depths).contiguous();
+  stacked_.images.div_(255.0);
+  stacked_.normals = stacked_.has_normals ? normals.reshape({-1, 3}) : torch::Tensor();
   const torch::Tensor valid = stacked_.depths > 0;
   const float inf = std::numeric_limits<float>::infinity();
   if (with_variance) {
-    torch::Tensor raw = torch::stack(variances);
     const torch::Tensor usable = valid & torch::isfinite(raw) & (raw > 0);
     const torch::Tensor values = raw.masked_select(usable);
     const double median = values.numel() > 0 ? values.median().item<double>() : 1.0;

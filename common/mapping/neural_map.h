@@ -248,6 +248,9 @@ class NeuralMap {
     torch::Tensor translations;  // [K, 3]
     torch::Tensor normals;       // [K * H * W, 3] int8 camera-frame normal priors (zero rows: none)
     bool has_normals = false;    // any keyframe has a normal prior
+    // What images, normals, depths and the raw variances are the first K rows of: storage of twice the
+    // keyframes whenever it runs out, rewritten in place by each restack (see Restack for why).
+    torch::Tensor image_storage, normal_storage, depth_storage, raw_variance_storage;
   };
 
   NeuralMap(const NeuralMapOptions& options, const CameraCalibration& calibration, torch::Device device);

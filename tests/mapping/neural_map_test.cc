@@ -315,7 +315,8 @@ TEST(NeuralMapTest, ReconstructsGeneratedRoomFromGroundTruth) {
     k.image = RgbImageToTensor(frame->rgb);
     k.depth = DepthImageToTensor(frame->depth);
     ASSERT_TRUE((*map)->UpsertKeyframe(k).ok());
-    ASSERT_TRUE((*map)->RunPendingIterations().ok());
+    const absl::StatusOr<MapIterationSummary> pending = (*map)->RunPendingIterations();
+    ASSERT_TRUE(pending.ok()) << pending.status();
     keyframes.push_back(*std::move(frame));
   }
   ASSERT_TRUE((*map)->Optimize(100).ok());
