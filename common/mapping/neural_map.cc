@@ -368,15 +368,16 @@ void NeuralMap::RestackPoses() {
 namespace {
 
 // The first `count` rows of *storage ([capacity, row_shape...]), which is replaced by storage for twice
-// `count` rows (its contents dropped) when it has fewer rows or another shape or type.
+// `count` rows (its contents dropped; ++*allocations) when it has fewer rows or another shape or type.
 torch::Tensor Rows(torch::Tensor* storage, int64_t count, const std::vector<int64_t>& row_shape,
-                   const torch::TensorOptions& options) {
+                   const torch::TensorOptions& options, int64_t* allocations) {
   const bool fits = storage->defined() && storage->size(0) >= count && storage->dtype() == options.dtype() &&
                     storage->device() == options.device() && storage->sizes().slice(1).vec() == row_shape;
   if (!fits) {
     std::vector<int64_t> shape = {std::max<int64_t>(2 * count, 8)};
     shape.insert(shape.end(), row_shape.begin(), row_shape.end());
     *storage = torch::empty(shape, options);
+    ++*allocations;
   }
   return storage->narrow(0, 0, count);
 }
@@ -404,15 +405,17 @@ void NeuralMap::Restack() {
   }
   const Entry& first = keyframes_[stacked_.ids.front()];
   const std::vector<int64_t> grid = {first.depth.size(0), first.depth.size(1)};
-  stacked_.images =
-      Rows(&stacked_.image_storage, count, {height, width, 3}, on_device.dtype(torch::kFloat32));
-  stacked_.depths = Rows(&stacked_.depth_storage, count, grid, on_device.dtype(torch::kFloat32));
-  const torch::Tensor raw =
-      with_variance ? Rows(&stacked_.raw_variance_storage, count, grid, on_device.dtype(torch::kFloat32))
-                    : torch::Tensor();
-  torch::Tensor normals = stacked_.has_normals ? Rows(&stacked_.normal_storage, count, {height, width, 3},
-                                                      on_device.dtype(torch::kInt8))
-                                               : torch::Tensor();
+  stacked_.images = Rows(&stacked_.image_storage, count, {height, width, 3}, on_device.dtype(torch::kFloat32),
+                         &stats_.stack_allocations);
+  stacked_.depths =
+      Rows(&stacked_.depth_storage, count, grid, on_device.dtype(torch::kFloat32), &stats_.stack_allocations);
+  const torch::Tensor raw = with_variance ? Rows(&stacked_.raw_variance_storage, count, grid,
+                                                 on_device.dtype(torch::kFloat32), &stats_.stack_allocations)
+                                          : torch::Tensor();
+  torch::Tensor normals = stacked_.has_normals
+                              ? Rows(&stacked_.normal_storage, count, {height, width, 3},
+                                     on_device.dtype(torch::kInt8), &stats_.stack_allocations)
+                              : torch::Tensor();
   for (int64_t k = 0; k < count; ++k) {
     const Entry& e = keyframes_[stacked_.ids[k]];
     stacked_.images[k].copy_(e.image.permute({1, 2, 0}));  // uint8 [3, H, W] -> float [H, W, 3]

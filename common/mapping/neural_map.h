@@ -154,6 +154,9 @@ struct NeuralMapStats {
   // (NeuralFieldOptions::cuda_kernels, VolumeRenderingOptions::cuda_kernels).
   int64_t fused_field_iterations = 0;
   int64_t fused_loss_iterations = 0;
+  // Allocations of the keyframe stacks' storage (it doubles when it runs out, so a few per stack over a
+  // whole sequence, not one per keyframe).
+  int64_t stack_allocations = 0;
   double optimize_ms = 0.0;
 };
 

@@ -128,6 +128,26 @@ TEST(NeuralMapTest, GrowsFieldWhenKeyframesLeaveItsBox) {
   EXPECT_EQ((*fixed_map)->field_box().max.x(), 2.0);
 }
 
+TEST(NeuralMapTest, KeyframeStacksGrowByDoublingNotPerKeyframe) {
+  // The stacks are rebuilt after each new keyframe; their storage doubles when it runs out (from 8 rows), so
+  // 20 keyframes take 3 allocations per stack (8, 18, 38 rows) for the images and the depths. One allocation
+  // per keyframe made the CUDA caching allocator's reserve grow with the square of the keyframes.
+  const CameraCalibration c = SmallCamera(32, 24);
+  NeuralMapOptions options = SmallOptions();
+  options.rays_per_iteration = 32;
+  auto map = NeuralMap::Create(options, c);
+  ASSERT_TRUE(map.ok());
+  for (int64_t id = 0; id < 20; ++id) {
+    ASSERT_TRUE(
+        (*map)
+            ->UpsertKeyframe(PlaneKeyframe(id, c, 2.0, Se3d(So3d(), Eigen::Vector3d(0.01 * id, 0, 0))))
+            .ok());
+    const absl::StatusOr<MapIterationSummary> run = (*map)->RunPendingIterations(1);
+    ASSERT_TRUE(run.ok()) << run.status();
+  }
+  EXPECT_EQ((*map)->stats().stack_allocations, 6);
+}
+
 TEST(NeuralMapTest, DepthFromInverseDepthPropagatesVariance) {
   const torch::Tensor inverse = torch::tensor({0.5f, 0.0f, 2.0f});
   const torch::Tensor variance = torch::tensor({0.01f, 0.01f, 0.04f});
