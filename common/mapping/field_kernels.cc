@@ -19,29 +19,22 @@ using torch::autograd::variable_list;
 namespace kernels = field_kernels;
 using HashPass = hash_grid_kernels::Pass;
 
-int64_t EncodingDim(int64_t num_frequencies, bool include_input) {
-  return (include_input ? 3 : 0) + 6 * num_frequencies;
-}
-
 // The scalar configuration, kept in the autograd context between forward and backward.
 struct Config {
   std::vector<int64_t> resolutions;
-  int64_t num_frequencies = 0;
-  bool include_input = true;
+  PositionalEncodingOptions positional_encoding;
   kernels::Activation sdf_activation = kernels::Activation::kSoftplus;
   kernels::Activation colour_activation = kernels::Activation::kRelu;
   double sdf_beta = 1.0, colour_beta = 1.0, inv_extent = 1.0, outside_sdf_m = 0.0;
   bool need_gradient = false;
-  bool save_preactivations = false;  // the backward may run: keep what it reads
+  // Forward only: the backward may run, so keep what it reads (it finds them in the saved tensors).
+  bool save_preactivations = false;
 
   void Save(AutogradContext* ctx) const {
     ctx->saved_data["resolutions"] = resolutions;
-    ctx->saved_data["integers"] = std::vector<int64_t>{num_frequencies,
-                                                       include_input ? 1 : 0,
-                                                       static_cast<int64_t>(sdf_activation),
-                                                       static_cast<int64_t>(colour_activation),
-                                                       need_gradient ? 1 : 0,
-                                                       save_preactivations ? 1 : 0};
+    ctx->saved_data["integers"] = std::vector<int64_t>{
+        positional_encoding.num_frequencies, positional_encoding.include_input ? 1 : 0,
+        static_cast<int64_t>(sdf_activation), static_cast<int64_t>(colour_activation), need_gradient ? 1 : 0};
     ctx->saved_data["reals"] = std::vector<double>{sdf_beta, colour_beta, inv_extent, outside_sdf_m};
   }
   static Config Load(AutogradContext* ctx) {
@@ -49,12 +42,11 @@ struct Config {
     c.resolutions = ctx->saved_data["resolutions"].toIntVector();
     const std::vector<int64_t> i = ctx->saved_data["integers"].toIntVector();
     const std::vector<double> r = ctx->saved_data["reals"].toDoubleVector();
-    c.num_frequencies = i[0];
-    c.include_input = i[1] != 0;
+    c.positional_encoding.num_frequencies = i[0];
+    c.positional_encoding.include_input = i[1] != 0;
     c.sdf_activation = static_cast<kernels::Activation>(i[2]);
     c.colour_activation = static_cast<kernels::Activation>(i[3]);
     c.need_gradient = i[4] != 0;
-    c.save_preactivations = i[5] != 0;
     c.sdf_beta = r[0];
     c.colour_beta = r[1];
     c.inv_extent = r[2];
@@ -83,9 +75,9 @@ kernels::Args MakeArgs(const Config& c, const Weights& w, const torch::Tensor& u
                        const torch::Tensor& inside, const torch::Tensor& hash) {
   kernels::Args a;
   a.points = unit_points.size(0);
-  a.num_frequencies = static_cast<int>(c.num_frequencies);
-  a.include_input = c.include_input;
-  a.encoding_dim = static_cast<int>(EncodingDim(c.num_frequencies, c.include_input));
+  a.num_frequencies = static_cast<int>(c.positional_encoding.num_frequencies);
+  a.include_input = c.positional_encoding.include_input;
+  a.encoding_dim = static_cast<int>(c.positional_encoding.OutputDim());
   a.hash_dim = static_cast<int>(hash.size(1));
   a.sdf = MakeMlp(w.data(), c.sdf_activation, c.sdf_beta);
   a.colour = MakeMlp(w.data() + 6, c.colour_activation, c.colour_beta);
@@ -188,7 +180,7 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
     const torch::Tensor& feature = saved[5];
     const torch::Tensor& rgb = saved[6];
     const torch::Tensor& preactivations = saved[7];
-    TORCH_CHECK(config.save_preactivations && preactivations.size(0) > 0,
+    TORCH_CHECK(preactivations.size(0) > 0,
                 "FusedFieldQuery: backward of a forward that kept no pre-activations");
     Weights w;
     for (int i = 0; i < 12; ++i) w[i] = saved[8 + i];
@@ -329,9 +321,10 @@ bool FusedFieldApplies(const FusedFieldParameters& p, const torch::Tensor& unit_
   grid_options.fused_arithmetic_on_cpu = true;
   if (!FusedHashGridApplies(unit_points, p.table, grid_options)) return false;
   if (p.resolutions.size() != static_cast<size_t>(p.table.size(0))) return false;
-  const int64_t encoding = EncodingDim(p.num_frequencies, p.include_input);
+  const int64_t encoding = p.positional_encoding.OutputDim();
   const int64_t hash_dim = p.table.size(0) * p.table.size(2);
-  if (p.num_frequencies < 0 || p.num_frequencies > 16 || encoding > kernels::kMaxEncoding) return false;
+  const int64_t frequencies = p.positional_encoding.num_frequencies;
+  if (frequencies < 0 || frequencies > 16 || encoding > kernels::kMaxEncoding) return false;
   for (int layer = 0; layer < 3; ++layer) {
     for (const torch::Tensor* t :
          {&p.sdf_weight[layer], &p.sdf_bias[layer], &p.colour_weight[layer], &p.colour_bias[layer]}) {
@@ -363,8 +356,7 @@ FusedFieldOutputs FusedFieldQuery(const FusedFieldParameters& p, const torch::Te
               "FusedFieldQuery: inside must be [N]");
   Config config;
   config.resolutions = p.resolutions;
-  config.num_frequencies = p.num_frequencies;
-  config.include_input = p.include_input;
+  config.positional_encoding = p.positional_encoding;
   config.sdf_activation = p.sdf_activation;
   config.colour_activation = p.colour_activation;
   config.sdf_beta = p.sdf_beta;

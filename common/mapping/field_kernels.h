@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "common/mapping/field_kernels_launch.h"
+#include "common/mapping/positional_encoding.h"
 
 namespace hislam {
 
@@ -25,8 +26,7 @@ struct FusedFieldParameters {
   field_kernels::Activation sdf_activation = field_kernels::Activation::kSoftplus;
   field_kernels::Activation colour_activation = field_kernels::Activation::kRelu;
   double sdf_beta = 100.0, colour_beta = 100.0;
-  int64_t num_frequencies = 6;
-  bool include_input = true;
+  PositionalEncodingOptions positional_encoding;
   double inv_extent = 1.0;  // d u / d x
   double outside_sdf_m = 0.1;
 };

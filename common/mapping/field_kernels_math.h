@@ -348,11 +348,11 @@ HISLAM_FIELD_HOST_DEVICE inline void SdfBackwardOne(const Args& a, int64_t n) {
   const int e = a.encoding_dim;
   const int64_t N = a.points;
   const bool tangent = a.grad_gradient != nullptr;  // then rows N + n hold point n's tangent terms
-  SdfForward f;                                     // the pre-activations (the output is not needed)
+  float a1[kHidden], a2[kHidden];                   // the forward's pre-activations
   HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) {
-    f.a1[j] = Get(a.preactivations, a.points, n, j);
-    f.a2[j] = Get(a.preactivations, a.points, n, kHidden + j);
+    a1[j] = Get(a.preactivations, a.points, n, j);
+    a2[j] = Get(a.preactivations, a.points, n, kHidden + j);
   }
 
   // The primal adjoint of the output.
@@ -396,7 +396,7 @@ HISLAM_FIELD_HOST_DEVICE inline void SdfBackwardOne(const Args& a, int64_t n) {
     float h1_dot[kHidden];
     HISLAM_FIELD_UNROLL
     for (int j = 0; j < kHidden; ++j) {
-      h1_dot[j] = ActivationSlope(s, f.a1[j]) * a1_dot[j];
+      h1_dot[j] = ActivationSlope(s, a1[j]) * a1_dot[j];
       if (tangent) Put(a.sdf_rows[1], a.sdf_pitch, N + n, j, h1_dot[j]);
     }
     if (tangent) Put(a.sdf_rows[1], a.sdf_pitch, N + n, kHidden, 0.0f);
@@ -405,9 +405,9 @@ HISLAM_FIELD_HOST_DEVICE inline void SdfBackwardOne(const Args& a, int64_t n) {
   // Layer 3: primal rows [h2, 1] with o_bar; tangent rows [h2', 0] with e_0.
   HISLAM_FIELD_UNROLL
   for (int i = 0; i < kHidden; ++i) {
-    Put(a.sdf_rows[2], a.sdf_pitch, n, i, Activate(s, f.a2[i]));
+    Put(a.sdf_rows[2], a.sdf_pitch, n, i, Activate(s, a2[i]));
     if (tangent)
-      Put(a.sdf_rows[2], a.sdf_pitch, N + n, i, active ? ActivationSlope(s, f.a2[i]) * a2_dot[i] : 0.0f);
+      Put(a.sdf_rows[2], a.sdf_pitch, N + n, i, active ? ActivationSlope(s, a2[i]) * a2_dot[i] : 0.0f);
   }
   Put(a.sdf_rows[2], a.sdf_pitch, n, kHidden, 1.0f);
   if (tangent) Put(a.sdf_rows[2], a.sdf_pitch, N + n, kHidden, 0.0f);
@@ -424,10 +424,10 @@ HISLAM_FIELD_HOST_DEVICE inline void SdfBackwardOne(const Args& a, int64_t n) {
   HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) {
     const float w3 = s.weight[2][j];
-    const float slope = ActivationSlope(s, f.a2[j]);
-    a2_bar[j] = slope * a2_bar[j] + (active ? ActivationCurvature(s, f.a2[j]) * a2_dot[j] * w3 : 0.0f);
+    const float slope = ActivationSlope(s, a2[j]);
+    a2_bar[j] = slope * a2_bar[j] + (active ? ActivationCurvature(s, a2[j]) * a2_dot[j] * w3 : 0.0f);
     d2[j] = active ? slope * w3 : 0.0f;
-    Put(a.sdf_rows[1], a.sdf_pitch, n, j, Activate(s, f.a1[j]));
+    Put(a.sdf_rows[1], a.sdf_pitch, n, j, Activate(s, a1[j]));
     Put(a.sdf_adjoints[1], a.sdf_pitch, n, j, a2_bar[j]);
     if (tangent) Put(a.sdf_adjoints[1], a.sdf_pitch, N + n, j, d2[j]);
   }
@@ -438,8 +438,8 @@ HISLAM_FIELD_HOST_DEVICE inline void SdfBackwardOne(const Args& a, int64_t n) {
   HiddenLayerTransposed(s.weight[1], a2_bar, a1_bar);
   HISLAM_FIELD_UNROLL
   for (int j = 0; j < kHidden; ++j) {
-    const float slope = ActivationSlope(s, f.a1[j]);
-    a1_bar[j] = slope * a1_bar[j] + (active ? ActivationCurvature(s, f.a1[j]) * a1_dot[j] * q1[j] : 0.0f);
+    const float slope = ActivationSlope(s, a1[j]);
+    a1_bar[j] = slope * a1_bar[j] + (active ? ActivationCurvature(s, a1[j]) * a1_dot[j] * q1[j] : 0.0f);
     Put(a.sdf_adjoints[0], a.sdf_pitch, n, j, a1_bar[j]);
     if (tangent) Put(a.sdf_adjoints[0], a.sdf_pitch, N + n, j, slope * q1[j]);
   }

@@ -154,8 +154,7 @@ bool MakeFusedParameters(const NeuralField& field, const torch::Tensor& x, Fused
   p->colour_activation = activation(options.colour.activation);
   p->sdf_beta = options.sdf.softplus_beta;
   p->colour_beta = options.colour.softplus_beta;
-  p->num_frequencies = options.positional_encoding.num_frequencies;
-  p->include_input = options.positional_encoding.include_input;
+  p->positional_encoding = options.positional_encoding;
   p->inv_extent = 1.0 / field.hash_grid()->max_extent_m();
   p->outside_sdf_m = options.outside_sdf_m;
   return FusedFieldApplies(*p, x, /*cuda_kernels=*/true, /*on_cpu=*/true);

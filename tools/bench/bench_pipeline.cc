@@ -23,12 +23,13 @@
 //   stage_ms_per_frame_*      the frontend's stages (motion filter, matcher, BA, JDSA) per frame while
 //                             streaming
 //   keyframes, keyframes_per_second
-//   mapping_ms_per_10_iterations, mapping_iterations, mapping_fused_iterations <field> <loss> (iterations
-//   through the fused field and rendering-and-loss kernels), mapping_updates, mapping_updates_coalesced
-//   (updates
-//                             the mapper took together because it was still busy with an earlier one),
-//                             mapping_sync_ms_mean (feeding one update's keyframe states to the map, apart
-//                             from its iterations)
+//   mapping_ms_per_10_iterations, mapping_iterations
+//   mapping_fused_iterations <field> <loss>
+//                             iterations through the fused field and rendering-and-loss kernels
+//   mapping_updates, mapping_updates_coalesced
+//                             (updates the mapper took together because it was still busy with an earlier
+//                             one), mapping_sync_ms_mean (feeding one update's keyframe states to the map,
+//                             apart from its iterations)
 //   pgba_runs, pgba_ms_mean   Sim(3) PGBA per loop closure
 //   finish_seconds            end of sequence: final BA, trajectory filler, final mapping and the mesh
 //   ate_rmse_m, ate_keyframes_rmse_m (Sim(3)-aligned against the generator's poses); with --mesh-metrics
