@@ -1,5 +1,6 @@
 #include "common/core/allocator.h"
 
+#include <cstdlib>
 #include <mutex>
 
 #if defined(__GLIBC__)
@@ -7,6 +8,11 @@
 #endif
 
 namespace hislam {
+namespace {
+
+constexpr char kCudaAllocatorVariable[] = "PYTORCH_CUDA_ALLOC_CONF";
+
+}  // namespace
 
 void TuneAllocatorForLargeTensors() {
   static std::once_flag once;
@@ -19,6 +25,22 @@ void TuneAllocatorForLargeTensors() {
     mallopt(M_TOP_PAD, 256 << 20);
 #endif
   });
+}
+
+std::string ChooseCudaAllocatorSettings(const char* current_value) {
+  return current_value != nullptr ? std::string(current_value) : std::string(kDefaultCudaAllocatorSettings);
+}
+
+std::string ApplyCudaAllocatorDefaults() {
+#ifdef HISLAM_WITH_CUDA
+  // Libtorch 1.x (Debian's, CPU only) would reject expandable_segments as an unknown option; the CUDA
+  // fast paths already require the 2.x CUDA libtorch, which has it.
+  if (std::getenv(kCudaAllocatorVariable) == nullptr) {
+    setenv(kCudaAllocatorVariable, ChooseCudaAllocatorSettings(nullptr).c_str(), /*overwrite=*/0);
+  }
+#endif
+  const char* value = std::getenv(kCudaAllocatorVariable);
+  return value != nullptr ? std::string(value) : std::string();
 }
 
 }  // namespace hislam

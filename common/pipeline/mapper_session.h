@@ -30,9 +30,11 @@ struct MapperSessionOptions {
   // On a CUDA device: queue the map's work on a CUDA stream of its own (one of torch's pool streams, which
   // do not synchronise with the default stream) instead of the calling thread's current stream, so that a
   // tracker in the same process (hislam_bench_pipeline) never waits behind the mapper's kernels. The
-  // session's tensors are all made and used under that stream. No effect on the CPU. Default false: not
-  // yet measured on a GPU (hislam_bench_pipeline --mapper-stream own|current compares the two).
-  bool own_cuda_stream = false;
+  // session's tensors are all made and used under that stream. No effect on the CPU. Default true: on an
+  // H100 (2026-12-22, expandable segments, hislam_bench_pipeline --mapper-stream own|current) one lap ran at
+  // 27.3 / 26.1 fps against 25.0 / 24.9 on the shared stream and two laps at 25.8 / 25.9 against 24.5 / 24.8,
+  // for a peak of 2240 MiB against 1764 (the caching allocator keeps a reserve per stream).
+  bool own_cuda_stream = true;
 };
 
 struct MapperSessionStats {

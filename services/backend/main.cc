@@ -1,9 +1,11 @@
 // hislam_backend: the loop-closure backend service (hislam.v1.Backend). Prints `listening <port>` once it
 // serves.
+#include "common/core/allocator.h"
 #include "services/backend/backend_service.h"
 #include "services/common/service_flags.h"
 
 int main(int argc, char** argv) {
+  hislam::ApplyCudaAllocatorDefaults();  // before any CUDA tensor and thread
   using namespace hislam::services;
   CLI::App app(
       "hislam_backend: loop detection and Sim(3) pose-graph BA for every tracker session, as a gRPC service");

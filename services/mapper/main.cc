@@ -1,8 +1,10 @@
 // hislam_mapper: the neural-mapper service (hislam.v1.Mapper). Prints `listening <port>` once it serves.
+#include "common/core/allocator.h"
 #include "services/common/service_flags.h"
 #include "services/mapper/mapper_service.h"
 
 int main(int argc, char** argv) {
+  hislam::ApplyCudaAllocatorDefaults();  // before any CUDA tensor and thread
   using namespace hislam::services;
   CLI::App app("hislam_mapper: the neural SDF map of every tracker session, as a gRPC service");
   CommonFlags flags;

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <thread>
 
+#include "common/core/allocator.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "services/common/service_flags.h"
 #include "services/tracker/tracker_service.h"
@@ -32,6 +33,7 @@ bool WaitForPeer(const std::shared_ptr<grpc::Channel>& channel, double seconds) 
 }  // namespace
 
 int main(int argc, char** argv) {
+  hislam::ApplyCudaAllocatorDefaults();  // before any CUDA tensor and thread
   using namespace hislam::services;
   CLI::App app("hislam_tracker: camera tracking, loop closure and sessions behind the public SLAM API");
   CommonFlags flags;

@@ -50,6 +50,7 @@ T OrDie(absl::StatusOr<T> value) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  hislam::ApplyCudaAllocatorDefaults();  // before any CUDA tensor and thread
   using namespace hislam;
   std::string device_name = "cpu";
   int iterations = 10, warmup = 2;

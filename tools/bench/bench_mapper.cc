@@ -177,6 +177,7 @@ int Run(const BenchArgs& args) {
 }  // namespace hislam
 
 int main(int argc, char** argv) {
+  hislam::ApplyCudaAllocatorDefaults();  // before any CUDA tensor and thread
   hislam::BenchArgs args;
   CLI::App app{"Speed and accuracy of the HI-SLAM neural map on a generated room (ground-truth poses/depth)"};
   app.add_option("--device", args.device, "cpu or cuda")->capture_default_str();

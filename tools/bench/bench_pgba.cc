@@ -20,9 +20,11 @@
 #include <vector>
 
 #include "common/backend/pgba.h"
+#include "common/core/allocator.h"
 #include "tests/test_util/box_loop_scene.h"
 
 int main(int argc, char** argv) {
+  hislam::ApplyCudaAllocatorDefaults();  // before any CUDA tensor and thread
   CLI::App app{"Loop-closure PGBA timing on drifted loops"};
   std::string device_name = "cpu";
   std::vector<int> sizes = {50, 100, 200};

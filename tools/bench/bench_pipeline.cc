@@ -39,11 +39,18 @@
 //                             minus what was in use before the sessions were created but after the CUDA
 //                             context was made (so it includes the caching allocator's reserve, not the
 //                             context's few hundred MiB; nvidia-smi shows both)
+//   gpu_allocated_peak_mib, gpu_reserved_peak_mib, gpu_reserved_end_mib, gpu_allocator_segments,
+//   gpu_allocator_retries     the same device's caching-allocator counters (common/pipeline/
+//                             cuda_allocator_stats.h): live tensors at most, held from the driver at most and
+//                             at the end, segments held at the end, allocations retried after freeing the
+//                             cache
+//   cuda_allocator_settings   PYTORCH_CUDA_ALLOC_CONF as the run had it (ApplyCudaAllocatorDefaults; "none":
+//                             unset or empty, libtorch's default)
 // --native-rate feeds the frames at the sequence's frame rate instead of as fast as the tracker takes them.
-// --mapper-stream own puts the mapper's CUDA work on a stream of its own (MapperSessionOptions::
-// own_cuda_stream); current (the default) leaves it on the thread's current stream. --mapper-device puts
-// the mapper on another device (e.g. a second GPU; default: --device); the map updates are host data, so
-// nothing else changes. gpu_memory_peak_mib is then the tracker's device only.
+// --mapper-stream own (the default) puts the mapper's CUDA work on a stream of its own
+// (MapperSessionOptions:: own_cuda_stream); current leaves it on the thread's current stream, shared with the
+// tracker. --mapper-device puts the mapper on another device (e.g. a second GPU; default: --device); the map
+// updates are host data, so nothing else changes. gpu_memory_peak_mib is then the tracker's device only.
 // --profile-frames N records libtorch's operator profile (common/pipeline/operator_profile.h) of the tracker
 // thread over frames [F, F + N) (F: --profile-start) and, on a CUDA device, every kernel of the process in
 // that time (the mapper's too), and prints, after the lines above:
@@ -79,10 +86,12 @@
 #endif
 
 #include "absl/strings/str_format.h"
+#include "common/core/allocator.h"
 #include "common/core/timer.h"
 #include "common/eval/mesh_metrics.h"
 #include "common/eval/trajectory_metrics.h"
 #include "common/io/image_codec.h"
+#include "common/pipeline/cuda_allocator_stats.h"
 #include "common/pipeline/mapper_session.h"
 #include "common/pipeline/operator_profile.h"
 #include "common/pipeline/tracker_session.h"
@@ -413,6 +422,15 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
   std::printf("peak_rss_mb %.1f\n", usage.ru_maxrss / 1024.0);
   const double gpu_mib = gpu_memory.PeakMib();
   if (gpu_mib >= 0) std::printf("gpu_memory_peak_mib %.0f\n", gpu_mib);
+  if (CudaIndex(device) >= 0) {
+    if (absl::StatusOr<CudaAllocatorStats> stats = QueryCudaAllocatorStats(CudaIndex(device)); stats.ok()) {
+      std::printf(
+          "gpu_allocated_peak_mib %.0f\ngpu_reserved_peak_mib %.0f\ngpu_reserved_end_mib %.0f\n"
+          "gpu_allocator_segments %lld\ngpu_allocator_retries %lld\n",
+          stats->allocated_peak_mib, stats->reserved_peak_mib, stats->reserved_mib,
+          static_cast<long long>(stats->segments), static_cast<long long>(stats->alloc_retries));
+    }
+  }
   if (!frame_log.empty()) {
     std::string lines;
     for (int i = 0; i < frames; ++i) {
@@ -442,10 +460,12 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
 }  // namespace hislam
 
 int main(int argc, char** argv) {
+  const std::string cuda_allocator_settings =
+      hislam::ApplyCudaAllocatorDefaults();  // before any CUDA tensor and thread
   CLI::App app("hislam_bench_pipeline: tracker, backend and mapper together on a generated room");
   std::vector<std::string> config_paths = {std::string(HISLAM_SOURCE_DIR) +
                                            "/deploy/config/tracker_default.yaml"};
-  std::string device = "cpu", loop_closure = "config", mapper_stream = "current";
+  std::string device = "cpu", loop_closure = "config", mapper_stream = "own";
   int width = 512, height = 384, sequence_frames = 600, frames = 0, loops = 2;
   uint64_t seed = 7;
   bool no_refine = false, mesh_metrics = false, native_rate = false;
@@ -493,6 +513,9 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
+  // "none": libtorch's own default (the variable unset or empty).
+  std::printf("cuda_allocator_settings %s\n",
+              cuda_allocator_settings.empty() ? "none" : cuda_allocator_settings.c_str());
   return hislam::Run(config_paths, device, width, height, sequence_frames, frames, seed, loops, loop_closure,
                      !no_refine, mesh_metrics, native_rate, mapper_stream == "own", mapper_device, profile,
                      frame_log);

@@ -165,6 +165,7 @@ int Run(const BenchArgs& args) {
 }  // namespace hislam
 
 int main(int argc, char** argv) {
+  hislam::ApplyCudaAllocatorDefaults();  // before any CUDA tensor and thread
   hislam::BenchArgs args;
   CLI::App app{"Speed of the tracking frontend on a generated sequence"};
   app.add_option("--device", args.device, "cpu or cuda[:N]")->capture_default_str();

@@ -36,6 +36,7 @@
 #include "common/backend/loop_closure_worker.h"
 #include "common/camera/distortion.h"
 #include "common/camera/image_resize.h"
+#include "common/core/allocator.h"
 #include "common/core/status_macros.h"
 #include "common/core/timer.h"
 #include "common/datasets/dataset_factory.h"
@@ -577,6 +578,7 @@ int Run(const std::string& dataset, const std::string& format, const std::string
 }  // namespace hislam
 
 int main(int argc, char** argv) {
+  hislam::ApplyCudaAllocatorDefaults();  // before any CUDA tensor and thread
   CLI::App app{"Tracks a dataset with the HI-SLAM frontend and writes trajectories and keyframe depths"};
   std::string dataset, format = "auto", calib, out_dir, device = "cpu";
   std::vector<std::string> config;
