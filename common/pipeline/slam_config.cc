@@ -171,6 +171,7 @@ absl::Status LoadConfigNode(const YAML::Node& root, const std::string& path, Sla
       {"num_fixed_poses", [&](const YAML::Node& v) { f.ba.num_fixed_poses = v.as<int>(); }},
       {"ba_iterations", [&](const YAML::Node& v) { f.ba.iterations = v.as<int>(); }},
       {"ba_cuda_kernels", [&](const YAML::Node& v) { f.ba.cuda_kernels = v.as<bool>(); }},
+      {"ba_cuda_edge_reduction", [&](const YAML::Node& v) { f.ba.cuda_edge_reduction = v.as<bool>(); }},
       {"robust_loss_scale", [&](const YAML::Node& v) { f.ba.robust_loss_scale = v.as<double>(); }},
       {"retrack_passes", [&](const YAML::Node& v) { f.retrack_passes = v.as<int>(); }},
       {"pose_only_iterations", [&](const YAML::Node& v) { f.pose_only_iterations = v.as<int>(); }},

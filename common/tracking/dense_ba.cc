@@ -328,6 +328,29 @@ torch::Tensor EdgeJacobian(const DenseBaLinearization& lin) {
   return lin.jacobian.defined() ? lin.jacobian : torch::cat({lin.jacobian_i, lin.jacobian_j}, -1);
 }
 
+// The per-edge terms of the reduced system (DenseBaEdgeTerms): one kernel on a GPU, else the tensor code
+// below (the kernel's reference).
+DenseBaEdgeTerms ReduceEdges(const DenseBaLinearization& lin, const DenseBaOptions& options,
+                             bool with_depth_terms) {
+  if (options.cuda_kernels && options.cuda_edge_reduction && DenseBaKernelsApply(lin.residuals)) {
+    return ReduceEdgesOnCuda(lin, with_depth_terms);
+  }
+  const int64_t e = lin.residuals.size(0), p = lin.residuals.size(1);
+  DenseBaEdgeTerms terms;
+  const torch::Tensor jac = EdgeJacobian(lin);  // [E, P, 2, 12]
+  const torch::Tensor wjac = jac * lin.weights.unsqueeze(-1);
+  terms.blocks =
+      torch::matmul(wjac.reshape({e, 2 * p, kEdgeDof}).transpose(1, 2), jac.reshape({e, 2 * p, kEdgeDof}));
+  terms.gradients = (wjac * lin.residuals.unsqueeze(-1)).sum({1, 2});  // [E, 12]
+  if (with_depth_terms) {
+    terms.cross = (wjac * lin.jacobian_disp.unsqueeze(-1)).sum(2);  // E: [E, P, 12]
+    const torch::Tensor wjz = lin.weights * lin.jacobian_disp;
+    terms.depth_curvature = (wjz * lin.jacobian_disp).sum(-1);  // [E, P]
+    terms.depth_gradient = (wjz * lin.residuals).sum(-1);       // [E, P]
+  }
+  return terms;
+}
+
 // Applies T <- Exp(dx) T to the free poses; dx [F * 6] float64 on the host. The retraction runs on the host
 // (Se3d, double) next to the reduced solve: on a GPU the same few dozen poses as tensor ops (Exp, compose,
 // select) cost about fifty kernel launches per iteration, this costs one download and two uploads. Poses with
@@ -392,7 +415,7 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
   RETURN_IF_ERROR(CheckOptions(options, state));
   Graph graph;
   RETURN_IF_ERROR(ValidateInputs(problem, *state, &graph));
-  const int64_t n = graph.num_poses, e = graph.num_edges, h = graph.height, w = graph.width, p = h * w;
+  const int64_t n = graph.num_poses, h = graph.height, w = graph.width, p = h * w;
   const int64_t begin = std::max<int64_t>({problem.pose_begin, options.num_fixed_poses, 0});
   const int64_t end = problem.pose_end < 0 ? n : std::min<int64_t>(problem.pose_end, n);
   std::vector<int64_t> free_poses;
@@ -427,15 +450,12 @@ absl::Status RunDenseBa(const DenseBaProblem& problem, const DenseBaOptions& opt
       return Linearize(problem, options, state->poses, state->disps, true);
     }();
     if (iter == 0 && costs) local.initial_cost = Cost(lin);
-    const torch::Tensor jac = EdgeJacobian(lin);  // [E, P, 2, 12]
-    const torch::Tensor wjac = jac * lin.weights.unsqueeze(-1);
-    const torch::Tensor blocks =
-        torch::matmul(wjac.reshape({e, 2 * p, kEdgeDof}).transpose(1, 2), jac.reshape({e, 2 * p, kEdgeDof}));
-    const torch::Tensor grad = (wjac * lin.residuals.unsqueeze(-1)).sum({1, 2});  // [E, 12]
-    const torch::Tensor cross = (wjac * lin.jacobian_disp.unsqueeze(-1)).sum(2);  // E: [E, P, 12]
-    const torch::Tensor wjz = lin.weights * lin.jacobian_disp;
-    const torch::Tensor c_edge = (wjz * lin.jacobian_disp).sum(-1);  // [E, P]
-    const torch::Tensor w_edge = (wjz * lin.residuals).sum(-1);      // [E, P]
+    const DenseBaEdgeTerms terms = ReduceEdges(lin, options, /*with_depth_terms=*/true);
+    const torch::Tensor& blocks = terms.blocks;
+    const torch::Tensor& grad = terms.gradients;
+    const torch::Tensor& cross = terms.cross;             // E: [E, P, 12]
+    const torch::Tensor& c_edge = terms.depth_curvature;  // [E, P]
+    const torch::Tensor& w_edge = terms.depth_gradient;   // [E, P]
     const torch::Tensor c = torch::zeros({num_sources, p}, opts).index_add_(0, edge_slot, c_edge) + damping;
     const torch::Tensor wz = torch::zeros({num_sources, p}, opts).index_add_(0, edge_slot, w_edge);
     const torch::Tensor c_inv = 1.0 / c;
@@ -527,7 +547,6 @@ absl::Status RunPoseOnlyBa(const DenseBaProblem& problem, const std::vector<int6
   }
   BuildGraph(unique, &graph);
   const torch::NoGradGuard no_grad;
-  const int64_t e = graph.num_edges, p = graph.height * graph.width;
   DenseBaSummary local;
   local.num_free_poses = static_cast<int>(unique.size());
   ASSIGN_OR_RETURN(std::vector<Se3d> host_poses, lie::Se3FromTensor(state->poses));
@@ -536,13 +555,9 @@ absl::Status RunPoseOnlyBa(const DenseBaProblem& problem, const std::vector<int6
   for (int iter = 0; iter < options.iterations; ++iter) {
     const DenseBaLinearization lin = Linearize(problem, options, state->poses, state->disps, true);
     if (iter == 0 && costs) local.initial_cost = Cost(lin);
-    const torch::Tensor jac = EdgeJacobian(lin);
-    const torch::Tensor wjac = jac * lin.weights.unsqueeze(-1);
-    const torch::Tensor blocks =
-        torch::matmul(wjac.reshape({e, 2 * p, kEdgeDof}).transpose(1, 2), jac.reshape({e, 2 * p, kEdgeDof}));
-    const torch::Tensor grad = (wjac * lin.residuals.unsqueeze(-1)).sum({1, 2});
+    const DenseBaEdgeTerms terms = ReduceEdges(lin, options, /*with_depth_terms=*/false);
     torch::Tensor system, rhs, factor;
-    Assemble(graph, blocks, grad, torch::Tensor(), &system, &rhs);
+    Assemble(graph, terms.blocks, terms.gradients, torch::Tensor(), &system, &rhs);
     RETURN_IF_ERROR(Factorize(system, options, &factor, &local.damping_retries));
     const torch::Tensor dx = torch::cholesky_solve(rhs.view({-1, 1}), factor).view({-1});
     if (!torch::isfinite(dx).all().item<bool>()) {
@@ -603,6 +618,23 @@ absl::Status PoseOnlyBundleAdjust(const DenseBaProblem& problem, const std::vect
   } catch (const c10::Error& error) {
     return absl::InternalError(
         absl::StrCat("PoseOnlyBundleAdjust: torch error: ", error.what_without_backtrace()));
+  }
+}
+
+absl::StatusOr<DenseBaEdgeTerms> ReduceDenseBaEdges(const DenseBaLinearization& linearization,
+                                                    const DenseBaOptions& options, bool with_depth_terms) {
+  RETURN_IF_ERROR(options.Validate());
+  const DenseBaLinearization& lin = linearization;
+  if (!lin.residuals.defined() || !lin.weights.defined() || !lin.jacobian_disp.defined() ||
+      !(lin.jacobian.defined() || (lin.jacobian_i.defined() && lin.jacobian_j.defined()))) {
+    return absl::InvalidArgumentError("ReduceDenseBaEdges: a linearisation with jacobians is needed");
+  }
+  try {
+    const torch::NoGradGuard no_grad;
+    return ReduceEdges(lin, options, with_depth_terms);
+  } catch (const c10::Error& error) {
+    return absl::InternalError(
+        absl::StrCat("ReduceDenseBaEdges: torch error: ", error.what_without_backtrace()));
   }
 }
 

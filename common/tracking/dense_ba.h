@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 
 namespace hislam {
 
@@ -80,6 +81,10 @@ struct DenseBaOptions {
   // as one kernel (common/tracking/dense_ba_kernels.cu) instead of about eighty small tensor ops, whose
   // launch overhead dominates on a GPU. The tensor code stays the reference (CPU, and this flag off).
   bool cuda_kernels = true;
+  // With cuda_kernels: also the per-edge reduction (ReduceDenseBaEdges: blocks, gradients, depth terms) as
+  // one kernel, one thread block per edge, instead of the tensor code's batched GEMM and elementwise sums.
+  // Default true; off keeps the tensor reduction after the fused linearisation, for comparison.
+  bool cuda_edge_reduction = true;
 
   absl::Status Validate() const;
 };
@@ -163,5 +168,22 @@ struct DenseBaLinearization {
 absl::Status LinearizeDenseBa(const DenseBaProblem& problem, const DenseBaOptions& options,
                               const DenseBaState& state, DenseBaLinearization* linearization,
                               bool with_jacobians = true);
+
+// A linearisation reduced per edge, the first step of both solvers (J = [J_i, J_j] of one pixel's two
+// coordinates, W their weights, r the residuals, J_d the inverse-depth column).
+struct DenseBaEdgeTerms {
+  torch::Tensor blocks;     // [E, 12, 12] sum over the edge's pixels of J^T W J
+  torch::Tensor gradients;  // [E, 12] sum of J^T W r
+  // Depth terms (the full BA only; undefined for the pose-only BA): per pixel J^T W J_d [E, P, 12],
+  // J_d^T W J_d [E, P] and J_d^T W r [E, P].
+  torch::Tensor cross;
+  torch::Tensor depth_curvature;
+  torch::Tensor depth_gradient;
+};
+
+// Reduces a linearisation with jacobians (LinearizeDenseBa) per edge: the tensor code, or with
+// options.cuda_kernels one CUDA kernel for float32 CUDA tensors (dense_ba_kernels.h).
+absl::StatusOr<DenseBaEdgeTerms> ReduceDenseBaEdges(const DenseBaLinearization& linearization,
+                                                    const DenseBaOptions& options, bool with_depth_terms);
 
 }  // namespace hislam

@@ -95,7 +95,64 @@ dense_ba_kernels::ReprojectArgs PrepareReprojectArgs(const torch::Tensor& poses,
   return args;
 }
 
+// Allocates the reduction's outputs and points the kernel arguments at them and at the linearisation's
+// tensors (kept contiguous in *keep).
+dense_ba_kernels::EdgeReductionArgs PrepareEdgeReductionArgs(const DenseBaLinearization& lin,
+                                                             bool with_depth_terms, DenseBaEdgeTerms* terms,
+                                                             std::vector<torch::Tensor>* keep) {
+  TORCH_CHECK(lin.residuals.defined() && lin.jacobian_disp.defined() &&
+                  (lin.jacobian.defined() || (lin.jacobian_i.defined() && lin.jacobian_j.defined())),
+              "edge reduction: a linearisation with jacobians");
+  TORCH_CHECK(lin.residuals.scalar_type() == torch::kFloat32, "edge reduction: float32 tensors only");
+  const torch::Tensor jacobian =
+      lin.jacobian.defined() ? lin.jacobian : torch::cat({lin.jacobian_i, lin.jacobian_j}, -1);
+  const int64_t e = lin.residuals.size(0), p = lin.residuals.size(1);
+  TORCH_CHECK(jacobian.sizes() == torch::IntArrayRef({e, p, 2, 12}) &&
+                  lin.weights.sizes() == lin.residuals.sizes() &&
+                  lin.jacobian_disp.sizes() == lin.residuals.sizes(),
+              "edge reduction: residuals, weights, jacobian_disp [E, P, 2], jacobian [E, P, 2, 12]");
+  *keep = {jacobian.contiguous(), lin.jacobian_disp.contiguous(), lin.weights.contiguous(),
+           lin.residuals.contiguous()};
+  dense_ba_kernels::EdgeReductionArgs args;
+  args.jacobian = (*keep)[0].data_ptr<float>();
+  args.jacobian_disp = (*keep)[1].data_ptr<float>();
+  args.weights = (*keep)[2].data_ptr<float>();
+  args.residuals = (*keep)[3].data_ptr<float>();
+  const auto opts = lin.residuals.options();
+  terms->blocks = torch::empty({e, 12, 12}, opts);
+  terms->gradients = torch::empty({e, 12}, opts);
+  args.blocks = terms->blocks.data_ptr<float>();
+  args.gradients = terms->gradients.data_ptr<float>();
+  if (with_depth_terms) {
+    terms->cross = torch::empty({e, p, 12}, opts);
+    terms->depth_curvature = torch::empty({e, p}, opts);
+    terms->depth_gradient = torch::empty({e, p}, opts);
+    args.cross = terms->cross.data_ptr<float>();
+    args.depth_curvature = terms->depth_curvature.data_ptr<float>();
+    args.depth_gradient = terms->depth_gradient.data_ptr<float>();
+  }
+  args.edges = e;
+  args.pixels = p;
+  return args;
+}
+
 }  // namespace
+
+DenseBaEdgeTerms ReduceEdgesWithKernelArithmetic(const DenseBaLinearization& linearization,
+                                                 bool with_depth_terms) {
+  TORCH_CHECK(!linearization.residuals.is_cuda(), "ReduceEdgesWithKernelArithmetic: CPU tensors only");
+  DenseBaEdgeTerms terms;
+  std::vector<torch::Tensor> keep;
+  const dense_ba_kernels::EdgeReductionArgs args =
+      PrepareEdgeReductionArgs(linearization, with_depth_terms, &terms, &keep);
+  for (int64_t e = 0; e < args.edges; ++e) {
+    float sums[dense_ba_kernels::kEdgeSums] = {};
+    for (int64_t p = 0; p < args.pixels; ++p)
+      dense_ba_kernels::AccumulateEdgePixel(args, e * args.pixels + p, sums);
+    for (int k = 0; k < dense_ba_kernels::kEdgeSums; ++k) dense_ba_kernels::WriteEdgeSum(args, e, k, sums[k]);
+  }
+  return terms;
+}
 
 torch::Tensor ReprojectWithKernelArithmetic(const torch::Tensor& poses, const torch::Tensor& disps,
                                             const torch::Tensor& intrinsics, const torch::Tensor& ii,
@@ -141,6 +198,20 @@ DenseBaLinearization LinearizeOnCuda(const DenseBaProblem& problem, const DenseB
   return lin;
 }
 
+DenseBaEdgeTerms ReduceEdgesOnCuda(const DenseBaLinearization& linearization, bool with_depth_terms) {
+  TORCH_CHECK(linearization.residuals.is_cuda(), "ReduceEdgesOnCuda: CUDA tensors only");
+  const c10::cuda::CUDAGuard guard(linearization.residuals.device());
+  DenseBaEdgeTerms terms;
+  std::vector<torch::Tensor> keep;
+  const dense_ba_kernels::EdgeReductionArgs args =
+      PrepareEdgeReductionArgs(linearization, with_depth_terms, &terms, &keep);
+  const std::string error = dense_ba_kernels::LaunchEdgeReduction(
+      args,
+      static_cast<void*>(c10::cuda::getCurrentCUDAStream(linearization.residuals.device().index()).stream()));
+  TORCH_CHECK(error.empty(), "ReduceEdgesOnCuda: ", error);
+  return terms;
+}
+
 torch::Tensor ReprojectOnCuda(const torch::Tensor& poses, const torch::Tensor& disps,
                               const torch::Tensor& intrinsics, const torch::Tensor& ii,
                               const torch::Tensor& jj) {
@@ -163,6 +234,10 @@ torch::Tensor ReprojectOnCuda(const torch::Tensor&, const torch::Tensor&, const 
 }
 
 bool DenseBaKernelsApply(const torch::Tensor&) { return false; }
+
+DenseBaEdgeTerms ReduceEdgesOnCuda(const DenseBaLinearization&, bool) {
+  TORCH_CHECK(false, "ReduceEdgesOnCuda: this build has no CUDA kernels (HISLAM_WITH_CUDA off)");
+}
 
 DenseBaLinearization LinearizeOnCuda(const DenseBaProblem&, const DenseBaOptions&, const torch::Tensor&,
                                      const torch::Tensor&) {

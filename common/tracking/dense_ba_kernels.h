@@ -1,4 +1,5 @@
-// Torch face of the dense BA's CUDA linearisation kernel (dense_ba_kernels.cu). Builds without
+// Torch face of the dense BA's CUDA kernels (dense_ba_kernels.cu): linearisation, edge reduction and
+// reprojection. Builds without
 // HISLAM_WITH_CUDA have no kernel: DenseBaKernelsApply() is false there and the BA keeps its tensor code,
 // which is also the reference the kernel is tested against (tests/tracking/dense_ba_test.cc).
 #pragma once
@@ -24,6 +25,15 @@ DenseBaLinearization LinearizeOnCuda(const DenseBaProblem& problem, const DenseB
 DenseBaLinearization LinearizeWithKernelArithmetic(const DenseBaProblem& problem,
                                                    const DenseBaOptions& options, const torch::Tensor& poses,
                                                    const torch::Tensor& disps);
+
+// The per-edge reduction of a linearisation (DenseBaEdgeTerms; ReduceDenseBaEdges' tensor code is the
+// reference) as one kernel, one block of threads per edge: float32 CUDA tensors with jacobians. Throws
+// c10::Error on a CUDA failure.
+DenseBaEdgeTerms ReduceEdgesOnCuda(const DenseBaLinearization& linearization, bool with_depth_terms);
+
+// The same per-pixel arithmetic and sums on the host over CPU float32 tensors, for the CPU tests.
+DenseBaEdgeTerms ReduceEdgesWithKernelArithmetic(const DenseBaLinearization& linearization,
+                                                 bool with_depth_terms);
 
 // ReprojectEdges (reprojection.h) as one kernel: poses [N,7], disps [N,h,w], intrinsics [4], ii/jj [E] int64,
 // all float32 on one CUDA device -> [E,h,w,2]. Throws c10::Error on a CUDA failure.

@@ -49,9 +49,31 @@ struct ReprojectArgs {
   float min_depth = 1e-3f;
 };
 
+// The per-edge reduction of a linearisation (ReduceEdges in dense_ba.cc, the reference): for each edge the
+// 12 x 12 block [J_i J_j]^T W [J_i J_j] and the gradient [J_i J_j]^T W r summed over its pixels and both
+// coordinates, and, for the full BA, each pixel's depth terms. One block of threads per edge; on a GPU the
+// tensor code's batched GEMM with one 12 x 12 output tile and 2P rows per edge ran split-K with a reduction
+// kernel, about 0.15 ms a call.
+struct EdgeReductionArgs {
+  const float* jacobian = nullptr;       // [E, P, 2, 12] [J_i, J_j]
+  const float* jacobian_disp = nullptr;  // [E, P, 2]
+  const float* weights = nullptr;        // [E, P, 2]
+  const float* residuals = nullptr;      // [E, P, 2]
+  float* blocks = nullptr;               // [E, 12, 12] out
+  float* gradients = nullptr;            // [E, 12] out
+  // Depth terms, all three or none (pose-only BA): per pixel J^T W J_d [E, P, 12], J_d^T W J_d [E, P] and
+  // J_d^T W r [E, P].
+  float* cross = nullptr;
+  float* depth_curvature = nullptr;
+  float* depth_gradient = nullptr;
+  int64_t edges = 0;
+  int64_t pixels = 0;  // P
+};
+
 // Launch on the stream; an empty string on success, else CUDA's error message.
 std::string LaunchLinearize(const LinearizeArgs& args, void* stream);
 std::string LaunchReproject(const ReprojectArgs& args, void* stream);
+std::string LaunchEdgeReduction(const EdgeReductionArgs& args, void* stream);
 
 }  // namespace dense_ba_kernels
 }  // namespace hislam

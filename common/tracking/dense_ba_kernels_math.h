@@ -166,5 +166,64 @@ HISLAM_HOST_DEVICE inline void ReprojectOne(const ReprojectArgs& a, int64_t inde
   a.coords[2 * index + 1] = valid && fabsf(v) <= 3.402823466e38f ? v : m.row;
 }
 
+// The edge reduction's running sums: the upper triangle of the 12 x 12 block, row by row (entry (i, k),
+// i <= k, at TriangleIndex(i, k)), then the 12 gradient entries.
+constexpr int kEdgeDof = 12;
+constexpr int kTriangle = kEdgeDof * (kEdgeDof + 1) / 2;  // 78
+constexpr int kEdgeSums = kTriangle + kEdgeDof;           // 90
+
+HISLAM_HOST_DEVICE constexpr int TriangleIndex(int i, int k) {
+  return i * kEdgeDof - i * (i - 1) / 2 + (k - i);
+}
+
+// Adds pixel index = edge * P + pixel to its edge's sums, and writes its depth terms when asked for. The
+// products are formed in the tensor code's order ((J w) J, (J w) r, ((J w) J_d), (w J_d) J_d, (w J_d) r).
+HISLAM_HOST_DEVICE inline void AccumulateEdgePixel(const EdgeReductionArgs& a, int64_t index,
+                                                   float sums[kEdgeSums]) {
+  const float* jac = a.jacobian + 2 * kEdgeDof * index;
+  const float w[2] = {a.weights[2 * index], a.weights[2 * index + 1]};
+  const float r[2] = {a.residuals[2 * index], a.residuals[2 * index + 1]};
+#ifdef __CUDACC__
+#pragma unroll
+#endif
+  for (int c = 0; c < 2; ++c) {
+    const float* j = jac + kEdgeDof * c;
+#ifdef __CUDACC__
+#pragma unroll
+#endif
+    for (int i = 0; i < kEdgeDof; ++i) {
+      const float wj = j[i] * w[c];
+#ifdef __CUDACC__
+#pragma unroll
+#endif
+      for (int k = i; k < kEdgeDof; ++k) sums[TriangleIndex(i, k)] += wj * j[k];
+      sums[kTriangle + i] += wj * r[c];
+    }
+  }
+  if (a.cross == nullptr) return;
+  const float jd[2] = {a.jacobian_disp[2 * index], a.jacobian_disp[2 * index + 1]};
+  for (int i = 0; i < kEdgeDof; ++i) {
+    a.cross[kEdgeDof * index + i] = (jac[i] * w[0]) * jd[0] + (jac[kEdgeDof + i] * w[1]) * jd[1];
+  }
+  const float wjd[2] = {w[0] * jd[0], w[1] * jd[1]};
+  a.depth_curvature[index] = wjd[0] * jd[0] + wjd[1] * jd[1];
+  a.depth_gradient[index] = wjd[0] * r[0] + wjd[1] * r[1];
+}
+
+// Writes one finished sum of edge e: a block entry (both (i, k) and (k, i)) or a gradient entry.
+HISLAM_HOST_DEVICE inline void WriteEdgeSum(const EdgeReductionArgs& a, int64_t edge, int sum_index,
+                                            float value) {
+  if (sum_index >= kTriangle) {
+    a.gradients[kEdgeDof * edge + (sum_index - kTriangle)] = value;
+    return;
+  }
+  int i = 0;
+  while (i + 1 < kEdgeDof && TriangleIndex(i + 1, i + 1) <= sum_index) ++i;
+  const int k = i + (sum_index - TriangleIndex(i, i));
+  float* block = a.blocks + kEdgeDof * kEdgeDof * edge;
+  block[kEdgeDof * i + k] = value;
+  block[kEdgeDof * k + i] = value;
+}
+
 }  // namespace dense_ba_kernels
 }  // namespace hislam

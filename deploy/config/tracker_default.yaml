@@ -64,6 +64,9 @@ robust_loss_scale: 0.2
 # CUDA builds on a CUDA device: the BA's linearisation (reprojection, weights, Jacobians) as one fused
 # kernel (common/tracking/dense_ba_kernels.cu) instead of about eighty small tensor ops.
 ba_cuda_kernels: true
+# With ba_cuda_kernels: the per-edge reduction of the linearisation (the 12 x 12 blocks, gradients and
+# depth terms of the reduced system) as one kernel too, instead of a batched GEMM and elementwise sums.
+ba_cuda_edge_reduction: true
 
 # Non-keyframes: pose-only BA iterations and rematches against the newest keyframe, and passes of tracking
 # again against both keyframes around them once the next keyframe exists (0: off).

@@ -336,6 +336,70 @@ TEST(DenseBaTest, CudaLinearizationKernelMatchesTheTensorCode) {
   EXPECT_LT(((x.disps - y.disps).abs().max() / y.disps.abs().max()).item<double>(), 1e-4);
 }
 
+// Every term within float rounding (relative to its largest value); the depth terms only when both have them.
+void ExpectSameEdgeTerms(const DenseBaEdgeTerms& a, const DenseBaEdgeTerms& b) {
+  EXPECT_LT(MaxRelative(a.blocks.cpu(), b.blocks.cpu()), 1e-4);
+  EXPECT_LT(MaxRelative(a.gradients.cpu(), b.gradients.cpu()), 1e-4);
+  EXPECT_TRUE(torch::allclose(a.blocks, a.blocks.transpose(1, 2)));  // written symmetric
+  ASSERT_EQ(a.cross.defined(), b.cross.defined());
+  if (!a.cross.defined()) return;
+  EXPECT_LT(MaxRelative(a.cross.cpu(), b.cross.cpu()), 1e-4);
+  EXPECT_LT(MaxRelative(a.depth_curvature.cpu(), b.depth_curvature.cpu()), 1e-4);
+  EXPECT_LT(MaxRelative(a.depth_gradient.cpu(), b.depth_gradient.cpu()), 1e-4);
+}
+
+// The edge reduction kernel's arithmetic (AccumulateEdgePixel, WriteEdgeSum) on the host against the
+// tensor reduction, with and without depth terms, from both linearisations (the kernel's joined [J_i, J_j]
+// and the tensor code's two halves).
+TEST(DenseBaTest, EdgeReductionKernelArithmeticMatchesTheTensorCodeOnCpu) {
+  DenseBaProblem problem;
+  DenseBaState gt;
+  MakeProblem(EdgesWithin(2), torch::kFloat32, torch::kCPU, &problem, &gt);
+  const DenseBaState state = Perturbed(gt, 1);
+  DenseBaOptions options;
+  options.robust_loss = DenseBaOptions::RobustLoss::kHuber;
+  DenseBaLinearization tensor_lin;
+  ASSERT_TRUE(LinearizeDenseBa(problem, options, state, &tensor_lin).ok());
+  ASSERT_FALSE(tensor_lin.jacobian.defined());
+  const DenseBaLinearization kernel_lin =
+      LinearizeWithKernelArithmetic(problem, options, state.poses, state.disps);
+  for (bool depth : {false, true}) {
+    auto reference = ReduceDenseBaEdges(tensor_lin, options, depth);
+    ASSERT_TRUE(reference.ok()) << reference.status();
+    EXPECT_GT(reference->blocks.abs().max().item<double>(), 0.0);
+    EXPECT_EQ(reference->cross.defined(), depth);
+    ExpectSameEdgeTerms(ReduceEdgesWithKernelArithmetic(tensor_lin, depth), *reference);
+    ExpectSameEdgeTerms(ReduceEdgesWithKernelArithmetic(kernel_lin, depth), *reference);
+  }
+  EXPECT_FALSE(ReduceDenseBaEdges(DenseBaLinearization(), options, true).ok());
+}
+
+// The CUDA edge reduction against the tensor code on the same linearisation, and a pose-only BA with and
+// without the kernels (the full BA's comparison is CudaLinearizationKernelMatchesTheTensorCode).
+TEST(DenseBaTest, CudaEdgeReductionKernelMatchesTheTensorCode) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "CUDA not available";
+  DenseBaProblem problem;
+  DenseBaState gt;
+  MakeProblem(EdgesWithin(2), torch::kFloat32, torch::kCUDA, &problem, &gt);
+  const DenseBaState state = Perturbed(gt, 1);
+  if (!DenseBaKernelsApply(state.disps)) GTEST_SKIP() << "built without HISLAM_WITH_CUDA";
+  DenseBaOptions fast, reference;
+  reference.cuda_kernels = false;
+  DenseBaLinearization lin;
+  ASSERT_TRUE(LinearizeDenseBa(problem, fast, state, &lin).ok());
+  for (bool depth : {false, true}) {
+    auto a = ReduceDenseBaEdges(lin, fast, depth);
+    auto b = ReduceDenseBaEdges(lin, reference, depth);
+    ASSERT_TRUE(a.ok() && b.ok());
+    ASSERT_TRUE(a->blocks.is_cuda());
+    ExpectSameEdgeTerms(*a, *b);
+  }
+  DenseBaState x = Clone(Perturbed(gt, 3, /*perturb_depth=*/false)), y = Clone(x);
+  ASSERT_TRUE(PoseOnlyBundleAdjust(problem, {3, 4}, fast, &x).ok());
+  ASSERT_TRUE(PoseOnlyBundleAdjust(problem, {3, 4}, reference, &y).ok());
+  EXPECT_LT((x.poses - y.poses).abs().max().item<double>(), 1e-4);
+}
+
 TEST(DenseBaTest, JacobiansMatchFiniteDifferences) {
   DenseBaProblem problem;
   DenseBaState gt;
