@@ -32,11 +32,11 @@ cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PA
   -DCMAKE_CUDA_COMPILER="$(command -v nvcc || echo /usr/local/cuda/bin/nvcc)" \
   -DHISLAM_WITH_CUDA=ON -DHISLAM_WITH_OPENCV=OFF > "$logs/build.log" 2>&1 || { tail -30 "$logs/build.log"; exit 1; }
 cmake --build "$build_dir" --parallel "$(nproc)" --target hislam_bench_pipeline hislam_bench_field \
-  hislam_bench_pgba tracking_test mapping_test geometry_test >> "$logs/build.log" 2>&1 ||
+  hislam_bench_pgba tracking_test mapping_test geometry_test core_test >> "$logs/build.log" 2>&1 ||
   { grep -E "error" -A3 "$logs/build.log" | head -40; exit 1; }
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-4}
-for t in tracking/tracking_test mapping/mapping_test geometry/geometry_test; do
+for t in tracking/tracking_test mapping/mapping_test geometry/geometry_test core/core_test; do
   "$build_dir/tests/$t" --gtest_filter='*Cuda*:*CUDA*:*Kernel*:*Fused*' --gtest_brief=1 > "$logs/$(basename $t).txt" 2>&1
   echo "$t rc=$? $(grep -E '^\[  (PASSED|FAILED)' "$logs/$(basename $t).txt" | tr '\n' ' ')"
 done
@@ -44,7 +44,7 @@ bench="$build_dir/tools/bench/hislam_bench_pipeline"
 config=deploy/config/tracker_default.yaml
 printf 'matcher_cuda_kernels: false\nba_cuda_kernels: false\nmapper:\n  hash_grid_cuda_kernels: false\n  field_cuda_kernels: false\n  rendering_cuda_kernels: false\n' \
   > "$logs/no_kernels.yaml"
-keys='fps|stage_ms|mapping_ms|mapping_sync|ate|mesh|gpu_mem|keyframes|frame_ms|loops|pgba'
+keys='fps|stage_ms|mapping_ms|mapping_sync|ate|mesh|gpu_|cuda_alloc|keyframes|frame_ms|loops|pgba'
 run() {
   local name=$1; shift
   timeout 240 "$bench" --device cuda "$@" > "$logs/$name.txt" 2>&1
