@@ -385,12 +385,11 @@ torch::Tensor Rows(torch::Tensor* storage, int64_t count, const std::vector<int6
 }  // namespace
 
 void NeuralMap::Restack() {
-  // The stacked tensors are rewritten in place in storage that doubles when it runs out. Stacking them anew
-  // after every new keyframe asked the CUDA caching allocator for blocks one keyframe larger each time
-  // (about 8 MB per keyframe with the temporaries at 512 x 384), and the allocator keeps every block it has
-  // made: up to K^2 / 2 keyframes' worth reserved. That is the likely cause of the 12 GB peak of two laps
-  // with the mapper on a stream of its own (hislam_bench_pipeline --mapper-stream own, 2026-12-22; not
-  // measured again since this change).
+  // The stacked tensors are rewritten in place in storage that doubles when it runs out, instead of stacked
+  // anew after every new keyframe: that asked the CUDA caching allocator for blocks one keyframe larger each
+  // time (about 8 MB per keyframe with the temporaries at 512 x 384). Measured on an H100 it was not what
+  // drove the GPU peak of long runs (the allocator's fragmented reserve was; see ApplyCudaAllocatorDefaults),
+  // but it keeps the allocations per keyframe constant (NeuralMapStats::stack_allocations).
   stacked_.ids = keyframe_ids();
   TORCH_CHECK(!stacked_.ids.empty(), "NeuralMap::Restack: no keyframes");  // Optimize checks first
   const int64_t count = static_cast<int64_t>(stacked_.ids.size());
