@@ -303,15 +303,21 @@ TEST(DenseBaTest, CudaReprojectionKernelMatchesTheTensorCode) {
   ExpectReprojectionKernelMatchesTheTensorCode(torch::kCUDA);
 }
 
+// A float32 problem on the GPU and its perturbed state for the kernel tests; false where there is no GPU or
+// the build has no kernels (the test then skips).
+bool MakeCudaKernelProblem(DenseBaProblem* problem, DenseBaState* gt, DenseBaState* state) {
+  if (!torch::cuda::is_available()) return false;
+  MakeProblem(EdgesWithin(2), torch::kFloat32, torch::kCUDA, problem, gt);
+  *state = Perturbed(*gt, 1);
+  return DenseBaKernelsApply(state->disps);
+}
+
 // The CUDA linearisation kernel (dense_ba_kernels.cu) against the tensor code it replaces, for every robust
 // loss, and a whole BA run with and without it.
 TEST(DenseBaTest, CudaLinearizationKernelMatchesTheTensorCode) {
-  if (!torch::cuda::is_available()) GTEST_SKIP() << "CUDA not available";
   DenseBaProblem problem;
-  DenseBaState gt;
-  MakeProblem(EdgesWithin(2), torch::kFloat32, torch::kCUDA, &problem, &gt);
-  const DenseBaState state = Perturbed(gt, 1);
-  if (!DenseBaKernelsApply(state.disps)) GTEST_SKIP() << "built without HISLAM_WITH_CUDA";
+  DenseBaState gt, state;
+  if (!MakeCudaKernelProblem(&problem, &gt, &state)) GTEST_SKIP() << "needs CUDA and HISLAM_WITH_CUDA";
   EXPECT_FALSE(DenseBaKernelsApply(state.disps.cpu()));
   EXPECT_FALSE(DenseBaKernelsApply(state.disps.to(torch::kDouble)));
   for (auto loss : {DenseBaOptions::RobustLoss::kNone, DenseBaOptions::RobustLoss::kHuber,
@@ -377,12 +383,9 @@ TEST(DenseBaTest, EdgeReductionKernelArithmeticMatchesTheTensorCodeOnCpu) {
 // The CUDA edge reduction against the tensor code on the same linearisation, and a pose-only BA with and
 // without the kernels (the full BA's comparison is CudaLinearizationKernelMatchesTheTensorCode).
 TEST(DenseBaTest, CudaEdgeReductionKernelMatchesTheTensorCode) {
-  if (!torch::cuda::is_available()) GTEST_SKIP() << "CUDA not available";
   DenseBaProblem problem;
-  DenseBaState gt;
-  MakeProblem(EdgesWithin(2), torch::kFloat32, torch::kCUDA, &problem, &gt);
-  const DenseBaState state = Perturbed(gt, 1);
-  if (!DenseBaKernelsApply(state.disps)) GTEST_SKIP() << "built without HISLAM_WITH_CUDA";
+  DenseBaState gt, state;
+  if (!MakeCudaKernelProblem(&problem, &gt, &state)) GTEST_SKIP() << "needs CUDA and HISLAM_WITH_CUDA";
   DenseBaOptions fast, reference;
   reference.cuda_kernels = false;
   DenseBaLinearization lin;
