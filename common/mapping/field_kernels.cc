@@ -21,36 +21,34 @@ using HashPass = hash_grid_kernels::Pass;
 
 // The scalar configuration, kept in the autograd context between forward and backward.
 struct Config {
-  std::vector<int64_t> resolutions;
-  PositionalEncodingOptions positional_encoding;
-  kernels::Activation sdf_activation = kernels::Activation::kSoftplus;
-  kernels::Activation colour_activation = kernels::Activation::kRelu;
-  double sdf_beta = 1.0, colour_beta = 1.0, inv_extent = 1.0, outside_sdf_m = 0.0;
+  FusedFieldSettings settings;
   bool need_gradient = false;
   // Forward only: the backward may run, so keep what it reads (it finds them in the saved tensors).
   bool save_preactivations = false;
 
   void Save(AutogradContext* ctx) const {
-    ctx->saved_data["resolutions"] = resolutions;
+    const FusedFieldSettings& s = settings;
+    ctx->saved_data["resolutions"] = s.resolutions;
     ctx->saved_data["integers"] = std::vector<int64_t>{
-        positional_encoding.num_frequencies, positional_encoding.include_input ? 1 : 0,
-        static_cast<int64_t>(sdf_activation), static_cast<int64_t>(colour_activation), need_gradient ? 1 : 0};
-    ctx->saved_data["reals"] = std::vector<double>{sdf_beta, colour_beta, inv_extent, outside_sdf_m};
+        s.positional_encoding.num_frequencies, s.positional_encoding.include_input ? 1 : 0,
+        static_cast<int64_t>(s.sdf_activation), static_cast<int64_t>(s.colour_activation), need_gradient ? 1 : 0};
+    ctx->saved_data["reals"] = std::vector<double>{s.sdf_beta, s.colour_beta, s.inv_extent, s.outside_sdf_m};
   }
   static Config Load(AutogradContext* ctx) {
     Config c;
-    c.resolutions = ctx->saved_data["resolutions"].toIntVector();
+    FusedFieldSettings& s = c.settings;
+    s.resolutions = ctx->saved_data["resolutions"].toIntVector();
     const std::vector<int64_t> i = ctx->saved_data["integers"].toIntVector();
     const std::vector<double> r = ctx->saved_data["reals"].toDoubleVector();
-    c.positional_encoding.num_frequencies = i[0];
-    c.positional_encoding.include_input = i[1] != 0;
-    c.sdf_activation = static_cast<kernels::Activation>(i[2]);
-    c.colour_activation = static_cast<kernels::Activation>(i[3]);
+    s.positional_encoding.num_frequencies = i[0];
+    s.positional_encoding.include_input = i[1] != 0;
+    s.sdf_activation = static_cast<kernels::Activation>(i[2]);
+    s.colour_activation = static_cast<kernels::Activation>(i[3]);
     c.need_gradient = i[4] != 0;
-    c.sdf_beta = r[0];
-    c.colour_beta = r[1];
-    c.inv_extent = r[2];
-    c.outside_sdf_m = r[3];
+    s.sdf_beta = r[0];
+    s.colour_beta = r[1];
+    s.inv_extent = r[2];
+    s.outside_sdf_m = r[3];
     return c;
   }
 };
@@ -71,7 +69,7 @@ kernels::Mlp MakeMlp(const torch::Tensor* layers, kernels::Activation activation
   return m;
 }
 
-kernels::Args MakeArgs(const Config& c, const Weights& w, const torch::Tensor& unit_points,
+kernels::Args MakeArgs(const FusedFieldSettings& c, const Weights& w, const torch::Tensor& unit_points,
                        const torch::Tensor& inside, const torch::Tensor& hash) {
   kernels::Args a;
   a.points = unit_points.size(0);
@@ -131,8 +129,8 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
     const torch::Tensor hash = torch::empty({n, table.size(0) * table.size(2)}, floats);
     HashGridPassTensors encode;
     encode.features_out = hash;
-    RunHashGridPass(HashPass::kEncode, config.resolutions, unit_points, table, encode);
-    kernels::Args a = MakeArgs(config, w, unit_points, inside, hash);
+    RunHashGridPass(HashPass::kEncode, config.settings.resolutions, unit_points, table, encode);
+    kernels::Args a = MakeArgs(config.settings, w, unit_points, inside, hash);
     const torch::Tensor sdf = torch::empty({n}, floats);
     const torch::Tensor feature = torch::empty({n, a.feature_dim}, floats);
     const torch::Tensor rgb = torch::empty({n, 3}, floats);
@@ -157,7 +155,7 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
       HashGridPassTensors point_gradient;
       point_gradient.grad_features = hash_weights;
       point_gradient.grad_points = gradient;  // adds the hash grid's part to the encoding's
-      RunHashGridPass(HashPass::kPointGradient, config.resolutions, unit_points, table, point_gradient);
+      RunHashGridPass(HashPass::kPointGradient, config.settings.resolutions, unit_points, table, point_gradient);
     }
     std::vector<torch::Tensor> saved = {unit_points,  inside,  table, hash,
                                         hash_weights, feature, rgb,   preactivations};
@@ -186,7 +184,7 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
     for (int i = 0; i < 12; ++i) w[i] = saved[8 + i];
     const int64_t n = unit_points.size(0);
     const auto floats = unit_points.options();
-    kernels::Args a = MakeArgs(config, w, unit_points, inside, hash);
+    kernels::Args a = MakeArgs(config.settings, w, unit_points, inside, hash);
     const torch::Tensor grad_sdf = grads[0].defined() ? FloatContiguous(grads[0]) : torch::zeros({n}, floats);
     const torch::Tensor grad_feature = grads[1].defined() ? FloatContiguous(grads[1]) : torch::Tensor();
     const torch::Tensor grad_rgb =
@@ -204,7 +202,7 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
       pass.grad_features = hash_weights;
       pass.grad_of_grad_points = grad_gradient;
       pass.out_grad_features = hash_tangent;
-      RunHashGridPass(HashPass::kPointGradientBackward, config.resolutions, unit_points, table, pass);
+      RunHashGridPass(HashPass::kPointGradientBackward, config.settings.resolutions, unit_points, table, pass);
       a.grad_gradient = grad_gradient.data_ptr<float>();
       a.hash_tangent = hash_tangent.data_ptr<float>();
     }
@@ -249,7 +247,7 @@ class FieldFunction : public torch::autograd::Function<FieldFunction> {
       scatter.grad_of_grad_points = grad_gradient;
       scatter.tangent_weights = hash_weights;
     }
-    RunHashGridPass(HashPass::kCombinedTableGradient, config.resolutions, unit_points, table, scatter);
+    RunHashGridPass(HashPass::kCombinedTableGradient, config.settings.resolutions, unit_points, table, scatter);
 
     variable_list out(2 + 1 + 12);
     out[2] = grad_table;
@@ -320,10 +318,10 @@ bool FusedFieldApplies(const FusedFieldParameters& p, const torch::Tensor& unit_
   grid_options.cuda_kernels = true;
   grid_options.fused_arithmetic_on_cpu = true;
   if (!FusedHashGridApplies(unit_points, p.table, grid_options)) return false;
-  if (p.resolutions.size() != static_cast<size_t>(p.table.size(0))) return false;
-  const int64_t encoding = p.positional_encoding.OutputDim();
+  if (p.settings.resolutions.size() != static_cast<size_t>(p.table.size(0))) return false;
+  const int64_t encoding = p.settings.positional_encoding.OutputDim();
   const int64_t hash_dim = p.table.size(0) * p.table.size(2);
-  const int64_t frequencies = p.positional_encoding.num_frequencies;
+  const int64_t frequencies = p.settings.positional_encoding.num_frequencies;
   if (frequencies < 0 || frequencies > 16 || encoding > kernels::kMaxEncoding) return false;
   for (int layer = 0; layer < 3; ++layer) {
     for (const torch::Tensor* t :
@@ -355,14 +353,7 @@ FusedFieldOutputs FusedFieldQuery(const FusedFieldParameters& p, const torch::Te
   TORCH_CHECK(inside.defined() && inside.dim() == 1 && inside.size(0) == unit_points.size(0),
               "FusedFieldQuery: inside must be [N]");
   Config config;
-  config.resolutions = p.resolutions;
-  config.positional_encoding = p.positional_encoding;
-  config.sdf_activation = p.sdf_activation;
-  config.colour_activation = p.colour_activation;
-  config.sdf_beta = p.sdf_beta;
-  config.colour_beta = p.colour_beta;
-  config.inv_extent = p.inv_extent;
-  config.outside_sdf_m = p.outside_sdf_m;
+  config.settings = p.settings;
   config.need_gradient = need_gradient;
   // Autograd records the function (so its backward may run) only then.
   bool any_requires_grad = p.table.requires_grad();

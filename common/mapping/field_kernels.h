@@ -17,18 +17,24 @@
 
 namespace hislam {
 
-// What the kernels read of a field: its tensors (float32, contiguous, on one device) and shapes.
-struct FusedFieldParameters {
-  torch::Tensor table;                                // [L, T, F] (HashGrid::table())
-  std::vector<int64_t> resolutions;                   // N_l per level
-  std::array<torch::Tensor, 3> sdf_weight, sdf_bias;  // [out, in], [out] per layer
-  std::array<torch::Tensor, 3> colour_weight, colour_bias;
+// What the kernels read of a field besides its tensors: the grid's resolutions and the networks' settings
+// (the fused autograd function keeps these for its backward).
+struct FusedFieldSettings {
+  std::vector<int64_t> resolutions;  // N_l per level
   field_kernels::Activation sdf_activation = field_kernels::Activation::kSoftplus;
   field_kernels::Activation colour_activation = field_kernels::Activation::kRelu;
   double sdf_beta = 100.0, colour_beta = 100.0;
   PositionalEncodingOptions positional_encoding;
   double inv_extent = 1.0;  // d u / d x
   double outside_sdf_m = 0.1;
+};
+
+// What the kernels read of a field: its tensors (float32, contiguous, on one device) and settings.
+struct FusedFieldParameters {
+  torch::Tensor table;                                // [L, T, F] (HashGrid::table())
+  std::array<torch::Tensor, 3> sdf_weight, sdf_bias;  // [out, in], [out] per layer
+  std::array<torch::Tensor, 3> colour_weight, colour_bias;
+  FusedFieldSettings settings;
 };
 
 struct FusedFieldOutputs {

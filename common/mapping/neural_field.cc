@@ -139,7 +139,8 @@ bool MakeFusedParameters(const NeuralField& field, const torch::Tensor& x, Fused
   const auto& colour_layers = field.colour_network()->layers();
   if (sdf_layers.size() != 3 || colour_layers.size() != 3) return false;
   p->table = field.hash_grid()->table();
-  for (const HashGridLevel& level : field.hash_grid()->levels()) p->resolutions.push_back(level.resolution);
+  FusedFieldSettings& settings = p->settings;
+  for (const HashGridLevel& level : field.hash_grid()->levels()) settings.resolutions.push_back(level.resolution);
   for (int layer = 0; layer < 3; ++layer) {
     p->sdf_weight[layer] = sdf_layers[layer]->weight;
     p->sdf_bias[layer] = sdf_layers[layer]->bias;
@@ -150,13 +151,13 @@ bool MakeFusedParameters(const NeuralField& field, const torch::Tensor& x, Fused
     return a == MlpActivation::kSoftplus ? field_kernels::Activation::kSoftplus
                                          : field_kernels::Activation::kRelu;
   };
-  p->sdf_activation = activation(options.sdf.activation);
-  p->colour_activation = activation(options.colour.activation);
-  p->sdf_beta = options.sdf.softplus_beta;
-  p->colour_beta = options.colour.softplus_beta;
-  p->positional_encoding = options.positional_encoding;
-  p->inv_extent = 1.0 / field.hash_grid()->max_extent_m();
-  p->outside_sdf_m = options.outside_sdf_m;
+  settings.sdf_activation = activation(options.sdf.activation);
+  settings.colour_activation = activation(options.colour.activation);
+  settings.sdf_beta = options.sdf.softplus_beta;
+  settings.colour_beta = options.colour.softplus_beta;
+  settings.positional_encoding = options.positional_encoding;
+  settings.inv_extent = 1.0 / field.hash_grid()->max_extent_m();
+  settings.outside_sdf_m = options.outside_sdf_m;
   return FusedFieldApplies(*p, x, /*cuda_kernels=*/true, /*on_cpu=*/true);
 }
 
