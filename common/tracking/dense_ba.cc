@@ -323,11 +323,6 @@ void Assemble(const Graph& graph, const torch::Tensor& blocks, const torch::Tens
   }
 }
 
-// [J_i, J_j] per pixel [E, P, 2, 12]: the kernel's own tensor when it filled one, else the two joined.
-torch::Tensor EdgeJacobian(const DenseBaLinearization& lin) {
-  return lin.jacobian.defined() ? lin.jacobian : torch::cat({lin.jacobian_i, lin.jacobian_j}, -1);
-}
-
 // The per-edge terms of the reduced system (DenseBaEdgeTerms): one kernel on a GPU, else the tensor code
 // below (the kernel's reference).
 DenseBaEdgeTerms ReduceEdges(const DenseBaLinearization& lin, const DenseBaOptions& options,
@@ -337,7 +332,7 @@ DenseBaEdgeTerms ReduceEdges(const DenseBaLinearization& lin, const DenseBaOptio
   }
   const int64_t e = lin.residuals.size(0), p = lin.residuals.size(1);
   DenseBaEdgeTerms terms;
-  const torch::Tensor jac = EdgeJacobian(lin);  // [E, P, 2, 12]
+  const torch::Tensor jac = DenseBaEdgeJacobian(lin);  // [E, P, 2, 12]
   const torch::Tensor wjac = jac * lin.weights.unsqueeze(-1);
   terms.blocks =
       torch::matmul(wjac.reshape({e, 2 * p, kEdgeDof}).transpose(1, 2), jac.reshape({e, 2 * p, kEdgeDof}));
@@ -619,6 +614,12 @@ absl::Status PoseOnlyBundleAdjust(const DenseBaProblem& problem, const std::vect
     return absl::InternalError(
         absl::StrCat("PoseOnlyBundleAdjust: torch error: ", error.what_without_backtrace()));
   }
+}
+
+torch::Tensor DenseBaEdgeJacobian(const DenseBaLinearization& linearization) {
+  return linearization.jacobian.defined()
+             ? linearization.jacobian
+             : torch::cat({linearization.jacobian_i, linearization.jacobian_j}, -1);
 }
 
 absl::StatusOr<DenseBaEdgeTerms> ReduceDenseBaEdges(const DenseBaLinearization& linearization,

@@ -169,6 +169,10 @@ absl::Status LinearizeDenseBa(const DenseBaProblem& problem, const DenseBaOption
                               const DenseBaState& state, DenseBaLinearization* linearization,
                               bool with_jacobians = true);
 
+// [J_i, J_j] per pixel [E, P, 2, 12] of a linearisation with jacobians: the kernel's own tensor when it
+// filled one, else the two halves joined.
+torch::Tensor DenseBaEdgeJacobian(const DenseBaLinearization& linearization);
+
 // A linearisation reduced per edge, the first step of both solvers (J = [J_i, J_j] of one pixel's two
 // coordinates, W their weights, r the residuals, J_d the inverse-depth column).
 struct DenseBaEdgeTerms {

@@ -104,8 +104,7 @@ dense_ba_kernels::EdgeReductionArgs PrepareEdgeReductionArgs(const DenseBaLinear
                   (lin.jacobian.defined() || (lin.jacobian_i.defined() && lin.jacobian_j.defined())),
               "edge reduction: a linearisation with jacobians");
   TORCH_CHECK(lin.residuals.scalar_type() == torch::kFloat32, "edge reduction: float32 tensors only");
-  const torch::Tensor jacobian =
-      lin.jacobian.defined() ? lin.jacobian : torch::cat({lin.jacobian_i, lin.jacobian_j}, -1);
+  const torch::Tensor jacobian = DenseBaEdgeJacobian(lin);
   const int64_t e = lin.residuals.size(0), p = lin.residuals.size(1);
   TORCH_CHECK(jacobian.sizes() == torch::IntArrayRef({e, p, 2, 12}) &&
                   lin.weights.sizes() == lin.residuals.sizes() &&
