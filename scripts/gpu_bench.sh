@@ -63,6 +63,7 @@ run matcher_lanes4 --frames "$frames" --config "$config" --config "$logs/matcher
 run tracker_alone --frames "$frames" --mapping off
 run tracker_current_stream --frames "$frames" --tracker-stream current
 run two_laps --mesh-metrics --frame-log "$logs/two_laps_frames.txt"
+run two_laps_loop_stream --mesh-metrics --loop-stream own --frame-log "$logs/two_laps_loop_stream_frames.txt"
 run frames60 --frames 60
 # The tracker thread's operator profile over 80 frames (kernels by device time, operators by host time,
 # waits per scope), for what to fix next; a profiled run is slower, so only its tables count.

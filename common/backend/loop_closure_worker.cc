@@ -1,9 +1,12 @@
 #include "common/backend/loop_closure_worker.h"
 
 #include <c10/core/StreamGuard.h>
+#include <c10/core/impl/VirtualGuardImpl.h>
 
 #include <chrono>
 #include <utility>
+
+#include "absl/strings/str_cat.h"
 
 namespace hislam {
 
@@ -25,10 +28,50 @@ bool LoopClosureWorker::busy() const {
   return outstanding_;
 }
 
+namespace {
+
+// An event recorded on the calling thread's current stream of `stream`'s device, when that is not `stream`
+// (see LoopClosureWorkerOptions::stream); none off CUDA.
+std::optional<c10::Event> RecordIfOtherStream(const std::optional<c10::Stream>& stream) {
+  if (!stream.has_value() || stream->device_type() != c10::DeviceType::CUDA) return std::nullopt;
+  const c10::impl::VirtualGuardImpl cuda(c10::DeviceType::CUDA);
+  const c10::Stream current = cuda.getStream(stream->device());
+  if (current == *stream) return std::nullopt;
+  std::optional<c10::Event> event(std::in_place, c10::DeviceType::CUDA);
+  event->record(current);
+  return event;
+}
+
+void RecordStreamIfCuda(const torch::Tensor& tensor, const c10::Stream& stream) {
+  if (tensor.defined() && tensor.is_cuda()) tensor.record_stream(stream);
+}
+
+// Marks every device tensor of the snapshot as used on `stream` (the features are shared with the frontend).
+void RecordSnapshotStream(const FrontendSnapshot& snapshot, const c10::Stream& stream) {
+  RecordStreamIfCuda(snapshot.camera_from_world, stream);
+  RecordStreamIfCuda(snapshot.inverse_depths, stream);
+  RecordStreamIfCuda(snapshot.intrinsics8, stream);
+  RecordStreamIfCuda(snapshot.edge_targets, stream);
+  RecordStreamIfCuda(snapshot.edge_weights, stream);
+  for (const FrameFeatures& features : snapshot.features) {
+    for (const torch::Tensor& level : features.descriptor_pyramid) RecordStreamIfCuda(level, stream);
+    for (const torch::Tensor& level : features.image_pyramid) RecordStreamIfCuda(level, stream);
+    RecordStreamIfCuda(features.context, stream);
+  }
+}
+
+}  // namespace
+
 absl::Status LoopClosureWorker::Submit(FrontendSnapshot snapshot, bool final) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     if (outstanding_) return absl::UnavailableError("LoopClosureWorker: busy with an earlier snapshot");
+    try {
+      pending_ready_ = RecordIfOtherStream(options_.stream);
+    } catch (const c10::Error& e) {
+      return absl::InternalError(
+          absl::StrCat("LoopClosureWorker: cannot order the snapshot: ", e.what_without_backtrace()));
+    }
     pending_ = std::move(snapshot);
     pending_final_ = final;
     outstanding_ = true;
@@ -86,13 +129,24 @@ void LoopClosureWorker::Run() {
     wake_.wait(lock, [this] { return stop_ || pending_.has_value(); });
     if (!pending_.has_value()) return;  // stopping with nothing left
     FrontendSnapshot snapshot = std::move(*pending_);
+    std::optional<c10::Event> ready = std::move(pending_ready_);
     const bool final = pending_final_;
     pending_.reset();
+    pending_ready_.reset();
     working_ = true;
     lock.unlock();
-    absl::StatusOr<LoopClosureOutput> output = [&] {
+    absl::StatusOr<LoopClosureOutput> output = [&]() -> absl::StatusOr<LoopClosureOutput> {
       std::optional<c10::StreamGuard> guard;
       if (options_.stream.has_value()) guard.emplace(*options_.stream);
+      if (ready.has_value()) {
+        try {
+          ready->block(*options_.stream);
+          RecordSnapshotStream(snapshot, *options_.stream);
+        } catch (const c10::Error& e) {
+          return absl::InternalError(
+              absl::StrCat("LoopClosureWorker: cannot order the snapshot: ", e.what_without_backtrace()));
+        }
+      }
       return closure_->Process(snapshot, final);
     }();
     lock.lock();

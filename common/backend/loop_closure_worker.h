@@ -12,6 +12,7 @@
 // it (OnKeyframe, by default the next one), and the frontend waits there only if the backend is not done.
 #pragma once
 
+#include <c10/core/Event.h>
 #include <c10/core/Stream.h>
 
 #include <condition_variable>
@@ -40,8 +41,12 @@ struct LoopClosureWorkerOptions {
   int apply_after_keyframes = 1;
   // The device stream the worker thread queues its work on (a thread's current stream is its own, so the
   // worker does not inherit the frontend's). Unset: the thread's default. The tracker session passes its
-  // frontend's stream, so that the snapshots (device tensors queued on that stream) are read in order and
-  // their memory is never reused while the worker's kernels still read it.
+  // frontend's stream by default (TrackerSessionOptions::own_loop_closure_cuda_stream), so that the
+  // snapshots (device tensors queued on that stream) are read in order. When it is another stream than the
+  // one current on the submitting thread, Submit records an event there that this stream waits for before
+  // the snapshot is read, and the worker marks the snapshot's device tensors as used on this stream
+  // (record_stream), so that the frontend's allocator does not hand their memory out again while the
+  // worker's kernels may still read it. The outputs are host values, so nothing flows back on the device.
   std::optional<c10::Stream> stream;
 };
 
@@ -82,6 +87,8 @@ class LoopClosureWorker {
   std::condition_variable wake_;
   std::condition_variable idle_;
   std::optional<FrontendSnapshot> pending_;
+  // Recorded by Submit on the submitting thread's stream when options_.stream is another one.
+  std::optional<c10::Event> pending_ready_;
   bool pending_final_ = false;
   bool working_ = false;
   bool stop_ = false;

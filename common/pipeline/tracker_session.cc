@@ -204,6 +204,14 @@ absl::StatusOr<std::unique_ptr<TrackerSession>> TrackerSession::Create(
     LoopClosureWorkerOptions worker_options;
     worker_options.apply_after_keyframes = config.loop_closure_apply_after_keyframes;
     worker_options.stream = state->stream;
+    if (options.own_loop_closure_cuda_stream && state->stream.has_value()) {
+      try {
+        worker_options.stream = MakeSessionStream(config.frontend.device, /*high_priority=*/false);
+      } catch (const c10::Error& e) {
+        return absl::FailedPreconditionError(absl::StrCat("TrackerSession: no loop-closure CUDA stream on ",
+                                                          options.device, ": ", e.what_without_backtrace()));
+      }
+    }
     state->loop_worker = std::make_unique<LoopClosureWorker>(std::move(closure), worker_options);
   }
   return std::unique_ptr<TrackerSession>(new TrackerSession(std::move(state)));

@@ -60,6 +60,13 @@ struct TrackerSessionOptions {
   // the session runs under that stream, so nothing else changes. False: the session and its worker keep
   // the stream current on the creating thread when the session is made. No effect on the CPU. Default true.
   bool high_priority_cuda_stream = true;
+  // On a CUDA device: the in-process loop-closure worker queues its loop searches and PGBAs on a
+  // normal-priority pool stream of its own instead of the frontend's stream. Why: on one stream a PGBA's
+  // kernels (about 100 ms at a room's size) run between the tracker's, and the frame being tracked waits
+  // for them; on its own stream at lower priority they fill the SMs the tracker leaves idle. Each snapshot
+  // is ordered after the frontend's work by an event (LoopClosureWorkerOptions::stream). Default false
+  // until a GPU run measures it (scripts/gpu_bench.sh's two_laps_loop_stream row). No effect on the CPU.
+  bool own_loop_closure_cuda_stream = false;
 };
 
 // Loads a TorchScript prior network (common/priors/prior_model.h) with the prior_model_* keys of the YAML

@@ -50,8 +50,10 @@ std::string SavePriorModule(const std::string& name, const std::string& source) 
 }
 
 // The same frames tracked with the frontend (and its loop-closure worker) on a high-priority stream of its
-// own and on the thread's current stream: both must track, with the same accuracy. A missing stream guard
-// (a tensor made on one stream, read on the other without an ordering) shows up as a corrupt pose or depth.
+// own and on the thread's current stream, and with the loop-closure worker on a stream of its own beside
+// the high-priority one (own_loop_closure_cuda_stream): all must track, with the same accuracy. A missing
+// stream guard or ordering (a tensor made on one stream, read on the other without an event, or its memory
+// handed out again while the other still reads it) shows up as a corrupt pose or depth.
 TEST(TrackerSessionTest, TracksAsWellOnItsHighPriorityCudaStreamAsOnTheCurrentStream) {
   if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device";
   auto sequence = SyntheticSequence::Create(testing::TwoLapSynthOptions(320, 240, 600));
@@ -64,13 +66,14 @@ TEST(TrackerSessionTest, TracksAsWellOnItsHighPriorityCudaStreamAsOnTheCurrentSt
     ground_truth.push_back({rendered->timestamp_ns, rendered->world_from_camera});
     frames.push_back(*std::move(rendered));
   }
-  auto run = [&](bool high_priority) -> double {
+  auto run = [&](bool high_priority, bool own_loop_stream) -> double {
     TrackerSessionOptions options;
     options.config_paths = {std::string(HISLAM_SOURCE_DIR) + "/deploy/config/tracker_default.yaml"};
     options.config_overrides = "resize_target_area: 76800\n";  // 320 x 240
     options.device = "cuda";
     options.loop_closure = true;  // the in-process worker, on the session's stream
     options.high_priority_cuda_stream = high_priority;
+    options.own_loop_closure_cuda_stream = own_loop_stream;
     auto session = TrackerSession::Create(options, (*sequence)->calibration());
     EXPECT_TRUE(session.ok()) << session.status();
     if (!session.ok()) return -1.0;
@@ -85,16 +88,22 @@ TEST(TrackerSessionTest, TracksAsWellOnItsHighPriorityCudaStreamAsOnTheCurrentSt
     EXPECT_TRUE(ate.ok()) << ate.status();
     return ate.ok() ? ate->ate_m.rmse : -1.0;
   };
-  const double current = run(false);
-  const double high = run(true);
-  std::printf("ATE current stream %.4f m, high-priority stream %.4f m\n", current, high);
+  const double current = run(false, false);
+  const double high = run(true, false);
+  const double own_loop = run(true, true);
+  std::printf(
+      "ATE current stream %.4f m, high-priority stream %.4f m, loop closure on its own stream %.4f m\n",
+      current, high, own_loop);
   ASSERT_GE(current, 0.0);
   ASSERT_GE(high, 0.0);
+  ASSERT_GE(own_loop, 0.0);
   // Measured on an H100: 3.6 cm on both streams (half a lap, every second frame at 320 x 240). Run-to-run
   // noise on a GPU (atomic sums) is a few millimetres; a corrupted state is decimetres.
   EXPECT_LT(current, 0.08);
   EXPECT_LT(high, 0.08);
   EXPECT_NEAR(high, current, 0.01);
+  EXPECT_LT(own_loop, 0.08);
+  EXPECT_NEAR(own_loop, high, 0.01);
 }
 
 TEST(TrackerSessionTest, DropsABackendCorrectionComputedBeforeTheLastOneApplied) {

@@ -8,7 +8,7 @@
 //                         [--loops 2]
 //                         [--loop-closure on|off] [--no-refine] [--mesh-metrics] [--native-rate]
 //                         [--mapper-stream current|own] [--mapper-device cuda:1]
-//                         [--tracker-stream high|current] [--mapping on|off]
+//                         [--tracker-stream high|current] [--loop-stream tracker|own] [--mapping on|off]
 //                         [--profile-frames N [--profile-start F] [--profile-trace trace.json]]
 //                         [--frame-log frames.txt]
 //
@@ -52,6 +52,8 @@
 // (MapperSessionOptions:: own_cuda_stream); current leaves it on the thread's current stream, shared with the
 // tracker. --tracker-stream high (the default) queues the tracker's CUDA work on a high-priority stream
 // (TrackerSessionOptions::high_priority_cuda_stream); current leaves it on the thread's current stream.
+// --loop-stream own queues the in-process loop closure's CUDA work on a normal-priority stream of its own
+// (TrackerSessionOptions::own_loop_closure_cuda_stream); tracker (the default) on the tracker's stream.
 // --mapping off runs the tracker and the backend alone (the map updates are dropped, no mapper session is
 // made; the mapping_* keys are then 0 and there is no mesh): the frontend's rate without a mapper beside it.
 // --mapper-device puts the mapper on another device (e.g. a second GPU; default: --device); the map
@@ -257,7 +259,7 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
         int sequence_frames, int frames, uint64_t seed, int loops, const std::string& loop_closure,
         bool refine, bool mesh_metrics, bool native_rate, bool own_mapper_stream,
         const std::string& mapper_device, const ProfileRequest& profile, const std::string& frame_log,
-        bool high_priority_tracker_stream, bool mapping_on) {
+        bool high_priority_tracker_stream, bool own_loop_stream, bool mapping_on) {
   SynthOptions synth;
   synth.seed = seed;
   synth.num_frames = sequence_frames;
@@ -287,7 +289,8 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
   std::printf("device %s\nmapper_device %s\nwidth %d\nheight %d\nframes %d\nmapper_stream %s\n",
               device.c_str(), mapper_device.c_str(), width, height, frames,
               own_mapper_stream ? "own" : "current");
-  std::printf("tracker_stream %s\nmapping %s\n", high_priority_tracker_stream ? "high" : "current",
+  std::printf("tracker_stream %s\nloop_stream %s\nmapping %s\n",
+              high_priority_tracker_stream ? "high" : "current", own_loop_stream ? "own" : "tracker",
               mapping_on ? "on" : "off");
 
   GpuMemorySampler gpu_memory(CudaIndex(device));
@@ -296,6 +299,7 @@ int Run(const std::vector<std::string>& config_paths, const std::string& device,
   tracker_options.device = device;
   tracker_options.refine = refine;
   tracker_options.high_priority_cuda_stream = high_priority_tracker_stream;
+  tracker_options.own_loop_closure_cuda_stream = own_loop_stream;
   if (loop_closure != "config") tracker_options.loop_closure = loop_closure == "on";
   auto tracker = TrackerSession::Create(tracker_options, (*sequence)->calibration());
   if (!tracker.ok()) {
@@ -519,9 +523,12 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1000))
       ->capture_default_str();
   app.add_option("--profile-trace", profile.trace_path, "write the profile as a Chrome trace (JSON)");
-  std::string mapper_device, frame_log, tracker_stream = "high", mapping = "on";
+  std::string mapper_device, frame_log, tracker_stream = "high", loop_stream = "tracker", mapping = "on";
   app.add_option("--tracker-stream", tracker_stream, "high|current: the tracker's CUDA stream")
       ->check(CLI::IsMember({"high", "current"}))
+      ->capture_default_str();
+  app.add_option("--loop-stream", loop_stream, "tracker|own: the loop closure's CUDA stream")
+      ->check(CLI::IsMember({"tracker", "own"}))
       ->capture_default_str();
   app.add_option("--mapping", mapping, "on|off: run the mapper beside the tracker")
       ->check(CLI::IsMember({"on", "off"}))
@@ -541,5 +548,5 @@ int main(int argc, char** argv) {
               cuda_allocator_settings.empty() ? "none" : cuda_allocator_settings.c_str());
   return hislam::Run(config_paths, device, width, height, sequence_frames, frames, seed, loops, loop_closure,
                      !no_refine, mesh_metrics, native_rate, mapper_stream == "own", mapper_device, profile,
-                     frame_log, tracker_stream == "high", mapping == "on");
+                     frame_log, tracker_stream == "high", loop_stream == "own", mapping == "on");
 }
