@@ -23,15 +23,19 @@ using Vector7 = Eigen::Matrix<double, 7, 1>;
 // keyframes; the term keeps only the keyframes its edges touch ("local" indices below).
 class LoopReprojectionTerm : public Sim3GraphTerm {
  public:
+  // local_ii, local_jj: the edges' local node indices (host copies kept: Linearize needs them every
+  // iteration, and a download per call would wait for the device each time).
   LoopReprojectionTerm(const DenseBaOptions& options, torch::Tensor intrinsics, std::vector<int64_t> nodes,
-                       torch::Tensor local_ii, torch::Tensor local_jj, torch::Tensor source_depths,
-                       torch::Tensor targets, torch::Tensor weights)
+                       std::vector<int64_t> local_ii, std::vector<int64_t> local_jj,
+                       torch::Tensor source_depths, torch::Tensor targets, torch::Tensor weights)
       : options_(options),
         plain_(options),
         intrinsics_(std::move(intrinsics)),
         nodes_(std::move(nodes)),
-        local_ii_(std::move(local_ii)),
-        local_jj_(std::move(local_jj)),
+        host_ii_(std::move(local_ii)),
+        host_jj_(std::move(local_jj)),
+        local_ii_(at::tensor(host_ii_, torch::kInt64).to(source_depths.device())),
+        local_jj_(at::tensor(host_jj_, torch::kInt64).to(source_depths.device())),
         depths_(std::move(source_depths)),
         targets_(std::move(targets)),
         weights_(std::move(weights)) {
@@ -112,24 +116,20 @@ class LoopReprojectionTerm : public Sim3GraphTerm {
       const torch::Tensor w = lin.weights.reshape({e, 2 * p, 1});
       const torch::Tensor r = lin.residuals.reshape({e, 2 * p, 1});
       const torch::Tensor weighted_t = (jac * w).transpose(1, 2);
-      const torch::Tensor hessian = at::matmul(weighted_t, jac).to(torch::kCPU, torch::kFloat64).contiguous();
-      const torch::Tensor rhs =
-          at::matmul(weighted_t, r).squeeze(-1).to(torch::kCPU, torch::kFloat64).contiguous();
-      const auto h_a = hessian.accessor<double, 3>();
-      const auto b_a = rhs.accessor<double, 2>();
-      const auto ii = local_ii_.to(torch::kCPU).contiguous();
-      const auto jj = local_jj_.to(torch::kCPU).contiguous();
-      const auto ii_a = ii.accessor<int64_t, 1>();
-      const auto jj_a = jj.accessor<int64_t, 1>();
+      // Per edge [J^T W J | J^T W r] (14 x 15) in one download.
+      const torch::Tensor system = at::cat({at::matmul(weighted_t, jac), at::matmul(weighted_t, r)}, -1)
+                                       .to(torch::kCPU, torch::kFloat64)
+                                       .contiguous();
+      const auto system_a = system.accessor<double, 3>();
       for (int64_t k = 0; k < e; ++k) {
         Eigen::Matrix<double, 14, 14> h;
         Eigen::Matrix<double, 14, 1> b;
         for (int row = 0; row < 14; ++row) {
-          b[row] = b_a[k][row];
-          for (int col = 0; col < 14; ++col) h(row, col) = h_a[k][row][col];
+          b[row] = system_a[k][row][14];
+          for (int col = 0; col < 14; ++col) h(row, col) = system_a[k][row][col];
         }
         // r(delta) = r - J delta, so the cost's gradient is -J^T W r.
-        const int64_t i = nodes_[ii_a[k]], j = nodes_[jj_a[k]];
+        const int64_t i = nodes_[host_ii_[k]], j = nodes_[host_jj_[k]];
         equations->gradient[i] -= b.head<7>();
         equations->gradient[j] -= b.tail<7>();
         equations->AddBlock(i, i, h.topLeftCorner<7, 7>());
@@ -174,7 +174,8 @@ class LoopReprojectionTerm : public Sim3GraphTerm {
   DenseBaOptions plain_;  // the same without robust reweighting (for the cost)
   torch::Tensor intrinsics_;
   std::vector<int64_t> nodes_;  // local -> problem index
-  torch::Tensor local_ii_, local_jj_;
+  std::vector<int64_t> host_ii_, host_jj_;
+  torch::Tensor local_ii_, local_jj_;  // the same on the device
   torch::Tensor depths_;  // [U, h, w] at scale 1
   torch::Tensor targets_, weights_;
 };
@@ -294,10 +295,8 @@ absl::StatusOr<PgbaResult> RunPgba(const PgbaProblem& problem, const PgbaOptions
     const torch::Tensor kept_t = at::tensor(kept, torch::kInt64).to(device);
     const torch::Tensor nodes_t = at::tensor(nodes, torch::kInt64).to(device);
     const torch::Tensor scale_t = at::tensor(scales, torch::kFloat64).to(float_options).view({-1, 1, 1, 1});
-    LoopReprojectionTerm term(options.reprojection, problem.intrinsics.to(float_options), nodes,
-                              at::tensor(local_ii, torch::kInt64).to(device),
-                              at::tensor(local_jj, torch::kInt64).to(device),
-                              problem.inverse_depths.index_select(0, nodes_t).clone(),
+    LoopReprojectionTerm term(options.reprojection, problem.intrinsics.to(float_options), nodes, local_ii,
+                              local_jj, problem.inverse_depths.index_select(0, nodes_t).clone(),
                               problem.loop_edges.targets.to(float_options).index_select(0, kept_t),
                               problem.loop_edges.weights.to(float_options).index_select(0, kept_t) * scale_t);
 
