@@ -6,9 +6,9 @@
 # hislam_bench_pipeline with the default kernels (matcher, reprojection, BA, hash grid) and with none (the
 # tensor code; one lap, same machine, so the rows compare), with four CUDA lanes per matched point, the
 # tracker alone (--mapping off) and on the thread's stream (--tracker-stream current), the two-lap run with
-# loop closure and mesh metrics, the first 60 frames (the CPU ratio's command), an 80-frame profile, and the
-# field (kernels pipelined and per phase, tensor hash grid), PGBA and per-call tracker (features, match, BA)
-# benchmarks. Logs go to $OUT (the device tool's folder) or ./gpu-bench-logs,
+# loop closure and mesh metrics (again with the loop closure on the tracker's stream, --loop-stream
+# tracker), the first 60 frames (the CPU ratio's command), an 80-frame profile, and the field (kernels
+# pipelined and per phase, tensor hash grid), PGBA and per-call tracker (features, match, BA) benchmarks. Logs go to $OUT (the device tool's folder) or ./gpu-bench-logs,
 # packed into gpu-bench.tgz there (the device tool fetches only a few files).
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -63,7 +63,7 @@ run matcher_lanes4 --frames "$frames" --config "$config" --config "$logs/matcher
 run tracker_alone --frames "$frames" --mapping off
 run tracker_current_stream --frames "$frames" --tracker-stream current
 run two_laps --mesh-metrics --frame-log "$logs/two_laps_frames.txt"
-run two_laps_loop_stream --mesh-metrics --loop-stream own --frame-log "$logs/two_laps_loop_stream_frames.txt"
+run two_laps_loop_on_tracker_stream --mesh-metrics --loop-stream tracker
 run frames60 --frames 60
 # The tracker thread's operator profile over 80 frames (kernels by device time, operators by host time,
 # waits per scope), for what to fix next; a profiled run is slower, so only its tables count.

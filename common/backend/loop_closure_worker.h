@@ -41,8 +41,8 @@ struct LoopClosureWorkerOptions {
   int apply_after_keyframes = 1;
   // The device stream the worker thread queues its work on (a thread's current stream is its own, so the
   // worker does not inherit the frontend's). Unset: the thread's default. The tracker session passes its
-  // frontend's stream by default (TrackerSessionOptions::own_loop_closure_cuda_stream), so that the
-  // snapshots (device tensors queued on that stream) are read in order. When it is another stream than the
+  // frontend's stream or, by default, a stream of the worker's own
+  // (TrackerSessionOptions::own_loop_closure_cuda_stream). When it is another stream than the
   // one current on the submitting thread, Submit records an event there that this stream waits for before
   // the snapshot is read, and the worker marks the snapshot's device tensors as used on this stream
   // (record_stream), so that the frontend's allocator does not hand their memory out again while the

@@ -51,22 +51,28 @@ struct TrackerSessionOptions {
   // normals go with the keyframe states to the mapper. Null (the default): no priors. One model may serve
   // many sessions (LoadSessionPriorModel).
   std::shared_ptr<PriorModel> prior_model;
-  // On a CUDA device: queue the frontend's work and its in-process loop-closure worker's on a high-priority
-  // stream of torch's pool instead of the stream current when the session is made. Why: the tracker launches
+  // On a CUDA device: queue the frontend's work (and its in-process loop-closure worker's, unless that has
+  // its own, own_loop_closure_cuda_stream) on a high-priority stream of torch's pool instead of the stream
+  // current when the session is made. Why: the tracker launches
   // many small kernels one after another and waits for some of them, while the mapper (MapperSessionOptions::
   // own_cuda_stream, a normal-priority stream) keeps the GPU full with large ones; at equal priority a
   // tracker kernel waits until every block of the mapper kernel queued before it has started, at high
   // priority the block scheduler starts the tracker's blocks first as soon as an SM is free. Every call of
-  // the session runs under that stream, so nothing else changes. False: the session and its worker keep
-  // the stream current on the creating thread when the session is made. No effect on the CPU. Default true.
+  // the session runs under that stream, so nothing else changes. False: the session (and a worker without a
+  // stream of its own) keeps the stream current on the creating thread when the session is made. No effect on
+  // the CPU. Default true.
   bool high_priority_cuda_stream = true;
   // On a CUDA device: the in-process loop-closure worker queues its loop searches and PGBAs on a
-  // normal-priority pool stream of its own instead of the frontend's stream. Why: on one stream a PGBA's
-  // kernels (about 100 ms at a room's size) run between the tracker's, and the frame being tracked waits
-  // for them; on its own stream at lower priority they fill the SMs the tracker leaves idle. Each snapshot
-  // is ordered after the frontend's work by an event (LoopClosureWorkerOptions::stream). Default false
-  // until a GPU run measures it (scripts/gpu_bench.sh's two_laps_loop_stream row). No effect on the CPU.
-  bool own_loop_closure_cuda_stream = false;
+  // normal-priority pool stream of its own instead of the frontend's stream. Why: on the frontend's stream
+  // the PGBA's kernels queue between the tracker's, and each of the PGBA's downloads (a few per
+  // Levenberg-Marquardt iteration) also waits for all tracker work queued before it; on its own stream it
+  // waits only for its own work, and at lower priority its kernels fill the SMs the tracker leaves idle.
+  // Each snapshot is ordered after the frontend's work by an event (LoopClosureWorkerOptions::stream).
+  // Measured (hislam_bench_pipeline --mesh-metrics, two laps, 2 PGBAs; five pairs on three machines, H200
+  // and H100): PGBA 96 to 149 ms on its own stream against 84 to 223 ms on the frontend's, frames per
+  // second and ATE the same within run-to-run noise. Default true. False: the frontend's stream. No effect
+  // on the CPU.
+  bool own_loop_closure_cuda_stream = true;
 };
 
 // Loads a TorchScript prior network (common/priors/prior_model.h) with the prior_model_* keys of the YAML

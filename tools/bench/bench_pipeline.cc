@@ -8,7 +8,7 @@
 //                         [--loops 2]
 //                         [--loop-closure on|off] [--no-refine] [--mesh-metrics] [--native-rate]
 //                         [--mapper-stream current|own] [--mapper-device cuda:1]
-//                         [--tracker-stream high|current] [--loop-stream tracker|own] [--mapping on|off]
+//                         [--tracker-stream high|current] [--loop-stream own|tracker] [--mapping on|off]
 //                         [--profile-frames N [--profile-start F] [--profile-trace trace.json]]
 //                         [--frame-log frames.txt]
 //
@@ -52,8 +52,8 @@
 // (MapperSessionOptions:: own_cuda_stream); current leaves it on the thread's current stream, shared with the
 // tracker. --tracker-stream high (the default) queues the tracker's CUDA work on a high-priority stream
 // (TrackerSessionOptions::high_priority_cuda_stream); current leaves it on the thread's current stream.
-// --loop-stream own queues the in-process loop closure's CUDA work on a normal-priority stream of its own
-// (TrackerSessionOptions::own_loop_closure_cuda_stream); tracker (the default) on the tracker's stream.
+// --loop-stream own (the default) queues the in-process loop closure's CUDA work on a normal-priority stream
+// of its own (TrackerSessionOptions::own_loop_closure_cuda_stream); tracker on the tracker's stream.
 // --mapping off runs the tracker and the backend alone (the map updates are dropped, no mapper session is
 // made; the mapping_* keys are then 0 and there is no mesh): the frontend's rate without a mapper beside it.
 // --mapper-device puts the mapper on another device (e.g. a second GPU; default: --device); the map
@@ -523,12 +523,12 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1000))
       ->capture_default_str();
   app.add_option("--profile-trace", profile.trace_path, "write the profile as a Chrome trace (JSON)");
-  std::string mapper_device, frame_log, tracker_stream = "high", loop_stream = "tracker", mapping = "on";
+  std::string mapper_device, frame_log, tracker_stream = "high", loop_stream = "own", mapping = "on";
   app.add_option("--tracker-stream", tracker_stream, "high|current: the tracker's CUDA stream")
       ->check(CLI::IsMember({"high", "current"}))
       ->capture_default_str();
-  app.add_option("--loop-stream", loop_stream, "tracker|own: the loop closure's CUDA stream")
-      ->check(CLI::IsMember({"tracker", "own"}))
+  app.add_option("--loop-stream", loop_stream, "own|tracker: the loop closure's CUDA stream")
+      ->check(CLI::IsMember({"own", "tracker"}))
       ->capture_default_str();
   app.add_option("--mapping", mapping, "on|off: run the mapper beside the tracker")
       ->check(CLI::IsMember({"on", "off"}))
