@@ -69,9 +69,10 @@ struct TrackerSessionOptions {
   // waits only for its own work, and at lower priority its kernels fill the SMs the tracker leaves idle.
   // Each snapshot is ordered after the frontend's work by an event (LoopClosureWorkerOptions::stream).
   // Measured (hislam_bench_pipeline --mesh-metrics, two laps, 2 PGBAs; five pairs on three machines, H200
-  // and H100): PGBA 96 to 149 ms on its own stream against 84 to 223 ms on the frontend's, frames per
-  // second and ATE the same within run-to-run noise. Default true. False: the frontend's stream. No effect
-  // on the CPU.
+  // and H100): PGBA 96 to 149 ms on its own stream against 84 to 223 ms on the frontend's. The ranges
+  // overlap (the best case ran on the frontend's stream), but the slow tail (223 ms, over issue 8's 200 ms)
+  // did not come on its own stream; frames per second and ATE the same within run-to-run noise. Default true.
+  // False: the frontend's stream. No effect on the CPU.
   bool own_loop_closure_cuda_stream = true;
 };
 

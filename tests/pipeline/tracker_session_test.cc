@@ -71,7 +71,7 @@ TEST(TrackerSessionTest, TracksAsWellOnItsHighPriorityCudaStreamAsOnTheCurrentSt
     options.config_paths = {std::string(HISLAM_SOURCE_DIR) + "/deploy/config/tracker_default.yaml"};
     options.config_overrides = "resize_target_area: 76800\n";  // 320 x 240
     options.device = "cuda";
-    options.loop_closure = true;  // the in-process worker, on the session's stream
+    options.loop_closure = true;  // the in-process worker, on the session's stream or its own
     options.high_priority_cuda_stream = high_priority;
     options.own_loop_closure_cuda_stream = own_loop_stream;
     auto session = TrackerSession::Create(options, (*sequence)->calibration());
@@ -91,12 +91,15 @@ TEST(TrackerSessionTest, TracksAsWellOnItsHighPriorityCudaStreamAsOnTheCurrentSt
   const double current = run(false, false);
   const double high = run(true, false);
   const double own_loop = run(true, true);
+  const double current_own_loop = run(false, true);  // the frontend on the thread's stream, the worker not
   std::printf(
-      "ATE current stream %.4f m, high-priority stream %.4f m, loop closure on its own stream %.4f m\n",
-      current, high, own_loop);
+      "ATE current stream %.4f m, high-priority stream %.4f m, loop closure on its own stream %.4f m (beside "
+      "the current stream %.4f m)\n",
+      current, high, own_loop, current_own_loop);
   ASSERT_GE(current, 0.0);
   ASSERT_GE(high, 0.0);
   ASSERT_GE(own_loop, 0.0);
+  ASSERT_GE(current_own_loop, 0.0);
   // Measured on an H100: 3.6 cm on both streams (half a lap, every second frame at 320 x 240). Run-to-run
   // noise on a GPU (atomic sums) is a few millimetres; a corrupted state is decimetres.
   EXPECT_LT(current, 0.08);
@@ -104,6 +107,8 @@ TEST(TrackerSessionTest, TracksAsWellOnItsHighPriorityCudaStreamAsOnTheCurrentSt
   EXPECT_NEAR(high, current, 0.01);
   EXPECT_LT(own_loop, 0.08);
   EXPECT_NEAR(own_loop, high, 0.01);
+  EXPECT_LT(current_own_loop, 0.08);
+  EXPECT_NEAR(current_own_loop, current, 0.01);
 }
 
 TEST(TrackerSessionTest, DropsABackendCorrectionComputedBeforeTheLastOneApplied) {
